@@ -1,0 +1,79 @@
+#include "cell_grid.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+#include "soa/morton.hpp"
+
+namespace dem {
+
+template <int Dim>
+bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box, double cutoff) {
+  const std::size_t n = p.size();
+  const int nx = static_cast<int>(std::floor(box.length_x / cutoff));
+  const int ny = Dim == 3 ? static_cast<int>(std::floor(box.length_y / cutoff)) : 1;
+  if (nx < 3 || (Dim == 3 && ny < 3) || n == 0) {
+    nx_ = 0;
+    return false;
+  }
+  double z_lo = p.pos_z[0], z_hi = p.pos_z[0];
+#pragma omp parallel for schedule(static) reduction(min : z_lo) reduction(max : z_hi)
+  for (std::size_t i = 0; i < n; ++i) {
+    z_lo = std::min(z_lo, p.pos_z[i]);
+    z_hi = std::max(z_hi, p.pos_z[i]);
+  }
+  // At most ~2 cells per particle in z layers plus margin, whatever the spread in z.
+  const double layers_needed = std::floor((z_hi - z_lo) / cutoff) + 1.0;
+  const double layer_cap = 2.0 * static_cast<double>(n) / (static_cast<double>(nx) * ny) + 3.0;
+  const int nz = static_cast<int>(std::min(layers_needed, layer_cap));
+  const bool reshaped = nx != nx_ || ny != ny_ || nz != nz_;
+  nx_ = nx;
+  ny_ = ny;
+  nz_ = nz;
+  inv_cell_x_ = nx / box.length_x;
+  inv_cell_y_ = Dim == 3 ? ny / box.length_y : 0.0;
+  inv_cell_z_ = 1.0 / cutoff;
+  z_min_ = z_lo;
+  if (reshaped) rank_cells_along_morton_curve();
+
+  // Count, prefix sum, fill. The fill walks particles in slot order: stable and deterministic.
+  const std::size_t cells = rank_of_cell_.size();
+  particle_rank_.resize(n);
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < n; ++i) particle_rank_[i] = rank_of(cell_of(p.pos_x[i], p.pos_y[i], p.pos_z[i]));
+  cell_start_.assign(cells + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) ++cell_start_[particle_rank_[i] + 1];
+  std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
+  cell_particles_.resize(n);
+  std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) cell_particles_[fill[particle_rank_[i]]++] = static_cast<ParticleIndex>(i);
+  return true;
+}
+
+template <int Dim>
+void CellGrid<Dim>::rank_cells_along_morton_curve() {
+  const std::size_t cells = static_cast<std::size_t>(nx_) * ny_ * nz_;
+  std::vector<std::pair<std::uint64_t, std::uint32_t>> code_and_cell(cells);
+  for (int z = 0; z < nz_; ++z)
+    for (int y = 0; y < ny_; ++y)
+      for (int x = 0; x < nx_; ++x) {
+        const std::uint32_t linear = static_cast<std::uint32_t>((z * ny_ + y) * nx_ + x);
+        const std::uint64_t code = Dim == 3 ? morton_encode_3(x, y, z) : morton_encode_2(x, z);
+        code_and_cell[linear] = {code, linear};
+      }
+  std::sort(code_and_cell.begin(), code_and_cell.end());
+  rank_of_cell_.resize(cells);
+  for (std::uint32_t r = 0; r < cells; ++r) rank_of_cell_[code_and_cell[r].second] = r;
+}
+
+template <int Dim>
+std::size_t CellGrid<Dim>::bytes() const {
+  return (rank_of_cell_.capacity() + cell_start_.capacity() + particle_rank_.capacity()) * sizeof(std::uint32_t) +
+         cell_particles_.capacity() * sizeof(ParticleIndex);
+}
+
+template class CellGrid<2>;
+template class CellGrid<3>;
+
+}  // namespace dem

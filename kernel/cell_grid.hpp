@@ -1,0 +1,62 @@
+// Cell list over the periodic box, with cells numbered along a Morton (Z-order) curve.
+//
+// Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
+// adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles
+// but has at most a bounded number of layers (proportional to N / cells per layer), and every
+// particle above the top layer is counted in it. Clamping a layer index is monotone and never
+// increases the distance between two indices, so adjacent particles stay in adjacent layers: a
+// sphere thrown far above the surface costs nothing but a slightly fuller top layer, never memory.
+//
+// Built by count, prefix sum and fill (stable in slot order, so the result is deterministic).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "kernel/periodic_box.hpp"
+#include "soa/particle_columns.hpp"
+
+namespace dem {
+
+struct CellCoord {
+  int x, y, z;
+};
+
+template <int Dim>
+class CellGrid {
+ public:
+  // Returns false (and leaves the grid empty) if the periodic box is narrower than three cells in a
+  // periodic direction, where a 3-wide stencil would visit a cell twice.
+  bool build(const ParticleColumns<Dim>& p, const PeriodicBox& box, double cutoff);
+
+  CellCoord cell_of(double x, double y, double z) const {
+    CellCoord c{static_cast<int>(x * inv_cell_x_), 0, static_cast<int>((z - z_min_) * inv_cell_z_)};
+    if constexpr (Dim == 3) c.y = static_cast<int>(y * inv_cell_y_);
+    c.x = c.x < 0 ? 0 : (c.x >= nx_ ? nx_ - 1 : c.x);
+    c.y = c.y < 0 ? 0 : (c.y >= ny_ ? ny_ - 1 : c.y);
+    c.z = c.z < 0 ? 0 : (c.z >= nz_ ? nz_ - 1 : c.z);
+    return c;
+  }
+  std::uint32_t rank_of(const CellCoord& c) const { return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x]; }
+
+  int nx() const { return nx_; }
+  int ny() const { return ny_; }
+  int nz() const { return nz_; }
+  std::size_t cell_count() const { return rank_of_cell_.size(); }
+  // Particles of the cell with Morton rank r: cell_particles()[cell_start()[r] .. cell_start()[r+1]).
+  const std::vector<std::uint32_t>& cell_start() const { return cell_start_; }
+  const std::vector<ParticleIndex>& cell_particles() const { return cell_particles_; }
+  std::size_t bytes() const;
+
+ private:
+  void rank_cells_along_morton_curve();
+
+  int nx_ = 0, ny_ = 1, nz_ = 0;
+  double inv_cell_x_ = 0.0, inv_cell_y_ = 0.0, inv_cell_z_ = 0.0, z_min_ = 0.0;
+  std::vector<std::uint32_t> rank_of_cell_;  // linear cell index -> Morton rank
+  std::vector<std::uint32_t> cell_start_;    // per rank, size cells + 1
+  std::vector<ParticleIndex> cell_particles_;
+  std::vector<std::uint32_t> particle_rank_;  // scratch: rank of each particle's cell
+};
+
+}  // namespace dem

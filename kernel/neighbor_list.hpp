@@ -1,0 +1,64 @@
+// Keeps the contact-pair table valid: decides when to rebuild (Verlet skin), rebuilds it from the
+// cell grid, Morton-reorders the particle columns at a set interval, and carries contact history
+// across both by stable ids.
+//
+// Guarantee: a pair absent from the table was at least R_i + R_j + skin apart at the last build;
+// the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair
+// cannot touch. Pairs of two frozen particles are never listed.
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "kernel/cell_grid.hpp"
+#include "kernel/contact_table.hpp"
+#include "kernel/periodic_box.hpp"
+
+namespace dem {
+
+struct NeighborSettings {
+  double skin = 0.1;          // in units of d; LAMMPS's chute benchmark uses 0.1
+  int reorder_every = 20;     // Morton reorder every this many rebuilds; 0 = never
+};
+
+template <int Dim>
+class NeighborList {
+ public:
+  explicit NeighborList(NeighborSettings settings = {});
+
+  // Rebuilds the table from the current positions; reorders the columns first when due.
+  void rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+
+  // True when some particle moved more than skin/2 since the last build (max_displacement_sq is
+  // the largest squared displacement, as the integrator measures it).
+  bool due(double max_displacement_sq) const { return max_displacement_sq > 0.25 * settings_.skin * settings_.skin; }
+
+  const NeighborSettings& settings() const { return settings_; }
+  // Positions at the last build, to measure displacements against.
+  const std::vector<double>& ref_x() const { return ref_x_; }
+  const std::vector<double>& ref_y() const { return ref_y_; }
+  const std::vector<double>& ref_z() const { return ref_z_; }
+  const std::vector<ParticleIndex>& slot_of_id() const { return slot_of_id_; }
+  std::size_t builds() const { return builds_; }
+  std::size_t reorders() const { return reorders_; }
+  // Touching contacts whose history found no pair in the new table; zero unless the skin rule broke.
+  std::size_t lost_history() const { return lost_history_; }
+  bool uses_grid() const { return uses_grid_; }
+  std::size_t bytes() const;
+
+ private:
+  void reorder_along_curve(ParticleColumns<Dim>& p, const PeriodicBox& box);
+  void find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+  template <class VisitCandidates>
+  void emit_rows(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, VisitCandidates&& visit);
+
+  NeighborSettings settings_;
+  CellGrid<Dim> grid_;
+  bool uses_grid_ = false;
+  std::vector<double> ref_x_, ref_y_, ref_z_;
+  std::vector<ParticleIndex> slot_of_id_;
+  std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread
+  std::size_t builds_ = 0, reorders_ = 0, lost_history_ = 0;
+};
+
+}  // namespace dem

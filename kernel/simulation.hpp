@@ -1,0 +1,101 @@
+// The time step, as a short list of named stages:
+//   1. first half-kick and drift (velocity Verlet), measuring displacement since the last build
+//   2. rebuild the pair table if some particle moved more than skin/2 (Morton reorder when due)
+//   3. contact and body forces
+//   4. second half-kick
+// The run-time contact model becomes a compile-time law once per run() call; no virtual call or
+// switch is made per step or per contact.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+#include "integrators/body_force.hpp"
+#include "integrators/velocity_verlet.hpp"
+#include "kernel/contact_forces.hpp"
+#include "kernel/models/contact_model.hpp"
+#include "kernel/neighbor_list.hpp"
+
+namespace dem {
+
+struct SimulationSettings {
+  ContactModel contact;
+  BodyForce body_force;
+  double dt = 1e-4;
+  NeighborSettings neighbors;
+  bool allow_unstable_dt = false;  // skip the stability check (for stability studies only)
+};
+
+template <int Dim>
+class Simulation {
+ public:
+  Simulation(ParticleColumns<Dim> particles, PeriodicBox box, SimulationSettings settings)
+      : particles_(std::move(particles)), box_(box), settings_(settings), neighbors_(settings.neighbors) {
+    validate();
+    neighbors_.rebuild(particles_, box_, contacts_);
+    visit_contact_law(settings_.contact, [&](const auto& law) {
+      using Law = std::decay_t<decltype(law)>;
+      compute_contact_forces<Dim, Law, false>(particles_, box_, contacts_, law, settings_.dt, settings_.body_force,
+                                              slabs_);
+    });
+  }
+
+  void run(std::uint64_t steps) {
+    visit_contact_law(settings_.contact, [&](const auto& law) { advance(law, steps); });
+  }
+
+  ParticleColumns<Dim>& particles() { return particles_; }
+  const ParticleColumns<Dim>& particles() const { return particles_; }
+  ContactTable& contacts() { return contacts_; }
+  const ContactTable& contacts() const { return contacts_; }
+  const PeriodicBox& box() const { return box_; }
+  const SimulationSettings& settings() const { return settings_; }
+  const NeighborList<Dim>& neighbors() const { return neighbors_; }
+  std::uint64_t steps_done() const { return step_; }
+  double time() const { return static_cast<double>(step_) * settings_.dt; }
+
+  // Bytes held by particles, contact table, neighbour structures and force slabs.
+  std::size_t bytes() const { return particles_.bytes() + contacts_.bytes() + neighbors_.bytes() + slabs_.bytes(); }
+
+ private:
+  template <class Law>
+  void advance(const Law& law, std::uint64_t steps) {
+    const double dt = settings_.dt;
+    for (std::uint64_t s = 0; s < steps; ++s) {
+      const double moved_sq = velocity_verlet_first_half(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
+                                                         neighbors_.ref_z());
+      if (neighbors_.due(moved_sq)) neighbors_.rebuild(particles_, box_, contacts_);
+      compute_contact_forces<Dim, Law, true>(particles_, box_, contacts_, law, dt, settings_.body_force, slabs_);
+      velocity_verlet_second_half(particles_, dt);
+      ++step_;
+    }
+  }
+
+  void validate() const {
+    settings_.contact.validate();
+    if (!(settings_.dt > 0.0)) throw std::invalid_argument("time step dt must be > 0, got " + std::to_string(settings_.dt));
+    if (particles_.size() == 0) throw std::invalid_argument("simulation has no particles");
+    double min_mass = 0.0, min_radius = 0.0;
+    for (std::size_t i = 0; i < particles_.size(); ++i) {
+      if (min_radius == 0.0 || particles_.radius[i] < min_radius) min_radius = particles_.radius[i];
+      if (!particles_.frozen[i] && (min_mass == 0.0 || particles_.mass[i] < min_mass)) min_mass = particles_.mass[i];
+    }
+    if (min_mass == 0.0 || settings_.allow_unstable_dt) return;
+    const double limit = velocity_verlet_dt_limit(settings_.contact, Dim, min_mass, min_radius);
+    if (settings_.dt >= limit)
+      throw std::invalid_argument("time step dt = " + std::to_string(settings_.dt) +
+                                  " is at or above the velocity Verlet stability limit " + std::to_string(limit) +
+                                  " of the stiffest contact (omega_0 dt < 2)");
+  }
+
+  ParticleColumns<Dim> particles_;
+  PeriodicBox box_;
+  SimulationSettings settings_;
+  NeighborList<Dim> neighbors_;
+  ContactTable contacts_;
+  ForceSlabs slabs_;
+  std::uint64_t step_ = 0;
+};
+
+}  // namespace dem

@@ -1,0 +1,16 @@
+find_package(doctest REQUIRED)
+
+add_library(dem_test_main OBJECT unit/main.cpp)
+target_link_libraries(dem_test_main PUBLIC doctest::doctest)
+
+# Each suite runs at 1 and 2 threads (OMP_NUM_THREADS), labelled for `ctest -L`.
+function(dem_add_suite name label)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE dem::kernel dem_test_main doctest::doctest)
+  foreach(threads 1 2)
+    add_test(NAME ${name}_t${threads} COMMAND ${name})
+    set_tests_properties(${name}_t${threads} PROPERTIES LABELS ${label} ENVIRONMENT OMP_NUM_THREADS=${threads})
+  endforeach()
+endfunction()
+
+dem_add_suite(test_contact_law unit unit/test_head_on_collision.cpp)
