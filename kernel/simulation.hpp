@@ -34,12 +34,21 @@ class Simulation {
       : particles_(std::move(particles)), box_(box), settings_(settings), neighbors_(settings.neighbors) {
     validate();
     neighbors_.rebuild(particles_, box_, contacts_);
+    refresh_forces();
+  }
+
+  // Forces and torques of the current state from the stored history, without advancing it: what
+  // the first step of a run needs (and what a reference comparison needs mid-run).
+  void refresh_forces() {
     visit_contact_law(settings_.contact, [&](const auto& law) {
       using Law = std::decay_t<decltype(law)>;
       compute_contact_forces<Dim, Law, false>(particles_, box_, contacts_, law, settings_.dt, settings_.body_force,
                                               slabs_);
     });
   }
+
+  // Rebuilds the pair table now (reordering if due), keeping contact history.
+  void rebuild_neighbors() { neighbors_.rebuild(particles_, box_, contacts_); }
 
   void run(std::uint64_t steps) {
     visit_contact_law(settings_.contact, [&](const auto& law) { advance(law, steps); });

@@ -14,3 +14,4 @@ function(dem_add_suite name label)
 endfunction()
 
 dem_add_suite(test_contact_law unit unit/test_head_on_collision.cpp)
+dem_add_suite(test_kernel_vs_brute_force unit unit/test_kernel_vs_brute_force.cpp)

@@ -1,0 +1,73 @@
+// O(N^2) reference for the fast kernel: every pair by minimum image, history looked up by ids,
+// forces summed serially per particle id. Shares only the contact law with the kernel (the law
+// itself is proven against analytic results elsewhere).
+#pragma once
+
+#include <map>
+#include <utility>
+#include <vector>
+
+#include "integrators/body_force.hpp"
+#include "kernel/contact_table.hpp"
+#include "kernel/contact_forces.hpp"
+
+namespace dem::test {
+
+struct ReferenceForces {
+  std::map<std::uint32_t, Vec3> force, torque;  // by particle id
+};
+
+// History keyed by (id of first, id of second) as stored, oriented to the first.
+using HistoryById = std::map<std::pair<std::uint32_t, std::uint32_t>, Vec3>;
+
+template <int Dim>
+HistoryById history_by_id(const ParticleColumns<Dim>& p, const ContactTable& t) {
+  HistoryById h;
+  for (std::size_t c = 0; c < t.size(); ++c)
+    h[{p.id[t.pair_i[c]].value, p.id[t.pair_j[c]].value}] = {t.shear_x[c], t.shear_y[c], t.shear_z[c]};
+  return h;
+}
+
+// Forces of the current state with the given history, without advancing it (the setup force call).
+template <int Dim, class Law>
+ReferenceForces brute_force_forces(const ParticleColumns<Dim>& p, const PeriodicBox& box, const Law& law,
+                                   const BodyForce& body, const HistoryById& history) {
+  ReferenceForces out;
+  const std::size_t n = p.size();
+  for (std::size_t i = 0; i < n; ++i) {
+    const double m = p.frozen[i] ? 0.0 : p.mass[i];
+    out.force[p.id[i].value] = {m * body.g_x, m * body.g_y, m * body.g_z};
+    out.torque[p.id[i].value] = {};
+  }
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = 0; j < n; ++j) {
+      if (i == j || (p.frozen[i] && p.frozen[j])) continue;
+      // Orient each pair as its lower id first, the way the history was recorded or its reverse.
+      const std::uint32_t a = p.id[i].value, b = p.id[j].value;
+      if (a > b) continue;
+      ContactKinematics k;
+      k.r12 = box.separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+      k.dist_sq = dot(k.r12, k.r12);
+      k.radius_i = p.radius[i];
+      k.radius_j = p.radius[j];
+      if (k.dist_sq >= (k.radius_i + k.radius_j) * (k.radius_i + k.radius_j)) continue;
+      k.inv_mass_i = p.inv_mass[i];
+      k.inv_mass_j = p.inv_mass[j];
+      k.v12 = load_vec<Dim>(p.vel_x, p.vel_y, p.vel_z, i) - load_vec<Dim>(p.vel_x, p.vel_y, p.vel_z, j);
+      k.omega_i = load_spin<Dim>(p.omega_x, p.omega_y, p.omega_z, i);
+      k.omega_j = load_spin<Dim>(p.omega_x, p.omega_y, p.omega_z, j);
+      Vec3 shear{};
+      if (auto it = history.find({a, b}); it != history.end()) shear = it->second;
+      else if (auto rev = history.find({b, a}); rev != history.end()) shear = -rev->second;
+      ContactResult r;
+      law.template evaluate<false>(k, shear, 0.0, r);
+      out.force[a] += r.force_i;
+      out.force[b] -= r.force_i;
+      out.torque[a] += r.torque_i;
+      out.torque[b] += r.torque_j;
+    }
+  }
+  return out;
+}
+
+}  // namespace dem::test

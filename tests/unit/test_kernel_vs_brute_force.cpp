@@ -1,0 +1,133 @@
+// The fast kernel (Morton cell grid, pair table, per-thread slabs) against the O(N^2) reference, on
+// random dense periodic packings with frozen particles, before and after rebuilds and reorders.
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <set>
+
+#include "kernel/simulation.hpp"
+#include "kernel/state_hash.hpp"
+#include "tests/support/brute_force.hpp"
+#include "tests/support/packings.hpp"
+
+using namespace dem;
+using namespace dem::test;
+
+namespace {
+
+ContactModel lammps_damped_hertz() {
+  ContactModel m;
+  m.parametrization = Parametrization::lammps;
+  m.shape = ForceShape::hertz;
+  m.k_n = 2e5;
+  m.k_t = 2.0 / 7.0 * m.k_n;
+  m.damping_n = 50.0;
+  m.damping_t = 25.0;
+  m.mu = 0.5;
+  return m;
+}
+
+// Largest difference between kernel and reference, relative to the largest reference force.
+template <int Dim>
+double max_relative_difference(Simulation<Dim>& sim) {
+  sim.refresh_forces();
+  const auto& p = sim.particles();
+  double worst = 0.0, scale = 0.0;
+  visit_contact_law(sim.settings().contact, [&](const auto& law) {
+    const ReferenceForces ref =
+        brute_force_forces<Dim>(p, sim.box(), law, sim.settings().body_force, history_by_id(p, sim.contacts()));
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const Vec3 f = ref.force.at(p.id[i].value), t = ref.torque.at(p.id[i].value);
+      scale = std::max({scale, norm(f), norm(t)});
+      worst = std::max(worst, norm(Vec3{p.force_x[i], p.force_y[i], p.force_z[i]} - f));
+      worst = std::max(worst, norm(Vec3{p.torque_x[i], p.torque_y[i], p.torque_z[i]} - t));
+    }
+  });
+  return worst / scale;
+}
+
+template <int Dim>
+Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false) {
+  SimulationSettings s;
+  s.contact = model;
+  s.body_force = BodyForce::chute(24.0);
+  s.dt = 1e-4;
+  s.neighbors.skin = 0.1;
+  s.neighbors.reorder_every = reorder_every;
+  const int ny = Dim == 3 ? 6 : 1;
+  return Simulation<Dim>(jittered_lattice<Dim>(8, ny, 8, 0.97, 0.05, true, 7, polydisperse),
+                         PeriodicBox(8 * 0.97, 6 * 0.97), s);
+}
+
+}  // namespace
+
+TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and after rebuilds and reorders", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  constexpr int dim = T::value;
+  for (const ContactModel& model : {contact_preset("3d-hertz"), contact_preset("2d-linear"), lammps_damped_hertz()}) {
+    for (bool poly : {false, true}) {
+      Simulation<dim> sim = dense_packing<dim>(model, 1, poly);
+      CHECK(sim.neighbors().uses_grid());
+      CHECK(max_relative_difference(sim) < 1e-12);
+      sim.run(300);
+      CHECK(sim.neighbors().builds() > 2);
+      CHECK(sim.neighbors().reorders() > 2);
+      CHECK(sim.neighbors().lost_history() == 0);
+      const double diff = max_relative_difference(sim);
+      MESSAGE(model.describe() << " poly " << poly << ": builds " << sim.neighbors().builds() << ", diff " << diff);
+      CHECK(diff < 1e-12);
+    }
+  }
+}
+
+TEST_CASE("no touching pair is ever missing from the pair table") {
+  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3);
+  for (int step = 0; step < 400; ++step) {
+    sim.run(1);
+    const auto& p = sim.particles();
+    std::set<std::pair<ParticleIndex, ParticleIndex>> listed;
+    for (std::size_t c = 0; c < sim.contacts().size(); ++c)
+      listed.insert({sim.contacts().pair_i[c], sim.contacts().pair_j[c]});
+    std::size_t missing = 0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      for (std::size_t j = i + 1; j < p.size(); ++j) {
+        if (p.frozen[i] && p.frozen[j]) continue;
+        const Vec3 r = sim.box().separation<3>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+        const double reach = p.radius[i] + p.radius[j];
+        if (dot(r, r) < reach * reach && !listed.count({static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j)}))
+          ++missing;
+      }
+    REQUIRE(missing == 0);
+  }
+  CHECK(sim.neighbors().builds() > 3);
+}
+
+TEST_CASE("contact history survives a rebuild with a Morton reorder exactly") {
+  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1);
+  sim.run(200);
+  const HistoryById before = history_by_id(sim.particles(), sim.contacts());
+  const std::uint64_t hash_before = state_hash(sim.particles(), sim.contacts());
+  const auto reorders = sim.neighbors().reorders();
+  sim.rebuild_neighbors();
+  CHECK(sim.neighbors().reorders() == reorders + 1);
+  CHECK(state_hash(sim.particles(), sim.contacts()) == hash_before);
+  const HistoryById after = history_by_id(sim.particles(), sim.contacts());
+  std::size_t touching = 0;
+  for (const auto& [ids, shear] : before) {
+    if (shear.x == 0.0 && shear.y == 0.0 && shear.z == 0.0) continue;
+    ++touching;
+    auto it = after.find(ids);
+    const Vec3 now = it != after.end() ? it->second : -after.at({ids.second, ids.first});
+    CHECK((now.x == shear.x && now.y == shear.y && now.z == shear.z));
+  }
+  CHECK(touching > 50);
+}
+
+TEST_CASE("reruns give the same state hash") {
+  auto run_hash = [] {
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 2);
+    sim.run(500);
+    return state_hash(sim.particles(), sim.contacts());
+  };
+  CHECK(run_hash() == run_hash());
+}
