@@ -20,7 +20,10 @@
 namespace dem {
 
 // Returns the largest squared displacement from the reference positions (last neighbour build).
-template <int Dim>
+// With FinishPreviousStep, the previous step's second half-kick is applied first in the same pass:
+// the same operations in the same order per particle, so the same bits as two passes, with one
+// sweep over the columns instead of two.
+template <int Dim, bool FinishPreviousStep = false>
 double velocity_verlet_first_half(ParticleColumns<Dim>& p, const PeriodicBox& box, double dt,
                                   const std::vector<double>& ref_x, const std::vector<double>& ref_y,
                                   const std::vector<double>& ref_z) {
@@ -31,6 +34,16 @@ double velocity_verlet_first_half(ParticleColumns<Dim>& p, const PeriodicBox& bo
   for (std::size_t i = 0; i < n; ++i) {
     const double a = half_dt * p.inv_mass[i];
     const double b = half_dt * p.inv_inertia[i];
+    if constexpr (FinishPreviousStep) {
+      p.vel_x[i] += a * p.force_x[i];
+      p.vel_z[i] += a * p.force_z[i];
+      p.omega_y[i] += b * p.torque_y[i];
+      if constexpr (Dim == 3) {
+        p.vel_y[i] += a * p.force_y[i];
+        p.omega_x[i] += b * p.torque_x[i];
+        p.omega_z[i] += b * p.torque_z[i];
+      }
+    }
     p.vel_x[i] += a * p.force_x[i];
     p.vel_z[i] += a * p.force_z[i];
     p.omega_y[i] += b * p.torque_y[i];

@@ -47,7 +47,12 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
   std::partial_sum(cell_start_.begin(), cell_start_.end(), cell_start_.begin());
   cell_particles_.resize(n);
   std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
-  for (std::size_t i = 0; i < n; ++i) cell_particles_[fill[particle_rank_[i]]++] = static_cast<ParticleIndex>(i);
+  in_cell_order_ = true;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::uint32_t s = fill[particle_rank_[i]]++;
+    cell_particles_[s] = static_cast<ParticleIndex>(i);
+    in_cell_order_ = in_cell_order_ && s == i;
+  }
   return true;
 }
 
@@ -64,12 +69,16 @@ void CellGrid<Dim>::rank_cells_along_morton_curve() {
       }
   std::sort(code_and_cell.begin(), code_and_cell.end());
   rank_of_cell_.resize(cells);
-  for (std::uint32_t r = 0; r < cells; ++r) rank_of_cell_[code_and_cell[r].second] = r;
+  cell_of_rank_.resize(cells);
+  for (std::uint32_t r = 0; r < cells; ++r) {
+    rank_of_cell_[code_and_cell[r].second] = r;
+    cell_of_rank_[r] = code_and_cell[r].second;
+  }
 }
 
 template <int Dim>
 std::size_t CellGrid<Dim>::bytes() const {
-  return (rank_of_cell_.capacity() + cell_start_.capacity() + particle_rank_.capacity()) * sizeof(std::uint32_t) +
+  return (rank_of_cell_.capacity() + cell_of_rank_.capacity() + cell_start_.capacity() + particle_rank_.capacity()) * sizeof(std::uint32_t) +
          cell_particles_.capacity() * sizeof(ParticleIndex);
 }
 

@@ -38,6 +38,12 @@ class CellGrid {
     return c;
   }
   std::uint32_t rank_of(const CellCoord& c) const { return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x]; }
+  CellCoord coord_of_rank(std::uint32_t r) const {
+    const int linear = static_cast<int>(cell_of_rank_[r]);
+    return {linear % nx_, (linear / nx_) % ny_, linear / (nx_ * ny_)};
+  }
+  // True when slots are already in cell order (right after a Morton reorder).
+  bool slots_in_cell_order() const { return in_cell_order_; }
 
   int nx() const { return nx_; }
   int ny() const { return ny_; }
@@ -54,6 +60,8 @@ class CellGrid {
   int nx_ = 0, ny_ = 1, nz_ = 0;
   double inv_cell_x_ = 0.0, inv_cell_y_ = 0.0, inv_cell_z_ = 0.0, z_min_ = 0.0;
   std::vector<std::uint32_t> rank_of_cell_;  // linear cell index -> Morton rank
+  std::vector<std::uint32_t> cell_of_rank_;  // Morton rank -> linear cell index
+  bool in_cell_order_ = false;
   std::vector<std::uint32_t> cell_start_;    // per rank, size cells + 1
   std::vector<ParticleIndex> cell_particles_;
   std::vector<std::uint32_t> particle_rank_;  // scratch: rank of each particle's cell

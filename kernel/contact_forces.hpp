@@ -4,14 +4,16 @@
 // first force evaluation of a run, which must see the stored history without advancing it).
 //
 // Pair loop, per pair c: reads pair_i, pair_j (8 B), positions and radii of i and j (64 B, mostly
-// cache hits after the Morton sort); a touching pair (about 1 in 7 on data.chute) also reads
-// velocities, spins and inverse masses (112 B) and reads and writes u_t (48 B). A non-touching
-// pair writes u_t = 0 (24 B): its contact ended or never began. No race: thread t writes only its
-// own pairs' history and its own slab (thread 0: the force columns, which no thread reads here).
+// cache hits after the Morton sort) and its touching flag (1 B); a touching pair (about 1 in 7 on
+// data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
+// (48 B). The history of a pair that stopped touching is zeroed (the flag says which). No race:
+// thread t writes only its own pairs' history and flags and its own slab (thread 0: the force
+// columns, which no thread reads here).
 #pragma once
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 
 #include "integrators/body_force.hpp"
 #include "kernel/contact_table.hpp"
@@ -19,6 +21,7 @@
 #include "kernel/models/contact_kinematics.hpp"
 #include "kernel/periodic_box.hpp"
 #include "kernel/thread_range.hpp"
+#include "kernel/touch_scan.hpp"
 
 namespace dem {
 
@@ -57,61 +60,91 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     }
 #pragma omp barrier
     ForceSlab* slab = t == 0 ? nullptr : &slabs.slabs[t - 1];
-    double* fx = slab ? slab->force_x.data() : p.force_x.data();
-    double* fy = slab ? slab->force_y.data() : p.force_y.data();
-    double* fz = slab ? slab->force_z.data() : p.force_z.data();
-    double* tx = slab ? slab->torque_x.data() : p.torque_x.data();
-    double* ty = slab ? slab->torque_y.data() : p.torque_y.data();
-    double* tz = slab ? slab->torque_z.data() : p.torque_z.data();
+    double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
+    double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
+    double* __restrict fz = slab ? slab->force_z.data() : p.force_z.data();
+    double* __restrict tx = slab ? slab->torque_x.data() : p.torque_x.data();
+    double* __restrict ty = slab ? slab->torque_y.data() : p.torque_y.data();
+    double* __restrict tz = slab ? slab->torque_z.data() : p.torque_z.data();
+    // Column pointers in locals: the compiler then keeps them in registers instead of reloading
+    // them from the columns after every store through fx..tz.
+    const double* __restrict px = p.pos_x.data();
+    const double* __restrict py = p.pos_y.data();
+    const double* __restrict pz = p.pos_z.data();
+    const double* __restrict vx = p.vel_x.data();
+    const double* __restrict vy = p.vel_y.data();
+    const double* __restrict vz = p.vel_z.data();
+    const double* __restrict wx = p.omega_x.data();
+    const double* __restrict wy = p.omega_y.data();
+    const double* __restrict wz = p.omega_z.data();
+    const double* __restrict radius = p.radius.data();
+    const double* __restrict inv_mass = p.inv_mass.data();
+    const ParticleIndex* __restrict pair_i = table.pair_i.data();
+    const ParticleIndex* __restrict pair_j = table.pair_j.data();
+    double* __restrict sx = table.shear_x.data();
+    double* __restrict sy = table.shear_y.data();
+    double* __restrict sz = table.shear_z.data();
+    const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, sx, sy, sz, table.touching.data(),
+                              box.length_x, box.length_y};
     std::size_t touched_begin = n, touched_end = 0;
-    const IndexRange chunk = split_range(pairs, threads, t);
-    for (std::size_t c = chunk.begin; c < chunk.end; ++c) {
-      const ParticleIndex i = table.pair_i[c], j = table.pair_j[c];
-      ContactKinematics k;
-      k.r12 = box.separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-      k.dist_sq = dot(k.r12, k.r12);
-      k.radius_i = p.radius[i];
-      k.radius_j = p.radius[j];
-      const double reach = k.radius_i + k.radius_j;
-      if (k.dist_sq >= reach * reach) {
-        if constexpr (Law::k_has_history) {
-          if constexpr (UpdateHistory) table.shear_x[c] = table.shear_y[c] = table.shear_z[c] = 0.0;
-        }
-        continue;
-      }
-      k.inv_mass_i = p.inv_mass[i];
-      k.inv_mass_j = p.inv_mass[j];
-      k.v12 = load_vec<Dim>(p.vel_x, p.vel_y, p.vel_z, i) - load_vec<Dim>(p.vel_x, p.vel_y, p.vel_z, j);
-      k.omega_i = load_spin<Dim>(p.omega_x, p.omega_y, p.omega_z, i);
-      k.omega_j = load_spin<Dim>(p.omega_x, p.omega_y, p.omega_z, j);
-      Vec3 shear{table.shear_x[c], table.shear_y[c], table.shear_z[c]};
-      ContactResult res;
-      law.template evaluate<UpdateHistory>(k, shear, dt, res);
-      if constexpr (Law::k_has_history && UpdateHistory) {
-        table.shear_x[c] = shear.x;
-        table.shear_y[c] = shear.y;
-        table.shear_z[c] = shear.z;
-      }
-      fx[i] += res.force_i.x;
-      fz[i] += res.force_i.z;
-      fx[j] -= res.force_i.x;
-      fz[j] -= res.force_i.z;
-      if constexpr (Dim == 3) {
-        fy[i] += res.force_i.y;
-        fy[j] -= res.force_i.y;
-      }
-      if constexpr (Law::k_makes_torque) {
-        ty[i] += res.torque_i.y;
-        ty[j] += res.torque_j.y;
+    const IndexRange chunk = table.chunk_start.size() == static_cast<std::size_t>(threads) + 1
+                                 ? IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}
+                                 : split_range(pairs, threads, t);
+    // Two passes per block of pairs. Pass 1 (touch_scan.hpp) finds the touching pairs (about 1 in
+    // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
+    // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
+    // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
+    TouchingBlock block_hits;
+    for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
+      scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits);
+      for (std::size_t m = 0; m < block_hits.count; ++m) {
+        const std::size_t c = block + block_hits.slot[m];
+        const ParticleIndex i = pair_i[c], j = pair_j[c];
+        ContactKinematics k;
+        k.r12 = {block_hits.r_x[m], block_hits.r_y[m], block_hits.r_z[m]};
+        k.dist_sq = block_hits.dist_sq[m];
+        k.radius_i = radius[i];
+        k.radius_j = radius[j];
+        k.inv_mass_i = inv_mass[i];
+        k.inv_mass_j = inv_mass[j];
         if constexpr (Dim == 3) {
-          tx[i] += res.torque_i.x;
-          tz[i] += res.torque_i.z;
-          tx[j] += res.torque_j.x;
-          tz[j] += res.torque_j.z;
+          k.v12 = {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]};
+          k.omega_i = {wx[i], wy[i], wz[i]};
+          k.omega_j = {wx[j], wy[j], wz[j]};
+        } else {
+          k.v12 = {vx[i] - vx[j], 0.0, vz[i] - vz[j]};
+          k.omega_i = {0.0, wy[i], 0.0};
+          k.omega_j = {0.0, wy[j], 0.0};
         }
+        Vec3 shear{sx[c], sy[c], sz[c]};
+        ContactResult res;
+        law.template evaluate<UpdateHistory>(k, shear, dt, res);
+        if constexpr (Law::k_has_history && UpdateHistory) {
+          sx[c] = shear.x;
+          sy[c] = shear.y;
+          sz[c] = shear.z;
+        }
+        fx[i] += res.force_i.x;
+        fz[i] += res.force_i.z;
+        fx[j] -= res.force_i.x;
+        fz[j] -= res.force_i.z;
+        if constexpr (Dim == 3) {
+          fy[i] += res.force_i.y;
+          fy[j] -= res.force_i.y;
+        }
+        if constexpr (Law::k_makes_torque) {
+          ty[i] += res.torque_i.y;
+          ty[j] += res.torque_j.y;
+          if constexpr (Dim == 3) {
+            tx[i] += res.torque_i.x;
+            tz[i] += res.torque_i.z;
+            tx[j] += res.torque_j.x;
+            tz[j] += res.torque_j.z;
+          }
+        }
+        touched_begin = std::min<std::size_t>(touched_begin, i);
+        touched_end = std::max<std::size_t>(touched_end, j + 1);
       }
-      touched_begin = std::min<std::size_t>(touched_begin, i);
-      touched_end = std::max<std::size_t>(touched_end, j + 1);
     }
     if (slab) {
       slab->touched_begin = touched_begin;

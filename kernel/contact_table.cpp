@@ -21,12 +21,26 @@ std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex
       table.shear_x[c] = sign * h.shear_x;
       table.shear_y[c] = sign * h.shear_y;
       table.shear_z[c] = sign * h.shear_z;
+      table.touching[c] = 1;
       found = true;
       break;
     }
     if (!found) ++lost;
   }
   return lost;
+}
+
+void balance_chunks(ContactTable& table, int threads, double contact_weight) {
+  const std::size_t pairs = table.size();
+  table.chunk_start.assign(static_cast<std::size_t>(threads) + 1, pairs);
+  table.chunk_start[0] = 0;
+  double total = static_cast<double>(pairs) + contact_weight * static_cast<double>(table.touching_count());
+  double cost = 0.0;
+  int next = 1;
+  for (std::size_t c = 0; c < pairs && next < threads; ++c) {
+    cost += 1.0 + contact_weight * table.touching[c];
+    if (cost >= total * next / threads && c % 8 == 7) table.chunk_start[next++] = c + 1;
+  }
 }
 
 }  // namespace dem

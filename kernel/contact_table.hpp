@@ -18,16 +18,30 @@ namespace dem {
 struct ContactTable {
   std::vector<ParticleIndex> pair_i, pair_j;  // pair_i < pair_j
   std::vector<double> shear_x, shear_y, shear_z;
+  std::vector<std::uint8_t> touching;         // 1 if the pair touched at the last force evaluation
   std::vector<std::uint32_t> row_start;       // pairs of i: [row_start[i], row_start[i + 1])
+  // Thread t's pairs in the force loop: [chunk_start[t], chunk_start[t + 1]), set at each build
+  // so that every thread gets the same estimated cost (see balance_chunks).
+  std::vector<std::size_t> chunk_start;
 
   std::size_t size() const { return pair_i.size(); }
+  std::size_t touching_count() const {
+    std::size_t n = 0;
+    for (std::uint8_t t : touching) n += t;
+    return n;
+  }
 
   std::size_t bytes() const {
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
            (shear_x.capacity() + shear_y.capacity() + shear_z.capacity()) * sizeof(double) +
-           row_start.capacity() * sizeof(std::uint32_t);
+           touching.capacity() + row_start.capacity() * sizeof(std::uint32_t);
   }
 };
+
+// Cuts the pairs into `threads` contiguous chunks of equal estimated cost: 1 per listed pair (the
+// touch test) plus `contact_weight` per pair touching now (the contact law). Contacts crowd the
+// dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
+void balance_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
 
 // One touching contact named by ids, oriented as stored (u_t belongs to particle `first`).
 struct CarriedHistory {

@@ -36,6 +36,7 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
   }
   find_pairs(p, box, table);
   lost_history_ += restore_history(table, slot_of_id_, carried);
+  balance_chunks(table, max_threads());
   ref_x_ = p.pos_x;
   ref_y_ = p.pos_y;
   ref_z_ = p.pos_z;
@@ -45,60 +46,114 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
 template <int Dim>
 void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table) {
   const std::size_t n = p.size();
-  // A pair is listed when closer than R_i + R_j + skin; j > i lists it once.
+  const int threads = max_threads();
+  // A pair is listed when closer than R_i + R_j + skin, and never for two frozen particles.
   auto consider = [&](ParticleIndex i, ParticleIndex j, std::vector<ParticleIndex>& out) {
-    if (j <= i || (p.frozen[i] && p.frozen[j])) return;
+    if (p.frozen[i] && p.frozen[j]) return;
     const Vec3 r = box.separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
     const double reach = p.radius[i] + p.radius[j] + settings_.skin;
     if (dot(r, r) < reach * reach) out.push_back(j);
   };
-  if (uses_grid_) {
-    const auto& start = grid_.cell_start();
-    const auto& members = grid_.cell_particles();
-    emit_rows(p, box, table, [&](ParticleIndex i, std::vector<ParticleIndex>& out) {
-      const CellCoord c = grid_.cell_of(p.pos_x[i], p.pos_y[i], p.pos_z[i]);
-      for (int dz = -1; dz <= 1; ++dz) {
-        const int z = c.z + dz;
-        if (z < 0 || z >= grid_.nz()) continue;
-        for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-          const int y = (c.y + dy + grid_.ny()) % grid_.ny();
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int x = (c.x + dx + grid_.nx()) % grid_.nx();
-            const std::uint32_t r = grid_.rank_of({x, y, z});
-            for (std::uint32_t s = start[r]; s < start[r + 1]; ++s) consider(i, members[s], out);
-          }
-        }
+  std::vector<IndexRange> ranges(threads);
+  if (!uses_grid_) {
+    // Boxes narrower than three cells (few-particle tests): every pair is a candidate.
+    for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
+    emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
+      for (std::size_t i = ranges[t].begin; i < ranges[t].end; ++i) {
+        const std::size_t before = out.size();
+        for (std::size_t j = i + 1; j < n; ++j) consider(static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j), out);
+        counts[i] = static_cast<std::uint32_t>(out.size() - before);
       }
     });
-  } else {
-    // Boxes narrower than three cells (few-particle tests): every pair is a candidate.
-    emit_rows(p, box, table, [&](ParticleIndex i, std::vector<ParticleIndex>& out) {
-      for (std::size_t j = i + 1; j < n; ++j) consider(i, static_cast<ParticleIndex>(j), out);
-    });
+    return;
   }
+  const auto& start = grid_.cell_start();
+  const auto& members = grid_.cell_particles();
+  // Ranks of the (up to 27) cells around cell c, each periodic image once.
+  auto neighbour_ranks = [&](const CellCoord& c, std::uint32_t* out) {
+    int count = 0;
+    for (int dz = -1; dz <= 1; ++dz) {
+      const int z = c.z + dz;
+      if (z < 0 || z >= grid_.nz()) continue;
+      for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+        const int y = (c.y + dy + grid_.ny()) % grid_.ny();
+        for (int dx = -1; dx <= 1; ++dx) out[count++] = grid_.rank_of({(c.x + dx + grid_.nx()) % grid_.nx(), y, z});
+      }
+    }
+    return count;
+  };
+  if (grid_.slots_in_cell_order()) {
+    // Fast path (slots sorted by cell, as after every Morton reorder): walk cell by cell, so the
+    // neighbour cells are found once per cell, and a pair (i < j) is only sought in cells of equal
+    // or higher rank, since j > i means j's cell does not come before i's along the curve.
+    const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());
+    std::vector<std::uint32_t> first_cell(threads + 1, cells);
+    for (int t = 0; t < threads; ++t) {
+      const std::size_t b = split_range(n, threads, t).begin;
+      first_cell[t] = static_cast<std::uint32_t>(std::lower_bound(start.begin(), start.end() - 1, b) - start.begin());
+    }
+    for (int t = 0; t < threads; ++t) ranges[t] = {start[first_cell[t]], start[first_cell[t + 1]]};
+    emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
+      std::uint32_t near[27];
+      std::size_t used = 0;
+      for (std::uint32_t r = first_cell[t]; r < first_cell[t + 1]; ++r) {
+        if (start[r] == start[r + 1]) continue;
+        int count = neighbour_ranks(grid_.coord_of_rank(r), near);
+        count = static_cast<int>(std::remove_if(near, near + count, [&](std::uint32_t q) { return q < r; }) - near);
+        std::size_t candidates = 0;
+        for (int k = 0; k < count; ++k) candidates += start[near[k] + 1] - start[near[k]];
+        for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
+          if (out.size() < used + candidates) out.resize(2 * (used + candidates));
+          const std::size_t before = used;
+          const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
+          const bool frozen_i = p.frozen[i];
+          for (int k = 0; k < count; ++k) {
+            const std::uint32_t q = near[k];
+            for (std::uint32_t j = q == r ? i + 1 : start[q]; j < start[q + 1]; ++j) {
+              // Branch-free append: about half the candidates are kept, which a branch would
+              // mispredict; the slot is always written and kept only when the pair is close.
+              const Vec3 d = box.separation<Dim>(xi, yi, zi, p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+              const double reach = ri + p.radius[j];
+              out[used] = j;
+              used += (dot(d, d) < reach * reach) & !(frozen_i && p.frozen[j]);
+            }
+          }
+          counts[i] = static_cast<std::uint32_t>(used - before);
+        }
+      }
+      out.resize(used);
+    });
+    return;
+  }
+  // General path (slots not in cell order): each particle looks up its own neighbourhood.
+  for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
+  emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
+    std::uint32_t near[27];
+    for (std::size_t i = ranges[t].begin; i < ranges[t].end; ++i) {
+      const std::size_t before = out.size();
+      const int count = neighbour_ranks(grid_.cell_of(p.pos_x[i], p.pos_y[i], p.pos_z[i]), near);
+      for (int k = 0; k < count; ++k)
+        for (std::uint32_t s = start[near[k]]; s < start[near[k] + 1]; ++s)
+          if (members[s] > i) consider(static_cast<ParticleIndex>(i), members[s], out);
+      counts[i] = static_cast<std::uint32_t>(out.size() - before);
+    }
+  });
 }
 
-// Each thread finds the partners of a contiguous range of i; rows are then laid out in slot order,
-// so the table is the same for any thread count.
+// Each thread finds the partners of its contiguous range of i; the rows are then laid out in slot
+// order, so the table is the same for any thread count.
 template <int Dim>
-template <class VisitCandidates>
-void NeighborList<Dim>::emit_rows(const ParticleColumns<Dim>& p, const PeriodicBox&, ContactTable& table,
-                                  VisitCandidates&& visit) {
-  const std::size_t n = p.size();
+template <class EmitRange>
+void NeighborList<Dim>::emit_rows(std::size_t n, const std::vector<IndexRange>& ranges, ContactTable& table,
+                                  EmitRange&& emit) {
+  const int threads = static_cast<int>(ranges.size());
   table.row_start.assign(n + 1, 0);
-  const int threads = max_threads();
   thread_pairs_.resize(threads);
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
-    const IndexRange range = split_range(n, threads, t);
-    std::vector<ParticleIndex>& out = thread_pairs_[t];
-    out.clear();
-    for (std::size_t i = range.begin; i < range.end; ++i) {
-      const std::size_t before = out.size();
-      visit(static_cast<ParticleIndex>(i), out);
-      table.row_start[i + 1] = static_cast<std::uint32_t>(out.size() - before);
-    }
+    thread_pairs_[t].clear();
+    emit(t, thread_pairs_[t], table.row_start.data() + 1);
   }
   for (std::size_t i = 0; i < n; ++i) table.row_start[i + 1] += table.row_start[i];
   const std::size_t pairs = table.row_start[n];
@@ -107,11 +162,12 @@ void NeighborList<Dim>::emit_rows(const ParticleColumns<Dim>& p, const PeriodicB
   table.shear_x.assign(pairs, 0.0);
   table.shear_y.assign(pairs, 0.0);
   table.shear_z.assign(pairs, 0.0);
+  table.touching.assign(pairs, 0);
 #pragma omp parallel num_threads(threads)
   {
-    const int t = thread_id();
-    const IndexRange range = split_range(n, threads, t);
-    std::copy(thread_pairs_[t].begin(), thread_pairs_[t].end(), table.pair_j.begin() + table.row_start[range.begin]);
+    const IndexRange range = ranges[thread_id()];
+    std::copy(thread_pairs_[thread_id()].begin(), thread_pairs_[thread_id()].end(),
+              table.pair_j.begin() + table.row_start[range.begin]);
     for (std::size_t i = range.begin; i < range.end; ++i)
       std::fill(table.pair_i.begin() + table.row_start[i], table.pair_i.begin() + table.row_start[i + 1],
                 static_cast<ParticleIndex>(i));

@@ -13,12 +13,13 @@
 #include "kernel/cell_grid.hpp"
 #include "kernel/contact_table.hpp"
 #include "kernel/periodic_box.hpp"
+#include "kernel/thread_range.hpp"
 
 namespace dem {
 
 struct NeighborSettings {
   double skin = 0.1;          // in units of d; LAMMPS's chute benchmark uses 0.1
-  int reorder_every = 20;     // Morton reorder every this many rebuilds; 0 = never
+  int reorder_every = 1;      // Morton reorder every this many rebuilds; 0 = never
 };
 
 template <int Dim>
@@ -49,8 +50,8 @@ class NeighborList {
  private:
   void reorder_along_curve(ParticleColumns<Dim>& p, const PeriodicBox& box);
   void find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
-  template <class VisitCandidates>
-  void emit_rows(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, VisitCandidates&& visit);
+  template <class EmitRange>
+  void emit_rows(std::size_t n, const std::vector<IndexRange>& ranges, ContactTable& table, EmitRange&& emit);
 
   NeighborSettings settings_;
   CellGrid<Dim> grid_;

@@ -72,13 +72,17 @@ class Simulation {
   void advance(const Law& law, std::uint64_t steps) {
     const double dt = settings_.dt;
     for (std::uint64_t s = 0; s < steps; ++s) {
-      const double moved_sq = velocity_verlet_first_half(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
+      // Between steps of one call, the second half-kick of the step before rides in this sweep.
+      const double moved_sq =
+          s == 0 ? velocity_verlet_first_half<Dim, false>(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
+                                                          neighbors_.ref_z())
+                 : velocity_verlet_first_half<Dim, true>(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
                                                          neighbors_.ref_z());
       if (neighbors_.due(moved_sq)) neighbors_.rebuild(particles_, box_, contacts_);
       compute_contact_forces<Dim, Law, true>(particles_, box_, contacts_, law, dt, settings_.body_force, slabs_);
-      velocity_verlet_second_half(particles_, dt);
       ++step_;
     }
+    if (steps > 0) velocity_verlet_second_half(particles_, dt);
   }
 
   void validate() const {

@@ -30,7 +30,7 @@ struct LammpsLaw {
   void evaluate(const ContactKinematics& c, Vec3& shear, double dt, ContactResult& out) const {
     const double dist = std::sqrt(c.dist_sq);
     const double inv_dist = 1.0 / dist;
-    const double inv_dist_sq = 1.0 / c.dist_sq;
+    const double inv_dist_sq = inv_dist * inv_dist;
     const double radius_sum = c.radius_i + c.radius_j;
     const double v12_dot_r = dot(c.v12, c.r12);
     const Vec3 v_n = (v12_dot_r * inv_dist_sq) * c.r12;
@@ -46,21 +46,16 @@ struct LammpsLaw {
       const Vec3 spin = inv_dist * (c.radius_i * c.omega_i + c.radius_j * c.omega_j);
       const Vec3 v_t = c.v12 - v_n - cross(spin, c.r12);
       Vec3 s = shear;
-      double s_mag = 0.0;
-      if constexpr (UpdateHistory) {
-        s += dt * v_t;
-        s_mag = norm(s);
-        s -= (dot(s, c.r12) * inv_dist_sq) * c.r12;
-      } else {
-        s_mag = norm(s);
-      }
+      if constexpr (UpdateHistory) s += dt * v_t;
+      const bool had_displacement = dot(s, s) != 0.0;  // before the projection, as LAMMPS tests it
+      if constexpr (UpdateHistory) s -= (dot(s, c.r12) * inv_dist_sq) * c.r12;
       const double damp_t = TangentialDamping ? m_eff * gamma_t : 0.0;
       Vec3 force_t = -hertz * (k_t * s + damp_t * v_t);
       const double limit = mu * std::fabs(normal_scalar * dist);
-      const double force_t_mag = norm(force_t);
-      if (force_t_mag > limit) {
-        if (s_mag != 0.0) {
-          const double ratio = limit / force_t_mag;
+      const double force_t_sq = dot(force_t, force_t);
+      if (force_t_sq > limit * limit) {  // squares: no square root unless the contact slides
+        if (had_displacement) {
+          const double ratio = limit / std::sqrt(force_t_sq);
           if constexpr (UpdateHistory) {
             const Vec3 damp_part = (damp_t / k_t) * v_t;
             s = ratio * (s + damp_part) - damp_part;

@@ -1,0 +1,112 @@
+// One Google Benchmark per stage of the step, on dense jittered-lattice packings (fixed seed) of
+// N = 8k, 32k, 256k, 1M spheres, Hooke and Hertz (LAMMPS chute parameters). Thread count comes
+// from OMP_NUM_THREADS; bench/run_benchmarks.sh runs 1 and 2 and writes JSON.
+// Counters: atoms/s (atom-steps per second for whole-step stages), pairs/s, bytes/particle.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+
+#include "kernel/simulation.hpp"
+#include "tests/support/packings.hpp"
+
+namespace {
+
+using namespace dem;
+
+ContactModel chute_model(ForceShape shape) {
+  ContactModel m;
+  m.parametrization = Parametrization::lammps;
+  m.shape = shape;
+  m.k_n = 2e5;
+  m.k_t = 2.0 / 7.0 * m.k_n;
+  m.damping_n = 50.0;
+  m.mu = 0.5;
+  return m;
+}
+
+// A dense packing of about n spheres: lattice 2:1:(n/200)^(1/3) aspect like the chute, spacing 1.02.
+Simulation<3> dense_box(std::int64_t n, ForceShape shape) {
+  const int nz = static_cast<int>(std::cbrt(static_cast<double>(n) / 8.0));
+  const int ny = nz * 2 / 2 > 0 ? nz : 1;
+  const int nx = static_cast<int>(n / (static_cast<std::int64_t>(ny) * nz));
+  SimulationSettings s;
+  s.contact = chute_model(shape);
+  s.body_force = BodyForce::chute(26.0);
+  s.dt = 1e-4;
+  auto p = test::jittered_lattice<3>(nx, ny, nz, 1.0, 0.03, true, 42);
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    p.vel_x[i] *= 0.3;
+    p.vel_y[i] *= 0.3;
+    p.vel_z[i] *= 0.3;
+  }
+  return Simulation<3>(std::move(p), PeriodicBox(nx * 1.0, ny * 1.0), s);
+}
+
+void set_counters(benchmark::State& state, const Simulation<3>& sim, double items_per_iteration) {
+  const double n = static_cast<double>(sim.particles().size());
+  state.counters["atoms"] = n;
+  state.counters["items/s"] = benchmark::Counter(items_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["pairs_per_atom"] = static_cast<double>(sim.contacts().size()) / n;
+  state.counters["bytes/particle"] = static_cast<double>(sim.bytes()) / n;
+}
+
+void BM_FullStep(benchmark::State& state, ForceShape shape) {
+  Simulation<3> sim = dense_box(state.range(0), shape);
+  sim.run(200);  // past the start-up transient
+  for (auto _ : state) sim.run(1);
+  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+}
+
+void BM_ForceLoop(benchmark::State& state, ForceShape shape) {
+  Simulation<3> sim = dense_box(state.range(0), shape);
+  sim.run(200);
+  for (auto _ : state) sim.refresh_forces();
+  set_counters(state, sim, static_cast<double>(sim.contacts().size()));
+}
+
+void BM_PairTableRebuild(benchmark::State& state) {
+  Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
+  for (auto _ : state) sim.rebuild_neighbors();
+  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+}
+
+void BM_Integration(benchmark::State& state) {
+  Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
+  auto& p = sim.particles();
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(velocity_verlet_first_half(p, sim.box(), 1e-4, sim.neighbors().ref_x(),
+                                                        sim.neighbors().ref_y(), sim.neighbors().ref_z()));
+    velocity_verlet_second_half(p, 1e-4);
+  }
+  set_counters(state, sim, static_cast<double>(p.size()));
+}
+
+void BM_CellGrid(benchmark::State& state) {
+  Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
+  CellGrid<3> grid;
+  for (auto _ : state) benchmark::DoNotOptimize(grid.build(sim.particles(), sim.box(), 1.1));
+  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+}
+
+void BM_Reorder(benchmark::State& state) {
+  Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
+  CellGrid<3> grid;
+  grid.build(sim.particles(), sim.box(), 1.1);
+  std::vector<ParticleIndex> shuffle(grid.cell_particles().rbegin(), grid.cell_particles().rend());
+  for (auto _ : state) sim.particles().apply_permutation(shuffle);
+  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+}
+
+const std::vector<std::int64_t> k_sizes{8000, 32000, 256000, 1000000};
+
+}  // namespace
+
+BENCHMARK_CAPTURE(BM_FullStep, hooke, dem::ForceShape::linear)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_FullStep, hertz, dem::ForceShape::hertz)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ForceLoop, hooke, dem::ForceShape::linear)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ForceLoop, hertz, dem::ForceShape::hertz)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PairTableRebuild)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Integration)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_CellGrid)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Reorder)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_MAIN();

@@ -1,0 +1,119 @@
+// Pass 1 of the force loop: which listed pairs of a block touch now.
+//
+// For each pair: minimum-image separation and the test |r12| < R_i + R_j. The touching ones are
+// appended (slot in block, r12, |r12|^2) without a branch; a pair that touched before and does
+// not now has its history zeroed (a new contact starts from u_t = 0). On AVX-512 machines eight
+// pairs go at once with gathers and a compress-store; elsewhere, and for the block's tail, the
+// scalar loop does the same work in the same order, so both paths give identical results.
+//
+// Per pair: reads pair_i, pair_j (8 B), positions and radii (64 B, mostly cached after the Morton
+// sort), reads and writes the touching flag (2 B); zeroes u_t (24 B) only when a contact ended.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+#if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__AVX512BW__)
+#include <immintrin.h>
+#define DEM_TOUCH_SCAN_AVX512 1
+#endif
+
+#include "kernel/periodic_box.hpp"
+#include "soa/particle_id.hpp"
+
+namespace dem {
+
+constexpr std::size_t k_touch_block = 256;
+
+struct TouchingBlock {
+  std::uint32_t slot[k_touch_block];  // pair index relative to the block start
+  double r_x[k_touch_block], r_y[k_touch_block], r_z[k_touch_block], dist_sq[k_touch_block];
+  std::size_t count = 0;
+};
+
+struct TouchScanInput {
+  const double* pos_x;
+  const double* pos_y;
+  const double* pos_z;
+  const double* radius;
+  const ParticleIndex* pair_i;
+  const ParticleIndex* pair_j;
+  double* shear_x;
+  double* shear_y;
+  double* shear_z;
+  std::uint8_t* touching;
+  double length_x, length_y;
+};
+
+// Scans pairs [begin, end) (end - begin <= k_touch_block). ResetHistory: update flags and zero the
+// history of ended contacts (false for the setup force call, which must not change state).
+template <int Dim, bool ResetHistory>
+inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size_t end, TouchingBlock& out) {
+  std::size_t count = 0;
+  std::size_t c = begin;
+  const double lx = in.length_x, ly = in.length_y;
+#ifdef DEM_TOUCH_SCAN_AVX512
+  if constexpr (Dim == 3) {
+    const __m512d v_lx = _mm512_set1_pd(lx), v_ly = _mm512_set1_pd(ly);
+    const __m512d v_half_lx = _mm512_set1_pd(0.5 * lx), v_half_ly = _mm512_set1_pd(0.5 * ly);
+    const __m512d v_neg_half_lx = _mm512_set1_pd(-0.5 * lx), v_neg_half_ly = _mm512_set1_pd(-0.5 * ly);
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (; c + 8 <= end; c += 8) {
+      const __m256i vi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_i + c));
+      const __m256i vj = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_j + c));
+      __m512d dx = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_x, 8), _mm512_i32gather_pd(vj, in.pos_x, 8));
+      __m512d dy = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_y, 8), _mm512_i32gather_pd(vj, in.pos_y, 8));
+      const __m512d dz = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_z, 8), _mm512_i32gather_pd(vj, in.pos_z, 8));
+      // Minimum image exactly as PeriodicBox::min_image: one conditional shift per axis.
+      dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, v_half_lx, _CMP_GT_OQ), dx, v_lx);
+      dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, v_neg_half_lx, _CMP_LT_OQ), dx, v_lx);
+      dy = _mm512_mask_sub_pd(dy, _mm512_cmp_pd_mask(dy, v_half_ly, _CMP_GT_OQ), dy, v_ly);
+      dy = _mm512_mask_add_pd(dy, _mm512_cmp_pd_mask(dy, v_neg_half_ly, _CMP_LT_OQ), dy, v_ly);
+      // Same operation order as dot(): x*x + y*y + z*z, left to right.
+      const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+      const __m512d reach = _mm512_add_pd(_mm512_i32gather_pd(vi, in.radius, 8), _mm512_i32gather_pd(vj, in.radius, 8));
+      const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
+      const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
+      _mm256_mask_compressstoreu_epi32(out.slot + count, hit, slot);
+      _mm512_mask_compressstoreu_pd(out.r_x + count, hit, dx);
+      _mm512_mask_compressstoreu_pd(out.r_y + count, hit, dy);
+      _mm512_mask_compressstoreu_pd(out.r_z + count, hit, dz);
+      _mm512_mask_compressstoreu_pd(out.dist_sq + count, hit, d2);
+      count += static_cast<std::size_t>(__builtin_popcount(hit));
+      if constexpr (ResetHistory) {
+        const __m128i before = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(in.touching + c));
+        const __mmask8 was = static_cast<__mmask8>(_mm_test_epi8_mask(before, before));
+        if (const unsigned ended = was & ~hit; ended != 0) {
+          for (unsigned b = ended; b != 0; b &= b - 1) {
+            const std::size_t e = c + static_cast<std::size_t>(__builtin_ctz(b));
+            in.shear_x[e] = in.shear_y[e] = in.shear_z[e] = 0.0;
+          }
+        }
+        _mm_storel_epi64(reinterpret_cast<__m128i*>(in.touching + c), _mm_maskz_set1_epi8(hit, 1));
+      }
+    }
+  }
+#endif
+  for (; c < end; ++c) {
+    const ParticleIndex i = in.pair_i[c], j = in.pair_j[c];
+    const double dx = PeriodicBox::min_image(in.pos_x[i] - in.pos_x[j], lx);
+    const double dy = Dim == 3 ? PeriodicBox::min_image(in.pos_y[i] - in.pos_y[j], ly) : 0.0;
+    const double dz = in.pos_z[i] - in.pos_z[j];
+    const double d2 = dx * dx + dy * dy + dz * dz;
+    const double reach = in.radius[i] + in.radius[j];
+    const bool hit = d2 < reach * reach;
+    out.slot[count] = static_cast<std::uint32_t>(c - begin);
+    out.r_x[count] = dx;
+    out.r_y[count] = dy;
+    out.r_z[count] = dz;
+    out.dist_sq[count] = d2;
+    count += hit;
+    if constexpr (ResetHistory) {
+      if (in.touching[c] && !hit) in.shear_x[c] = in.shear_y[c] = in.shear_z[c] = 0.0;
+      in.touching[c] = hit;
+    }
+  }
+  out.count = count;
+}
+
+}  // namespace dem

@@ -1,0 +1,71 @@
+// The quick-start main job: a small 3D chute (paper cell, 3d-hertz, 24 degrees) from a loose
+// start, run for a fixed number of steps on all cores, with a readable summary.
+//   chute_demo [steps] [flowing particles]
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <exception>
+#include <string>
+
+#include "kernel/energy.hpp"
+#include "kernel/simulation.hpp"
+#include "kernel/thread_range.hpp"
+#include "tools/chute_scene.hpp"
+
+namespace {
+
+long parse_positive(const char* text, const char* what) {
+  char* end = nullptr;
+  const long v = std::strtol(text, &end, 10);
+  if (end == text || *end != '\0' || v <= 0) {
+    std::fprintf(stderr, "chute_demo: %s must be a positive integer, got '%s'\n", what, text);
+    std::exit(2);
+  }
+  return v;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) try {
+  using namespace dem;
+  if (argc > 3) {
+    std::fprintf(stderr, "usage: chute_demo [steps] [flowing particles]\n");
+    return 2;
+  }
+  const long steps = argc > 1 ? parse_positive(argv[1], "steps") : 200000;
+  ChuteSceneSpec spec;
+  if (argc > 2) spec.flowing = static_cast<std::size_t>(parse_positive(argv[2], "flowing particles"));
+  SimulationSettings s;
+  s.contact = contact_preset("3d-hertz");
+  s.body_force = BodyForce::chute(24.0);
+  s.dt = 1e-4;
+  Simulation<3> sim(make_chute_scene<3>(spec), PeriodicBox(spec.length_x, spec.length_y), s);
+  std::printf("3D chute: %zu particles (%zu flowing), box %.1f x %.1f d, tilt 24 deg, %s, dt %.0e, %d threads\n",
+              sim.particles().size(), spec.flowing, spec.length_x, spec.length_y, s.contact.describe().c_str(), s.dt,
+              max_threads());
+  std::printf("%10s %10s %14s %14s %10s\n", "step", "time", "KE/N", "<v_x>", "contacts");
+  const long report_every = steps / 10 > 0 ? steps / 10 : 1;
+  const auto start = std::chrono::steady_clock::now();
+  for (long done = 0; done < steps;) {
+    const long chunk = std::min(report_every, steps - done);
+    sim.run(static_cast<std::uint64_t>(chunk));
+    done += chunk;
+    const auto& p = sim.particles();
+    double vx = 0.0;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      if (!p.frozen[i]) vx += p.vel_x[i];
+    std::size_t touching = 0;
+    for (std::size_t c = 0; c < sim.contacts().size(); ++c)
+      touching += sim.contacts().shear_x[c] != 0.0 || sim.contacts().shear_z[c] != 0.0;
+    std::printf("%10ld %10.2f %14.6g %14.6g %10zu\n", done, sim.time(), kinetic_energy(p).total() / spec.flowing,
+                vx / spec.flowing, touching);
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("done: %ld steps in %.2f s = %.0f steps/s, %.3g M atom-steps/s, %zu neighbour builds, %.0f bytes/particle\n",
+              steps, seconds, steps / seconds, steps * static_cast<double>(sim.particles().size()) / seconds / 1e6,
+              sim.neighbors().builds(), static_cast<double>(sim.bytes()) / sim.particles().size());
+  return 0;
+} catch (const std::exception& e) {
+  std::fprintf(stderr, "chute_demo: %s\n", e.what());
+  return 1;
+}
