@@ -25,7 +25,7 @@ add_library(dem_options INTERFACE)
 add_library(dem::options ALIAS dem_options)
 target_compile_options(dem_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 # sqrt without the errno branch (we never read errno); results are unchanged.
-target_compile_options(dem_options INTERFACE -fno-math-errno)
+target_compile_options(dem_options INTERFACE -fno-math-errno -fopenmp-simd)
 if(DEM_WERROR)
   target_compile_options(dem_options INTERFACE -Werror)
 endif()

@@ -73,10 +73,13 @@ void BM_PairTableRebuild(benchmark::State& state) {
 void BM_Integration(benchmark::State& state) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
   auto& p = sim.particles();
+  const DisplacementReference ref{sim.neighbors().ref_x(), sim.neighbors().ref_y(), sim.neighbors().ref_z()};
+  const BodyForce body = BodyForce::chute(26.0);
   for (auto _ : state) {
-    benchmark::DoNotOptimize(velocity_verlet_first_half(p, sim.box(), 1e-4, sim.neighbors().ref_x(),
-                                                        sim.neighbors().ref_y(), sim.neighbors().ref_z()));
-    velocity_verlet_second_half(p, 1e-4);
+    double moved = 0.0;
+#pragma omp parallel reduction(max : moved)
+    moved = velocity_verlet_between_steps(p, split_range(p.size(), max_threads(), thread_id()), 1e-4, ref, body);
+    benchmark::DoNotOptimize(moved);
   }
   set_counters(state, sim, static_cast<double>(p.size()));
 }

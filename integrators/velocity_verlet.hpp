@@ -1,89 +1,172 @@
-// Velocity Verlet for translation and rotation (the kick-drift-kick form LAMMPS's nve/sphere uses):
+// Velocity Verlet for translation and rotation (the kick-drift-kick form of LAMMPS's nve/sphere):
 //   first half:  v += dt/2 F/m,  w += dt/2 T/I,  x += dt v   (then wrap x, y into the box)
 //   forces at the new positions with the mid-step velocities
 //   second half: v += dt/2 F/m,  w += dt/2 T/I
 // Frozen particles have inv_mass = inv_inertia = 0 and zero velocity: they are updated by nothing,
 // without a branch. Spheres need no orientation for a central-force law, so none is integrated.
 //
-// Per particle: first half reads F, T, 1/m, 1/I and x_ref (88 B) and reads and writes v, w, x and
-// the image counters (152 B); second half reads 64 B and rewrites v, w (48 B). Each thread updates
-// its own slots: no race.
+// The kernels work on a range of slots so the step can run them inside the force stage's parallel
+// region, each thread on the slots whose forces it has just reduced (no race: slots are disjoint).
+// Between two steps of a run, `between_steps` does the second half of one step, the first half of
+// the next and resets the forces to the body force in one sweep: the same operations in the same
+// order per particle as separate passes, so the same bits, with one pass over the columns.
+// Per particle it reads F, T, 1/m, 1/I, m and x_ref (104 B) and rewrites v, w, x, the image
+// counters and F, T (200 B).
 #pragma once
 
 #include <algorithm>
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
+#include "integrators/body_force.hpp"
 #include "kernel/periodic_box.hpp"
+#include "kernel/thread_range.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
 
-// Returns the largest squared displacement from the reference positions (last neighbour build).
-// With FinishPreviousStep, the previous step's second half-kick is applied first in the same pass:
-// the same operations in the same order per particle, so the same bits as two passes, with one
-// sweep over the columns instead of two.
-template <int Dim, bool FinishPreviousStep = false>
-double velocity_verlet_first_half(ParticleColumns<Dim>& p, const PeriodicBox& box, double dt,
-                                  const std::vector<double>& ref_x, const std::vector<double>& ref_y,
-                                  const std::vector<double>& ref_z) {
+struct DisplacementReference {
+  const std::vector<double>& x;
+  const std::vector<double>& y;
+  const std::vector<double>& z;
+};
+
+template <int Dim>
+inline void half_kick(ParticleColumns<Dim>& p, std::size_t i, double half_dt) {
+  const double a = half_dt * p.inv_mass[i];
+  const double b = half_dt * p.inv_inertia[i];
+  p.vel_x[i] += a * p.force_x[i];
+  p.vel_z[i] += a * p.force_z[i];
+  p.omega_y[i] += b * p.torque_y[i];
+  if constexpr (Dim == 3) {
+    p.vel_y[i] += a * p.force_y[i];
+    p.omega_x[i] += b * p.torque_x[i];
+    p.omega_z[i] += b * p.torque_z[i];
+  }
+}
+
+// Drift; returns the squared displacement from the last neighbour build. Positions are wrapped
+// back into the box only at neighbour builds (as LAMMPS does): between builds a particle is at
+// most skin/2 outside, which the minimum-image convention of the pair loop absorbs, and the
+// displacement needs no periodic correction.
+template <int Dim>
+inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const DisplacementReference& ref) {
+  p.pos_x[i] += dt * p.vel_x[i];
+  p.pos_z[i] += dt * p.vel_z[i];
+  const double dx = p.pos_x[i] - ref.x[i], dz = p.pos_z[i] - ref.z[i];
+  double disp_sq = dx * dx + dz * dz;
+  if constexpr (Dim == 3) {
+    p.pos_y[i] += dt * p.vel_y[i];
+    const double dy = p.pos_y[i] - ref.y[i];
+    disp_sq += dy * dy;
+  }
+  return disp_sq;
+}
+
+// Brings every particle back into [0, L) in x (and y), counting crossings in the image columns.
+template <int Dim>
+void wrap_into_box(ParticleColumns<Dim>& p, const PeriodicBox& box) {
   const std::size_t n = p.size();
-  const double half_dt = 0.5 * dt;
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    PeriodicBox::wrap(p.pos_x[i], p.image_x[i], box.length_x);
+    if constexpr (Dim == 3) PeriodicBox::wrap(p.pos_y[i], p.image_y[i], box.length_y);
+  }
+}
+
+template <int Dim>
+inline void reset_to_body_force(ParticleColumns<Dim>& p, std::size_t i, const BodyForce& body) {
+  const double m = p.inv_mass[i] > 0.0 ? p.mass[i] : 0.0;  // frozen <=> inv_mass = 0
+  p.force_x[i] = m * body.g_x;
+  p.force_y[i] = m * body.g_y;
+  p.force_z[i] = m * body.g_z;
+  p.torque_x[i] = p.torque_y[i] = p.torque_z[i] = 0.0;
+}
+
+// First half of a step on all particles (the first step of a run); returns the largest squared
+// displacement since the last neighbour build.
+template <int Dim>
+double velocity_verlet_first_half(ParticleColumns<Dim>& p, double dt, const DisplacementReference& ref) {
+  const std::size_t n = p.size();
   double max_disp_sq = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : max_disp_sq)
   for (std::size_t i = 0; i < n; ++i) {
-    const double a = half_dt * p.inv_mass[i];
-    const double b = half_dt * p.inv_inertia[i];
-    if constexpr (FinishPreviousStep) {
-      p.vel_x[i] += a * p.force_x[i];
-      p.vel_z[i] += a * p.force_z[i];
-      p.omega_y[i] += b * p.torque_y[i];
-      if constexpr (Dim == 3) {
-        p.vel_y[i] += a * p.force_y[i];
-        p.omega_x[i] += b * p.torque_x[i];
-        p.omega_z[i] += b * p.torque_z[i];
-      }
-    }
-    p.vel_x[i] += a * p.force_x[i];
-    p.vel_z[i] += a * p.force_z[i];
-    p.omega_y[i] += b * p.torque_y[i];
-    p.pos_x[i] += dt * p.vel_x[i];
-    p.pos_z[i] += dt * p.vel_z[i];
-    PeriodicBox::wrap(p.pos_x[i], p.image_x[i], box.length_x);
-    const double dx = PeriodicBox::min_image(p.pos_x[i] - ref_x[i], box.length_x);
-    const double dz = p.pos_z[i] - ref_z[i];
+    half_kick(p, i, 0.5 * dt);
+    max_disp_sq = std::max(max_disp_sq, drift(p, i, dt, ref));
+  }
+  return max_disp_sq;
+}
+
+// Second half of one step, first half of the next, forces reset, on slots [range). Written over
+// restrict column pointers with the frozen test as a select on inv_mass, so that it vectorises; the arithmetic
+// per particle is that of half_kick and drift.
+template <int Dim>
+double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, double dt,
+                                     const DisplacementReference& ref, const BodyForce& body) {
+  const double half_dt = 0.5 * dt;
+  double* __restrict x = p.pos_x.data();
+  double* __restrict y = p.pos_y.data();
+  double* __restrict z = p.pos_z.data();
+  double* __restrict vx = p.vel_x.data();
+  double* __restrict vy = p.vel_y.data();
+  double* __restrict vz = p.vel_z.data();
+  double* __restrict wx = p.omega_x.data();
+  double* __restrict wy = p.omega_y.data();
+  double* __restrict wz = p.omega_z.data();
+  double* __restrict fx = p.force_x.data();
+  double* __restrict fy = p.force_y.data();
+  double* __restrict fz = p.force_z.data();
+  double* __restrict tx = p.torque_x.data();
+  double* __restrict ty = p.torque_y.data();
+  double* __restrict tz = p.torque_z.data();
+  const double* __restrict inv_m = p.inv_mass.data();
+  const double* __restrict inv_i = p.inv_inertia.data();
+  const double* __restrict mass = p.mass.data();
+  const double* __restrict rx = ref.x.data();
+  const double* __restrict ry = ref.y.data();
+  const double* __restrict rz = ref.z.data();
+  const double gx = body.g_x, gy = body.g_y, gz = body.g_z;
+  double max_disp_sq = 0.0;
+#pragma omp simd reduction(max : max_disp_sq)
+  for (std::size_t i = range.begin; i < range.end; ++i) {
+    const double a = half_dt * inv_m[i], b = half_dt * inv_i[i];
+    vx[i] += a * fx[i];
+    vz[i] += a * fz[i];
+    wy[i] += b * ty[i];
+    vx[i] += a * fx[i];
+    vz[i] += a * fz[i];
+    wy[i] += b * ty[i];
+    x[i] += dt * vx[i];
+    z[i] += dt * vz[i];
+    const double dx = x[i] - rx[i], dz = z[i] - rz[i];
     double disp_sq = dx * dx + dz * dz;
     if constexpr (Dim == 3) {
-      p.vel_y[i] += a * p.force_y[i];
-      p.omega_x[i] += b * p.torque_x[i];
-      p.omega_z[i] += b * p.torque_z[i];
-      p.pos_y[i] += dt * p.vel_y[i];
-      PeriodicBox::wrap(p.pos_y[i], p.image_y[i], box.length_y);
-      const double dy = PeriodicBox::min_image(p.pos_y[i] - ref_y[i], box.length_y);
+      vy[i] += a * fy[i];
+      wx[i] += b * tx[i];
+      wz[i] += b * tz[i];
+      vy[i] += a * fy[i];
+      wx[i] += b * tx[i];
+      wz[i] += b * tz[i];
+      y[i] += dt * vy[i];
+      const double dy = y[i] - ry[i];
       disp_sq += dy * dy;
     }
-    max_disp_sq = std::max(max_disp_sq, disp_sq);
+    max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
+    const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0 (a byte test would not vectorise)
+    fx[i] = m * gx;
+    fy[i] = m * gy;
+    fz[i] = m * gz;
+    tx[i] = 0.0;
+    ty[i] = 0.0;
+    tz[i] = 0.0;
   }
   return max_disp_sq;
 }
 
 template <int Dim>
-void velocity_verlet_second_half(ParticleColumns<Dim>& p, double dt) {
-  const std::size_t n = p.size();
-  const double half_dt = 0.5 * dt;
-#pragma omp parallel for schedule(static)
-  for (std::size_t i = 0; i < n; ++i) {
-    const double a = half_dt * p.inv_mass[i];
-    const double b = half_dt * p.inv_inertia[i];
-    p.vel_x[i] += a * p.force_x[i];
-    p.vel_z[i] += a * p.force_z[i];
-    p.omega_y[i] += b * p.torque_y[i];
-    if constexpr (Dim == 3) {
-      p.vel_y[i] += a * p.force_y[i];
-      p.omega_x[i] += b * p.torque_x[i];
-      p.omega_z[i] += b * p.torque_z[i];
-    }
-  }
+void velocity_verlet_second_half(ParticleColumns<Dim>& p, IndexRange range, double dt) {
+  for (std::size_t i = range.begin; i < range.end; ++i) half_kick(p, i, 0.5 * dt);
 }
 
 }  // namespace dem

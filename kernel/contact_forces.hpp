@@ -16,6 +16,7 @@
 #include <cstdint>
 
 #include "integrators/body_force.hpp"
+#include "integrators/velocity_verlet.hpp"
 #include "kernel/contact_table.hpp"
 #include "kernel/force_slabs.hpp"
 #include "kernel/models/contact_kinematics.hpp"
@@ -40,9 +41,18 @@ inline Vec3 load_spin(const std::vector<double>& x, const std::vector<double>& y
   return {0.0, y[i], 0.0};
 }
 
-template <int Dim, class Law, bool UpdateHistory>
+// No-op for callers that only want the forces.
+struct NothingAfterReduce {
+  void operator()(int, IndexRange) const {}
+};
+
+// reset_forces: start from the body force (false when the previous step's integration sweep has
+// already reset them). after_reduce(t, range) runs on each thread right after it has reduced the
+// forces of its own slots, still inside the parallel region: the step puts its integration there.
+template <int Dim, class Law, bool UpdateHistory, class AfterReduce = NothingAfterReduce>
 void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, const Law& law,
-                            double dt, const BodyForce& body, ForceSlabs& slabs) {
+                            double dt, const BodyForce& body, ForceSlabs& slabs, bool reset_forces = true,
+                            AfterReduce&& after_reduce = {}) {
   const std::size_t n = p.size();
   const std::size_t pairs = table.size();
   const int threads = max_threads();
@@ -51,14 +61,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   {
     const int t = thread_id();
     const IndexRange own = split_range(n, threads, t);
-    for (std::size_t i = own.begin; i < own.end; ++i) {
-      const double m = p.frozen[i] ? 0.0 : p.mass[i];
-      p.force_x[i] = m * body.g_x;
-      p.force_y[i] = m * body.g_y;
-      p.force_z[i] = m * body.g_z;
-      p.torque_x[i] = p.torque_y[i] = p.torque_z[i] = 0.0;
-    }
+    if (reset_forces) {
+      for (std::size_t i = own.begin; i < own.end; ++i) reset_to_body_force(p, i, body);
 #pragma omp barrier
+    }
     ForceSlab* slab = t == 0 ? nullptr : &slabs.slabs[t - 1];
     double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
     double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
@@ -167,6 +173,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         }
       }
     }
+    after_reduce(t, own);
   }
 }
 

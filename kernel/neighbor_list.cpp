@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "integrators/velocity_verlet.hpp"
 #include "kernel/thread_range.hpp"
 
 namespace dem {
@@ -18,6 +19,7 @@ NeighborList<Dim>::NeighborList(NeighborSettings settings) : settings_(settings)
 template <int Dim>
 void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table) {
   const std::vector<CarriedHistory> carried = carry_history(table, p);
+  wrap_into_box(p, box);
   const bool reorder = settings_.reorder_every > 0 && builds_ % settings_.reorder_every == 0;
   double max_radius = 0.0;
   for (double r : p.radius) max_radius = std::max(max_radius, r);

@@ -7,7 +7,9 @@
 // switch is made per step or per contact.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
+#include <vector>
 #include <stdexcept>
 #include <string>
 
@@ -68,22 +70,34 @@ class Simulation {
   std::size_t bytes() const { return particles_.bytes() + contacts_.bytes() + neighbors_.bytes() + slabs_.bytes(); }
 
  private:
+  // Per step: the force stage's parallel region runs the pair loop, then on each thread the
+  // reduction of its slots and their integration sweep; between steps only the rebuild decision
+  // (and, when due, the rebuild) runs outside it.
   template <class Law>
   void advance(const Law& law, std::uint64_t steps) {
+    if (steps == 0) return;
     const double dt = settings_.dt;
+    double moved_sq = velocity_verlet_first_half(particles_, dt, reference());
+    std::vector<double> thread_moved_sq(static_cast<std::size_t>(max_threads()), 0.0);
     for (std::uint64_t s = 0; s < steps; ++s) {
-      // Between steps of one call, the second half-kick of the step before rides in this sweep.
-      const double moved_sq =
-          s == 0 ? velocity_verlet_first_half<Dim, false>(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
-                                                          neighbors_.ref_z())
-                 : velocity_verlet_first_half<Dim, true>(particles_, box_, dt, neighbors_.ref_x(), neighbors_.ref_y(),
-                                                         neighbors_.ref_z());
       if (neighbors_.due(moved_sq)) neighbors_.rebuild(particles_, box_, contacts_);
-      compute_contact_forces<Dim, Law, true>(particles_, box_, contacts_, law, dt, settings_.body_force, slabs_);
+      const bool last = s + 1 == steps;
+      const DisplacementReference ref = reference();
+      compute_contact_forces<Dim, Law, true>(
+          particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
+            if (last) {
+              velocity_verlet_second_half(particles_, own, dt);
+            } else {
+              thread_moved_sq[t] =
+                  velocity_verlet_between_steps(particles_, own, dt, ref, settings_.body_force);
+            }
+          });
+      moved_sq = *std::max_element(thread_moved_sq.begin(), thread_moved_sq.end());
       ++step_;
     }
-    if (steps > 0) velocity_verlet_second_half(particles_, dt);
   }
+
+  DisplacementReference reference() const { return {neighbors_.ref_x(), neighbors_.ref_y(), neighbors_.ref_z()}; }
 
   void validate() const {
     settings_.contact.validate();
