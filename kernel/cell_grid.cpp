@@ -53,6 +53,7 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
     cell_particles_[s] = static_cast<ParticleIndex>(i);
     in_cell_order_ = in_cell_order_ && s == i;
   }
+  std::vector<std::uint32_t>().swap(particle_rank_);  // scratch: not worth 4 B per particle between builds
   return true;
 }
 

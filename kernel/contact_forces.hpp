@@ -4,11 +4,10 @@
 // first force evaluation of a run, which must see the stored history without advancing it).
 //
 // Pair loop, per pair c: reads pair_i, pair_j (8 B), positions and radii of i and j (64 B, mostly
-// cache hits after the Morton sort) and its touching flag (1 B); a touching pair (about 1 in 7 on
-// data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
-// (48 B). The history of a pair that stopped touching is zeroed (the flag says which). No race:
-// thread t writes only its own pairs' history and flags and its own slab (thread 0: the force
-// columns, which no thread reads here).
+// cache hits after the Morton sort) and its history handle (4 B); a touching pair (about 1 in 7
+// on data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
+// in its chunk's pool (48 B). No race: thread t writes only its own chunk's handles and pool and
+// its own slab (thread 0: the force columns, which no thread reads here).
 #pragma once
 
 #include <algorithm>
@@ -56,7 +55,13 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   const std::size_t n = p.size();
   const std::size_t pairs = table.size();
   const int threads = max_threads();
-  slabs.prepare(n, threads);
+  slabs.resize(threads);
+  if (table.chunks() != static_cast<std::size_t>(threads)) partition_chunks(table, threads);
+  auto chunk_of = [&](int t) { return IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}; };
+  for (int t = 1; t < threads; ++t) {
+    const IndexRange chunk = chunk_of(t);
+    slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
+  }
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
@@ -66,6 +71,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
 #pragma omp barrier
     }
     ForceSlab* slab = t == 0 ? nullptr : &slabs.slabs[t - 1];
+    const std::size_t base = slab ? slab->base : 0;  // slot i is entry i - base of fx..tz
     double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
     double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
     double* __restrict fz = slab ? slab->force_z.data() : p.force_z.data();
@@ -87,15 +93,12 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     const double* __restrict inv_mass = p.inv_mass.data();
     const ParticleIndex* __restrict pair_i = table.pair_i.data();
     const ParticleIndex* __restrict pair_j = table.pair_j.data();
-    double* __restrict sx = table.shear_x.data();
-    double* __restrict sy = table.shear_y.data();
-    double* __restrict sz = table.shear_z.data();
-    const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, sx, sy, sz, table.touching.data(),
-                              box.length_x, box.length_y};
+    std::uint32_t* __restrict history = table.history.data();
+    std::vector<Vec3>& pool = table.pools[t];
+    std::vector<std::uint32_t>& free_handles = table.free_handles[t];
+    const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, history, &free_handles, box.length_x, box.length_y};
     std::size_t touched_begin = n, touched_end = 0;
-    const IndexRange chunk = table.chunk_start.size() == static_cast<std::size_t>(threads) + 1
-                                 ? IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}
-                                 : split_range(pairs, threads, t);
+    const IndexRange chunk = chunk_of(t);
     // Two passes per block of pairs. Pass 1 (touch_scan.hpp) finds the touching pairs (about 1 in
     // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
     // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
@@ -122,30 +125,46 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           k.omega_i = {0.0, wy[i], 0.0};
           k.omega_j = {0.0, wy[j], 0.0};
         }
-        Vec3 shear{sx[c], sy[c], sz[c]};
+        std::uint32_t& handle = history[c];
+        Vec3 shear{};
+        if constexpr (Law::k_has_history) {
+          if (handle < ContactTable::k_touching_without_history) shear = pool[handle];
+        }
         ContactResult res;
         law.template evaluate<UpdateHistory>(k, shear, dt, res);
-        if constexpr (Law::k_has_history && UpdateHistory) {
-          sx[c] = shear.x;
-          sy[c] = shear.y;
-          sz[c] = shear.z;
+        if constexpr (UpdateHistory) {
+          if constexpr (Law::k_has_history) {
+            if (handle < ContactTable::k_touching_without_history) {
+              pool[handle] = shear;
+            } else if (!free_handles.empty()) {  // a new contact: its u_t began at zero this step
+              handle = free_handles.back();
+              free_handles.pop_back();
+              pool[handle] = shear;
+            } else {
+              pool.push_back(shear);
+              handle = static_cast<std::uint32_t>(pool.size() - 1);
+            }
+          } else {
+            handle = ContactTable::k_touching_without_history;
+          }
         }
-        fx[i] += res.force_i.x;
-        fz[i] += res.force_i.z;
-        fx[j] -= res.force_i.x;
-        fz[j] -= res.force_i.z;
+        const std::size_t si = i - base, sj = j - base;
+        fx[si] += res.force_i.x;
+        fz[si] += res.force_i.z;
+        fx[sj] -= res.force_i.x;
+        fz[sj] -= res.force_i.z;
         if constexpr (Dim == 3) {
-          fy[i] += res.force_i.y;
-          fy[j] -= res.force_i.y;
+          fy[si] += res.force_i.y;
+          fy[sj] -= res.force_i.y;
         }
         if constexpr (Law::k_makes_torque) {
-          ty[i] += res.torque_i.y;
-          ty[j] += res.torque_j.y;
+          ty[si] += res.torque_i.y;
+          ty[sj] += res.torque_j.y;
           if constexpr (Dim == 3) {
-            tx[i] += res.torque_i.x;
-            tz[i] += res.torque_i.z;
-            tx[j] += res.torque_j.x;
-            tz[j] += res.torque_j.z;
+            tx[si] += res.torque_i.x;
+            tz[si] += res.torque_i.z;
+            tx[sj] += res.torque_j.x;
+            tz[sj] += res.torque_j.z;
           }
         }
         touched_begin = std::min<std::size_t>(touched_begin, i);
@@ -161,15 +180,16 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       const std::size_t begin = std::max(own.begin, s.touched_begin);
       const std::size_t end = std::min(own.end, s.touched_end);
       for (std::size_t i = begin; i < end; ++i) {
-        p.force_x[i] += s.force_x[i];
-        p.force_z[i] += s.force_z[i];
-        p.torque_y[i] += s.torque_y[i];
-        s.force_x[i] = s.force_z[i] = s.torque_y[i] = 0.0;
+        const std::size_t k = i - s.base;
+        p.force_x[i] += s.force_x[k];
+        p.force_z[i] += s.force_z[k];
+        p.torque_y[i] += s.torque_y[k];
+        s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
         if constexpr (Dim == 3) {
-          p.force_y[i] += s.force_y[i];
-          p.torque_x[i] += s.torque_x[i];
-          p.torque_z[i] += s.torque_z[i];
-          s.force_y[i] = s.torque_x[i] = s.torque_z[i] = 0.0;
+          p.force_y[i] += s.force_y[k];
+          p.torque_x[i] += s.torque_x[k];
+          p.torque_z[i] += s.torque_z[k];
+          s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
         }
       }
     }

@@ -2,45 +2,84 @@
 
 #include <algorithm>
 
+#include "kernel/thread_range.hpp"
+
 namespace dem {
+namespace {
+
+// Chunk boundaries of equal cost, at multiples of 8 pairs.
+std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int threads, double contact_weight) {
+  const std::size_t pairs = table.size();
+  std::vector<std::size_t> start(static_cast<std::size_t>(threads) + 1, pairs);
+  start[0] = 0;
+  const double total = static_cast<double>(pairs) + contact_weight * static_cast<double>(table.touching_count());
+  double cost = 0.0;
+  int next = 1;
+  for (std::size_t c = 0; c < pairs && next < threads; ++c) {
+    cost += 1.0 + (table.touching(c) ? contact_weight : 0.0);
+    if (cost >= total * next / threads && c % 8 == 7) start[next++] = c + 1;
+  }
+  return start;
+}
+
+}  // namespace
+
+void partition_chunks(ContactTable& table, int threads, double contact_weight) {
+  std::vector<std::size_t> start = balanced_boundaries(table, threads, contact_weight);
+  std::vector<std::vector<Vec3>> pools(threads);
+  std::size_t old_chunk = 0;
+  for (int t = 0; t < threads; ++t) {
+    for (std::size_t c = start[t]; c < start[t + 1]; ++c) {
+      std::uint32_t& h = table.history[c];
+      if (h >= ContactTable::k_touching_without_history) continue;
+      while (c >= table.chunk_start[old_chunk + 1]) ++old_chunk;
+      pools[t].push_back(table.pools[old_chunk][h]);
+      h = static_cast<std::uint32_t>(pools[t].size() - 1);
+    }
+  }
+  table.chunk_start = std::move(start);
+  table.pools = std::move(pools);
+  table.free_handles.assign(threads, {});
+}
 
 std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex>& slot_of_id,
-                            const std::vector<CarriedHistory>& carried) {
+                            const std::vector<CarriedHistory>& carried, int threads) {
+  // Find each carried contact's new pair (parallel; each writes its own entry).
+  std::vector<std::size_t> found(carried.size());
   std::size_t lost = 0;
-  // Each carried contact writes one distinct row entry: no race between iterations.
+  const std::size_t none = table.size();
 #pragma omp parallel for schedule(static) reduction(+ : lost)
   for (std::size_t k = 0; k < carried.size(); ++k) {
     const CarriedHistory& h = carried[k];
     const ParticleIndex a = slot_of_id[h.first.value];
     const ParticleIndex b = slot_of_id[h.second.value];
     const ParticleIndex lo = std::min(a, b), hi = std::max(a, b);
-    const double sign = a == lo ? 1.0 : -1.0;  // u_t of the swapped orientation is -u_t
-    bool found = false;
-    for (std::uint32_t c = table.row_start[lo]; c < table.row_start[lo + 1]; ++c) {
-      if (table.pair_j[c] != hi) continue;
-      table.shear_x[c] = sign * h.shear_x;
-      table.shear_y[c] = sign * h.shear_y;
-      table.shear_z[c] = sign * h.shear_z;
-      table.touching[c] = 1;
-      found = true;
-      break;
-    }
-    if (!found) ++lost;
+    found[k] = none;
+    for (std::uint32_t c = table.row_start[lo]; c < table.row_start[lo + 1]; ++c)
+      if (table.pair_j[c] == hi) found[k] = c;
+    lost += found[k] == none;
+  }
+  // Mark the touching pairs first (they weigh in the cost balance), then fill the pools.
+  for (std::size_t k = 0; k < carried.size(); ++k)
+    if (found[k] != none) table.history[found[k]] = 0;
+  table.chunk_start = balanced_boundaries(table, threads, 7.0);
+  table.pools.assign(threads, {});
+  table.free_handles.assign(threads, {});
+  // Room for the carried contacts plus a fifth more, so the pools rarely grow before the next
+  // build (growth doubles a vector's capacity, and memory).
+  std::vector<std::size_t> per_chunk(threads, 0);
+  for (std::size_t k = 0; k < carried.size(); ++k)
+    if (found[k] != none) ++per_chunk[table.chunk_of(found[k])];
+  for (int t = 0; t < threads; ++t) table.pools[t].reserve(per_chunk[t] + per_chunk[t] / 5 + 64);
+  for (std::size_t k = 0; k < carried.size(); ++k) {
+    if (found[k] == none) continue;
+    const CarriedHistory& h = carried[k];
+    const double sign = slot_of_id[h.first.value] < slot_of_id[h.second.value] ? 1.0 : -1.0;  // u_t flips with order
+    std::vector<Vec3>& pool = table.pools[table.chunk_of(found[k])];
+    pool.push_back(sign * h.shear);
+    table.history[found[k]] = static_cast<std::uint32_t>(pool.size() - 1);
   }
   return lost;
-}
-
-void balance_chunks(ContactTable& table, int threads, double contact_weight) {
-  const std::size_t pairs = table.size();
-  table.chunk_start.assign(static_cast<std::size_t>(threads) + 1, pairs);
-  table.chunk_start[0] = 0;
-  double total = static_cast<double>(pairs) + contact_weight * static_cast<double>(table.touching_count());
-  double cost = 0.0;
-  int next = 1;
-  for (std::size_t c = 0; c < pairs && next < threads; ++c) {
-    cost += 1.0 + contact_weight * table.touching[c];
-    if (cost >= total * next / threads && c % 8 == 7) table.chunk_start[next++] = c + 1;
-  }
 }
 
 }  // namespace dem

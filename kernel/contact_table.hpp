@@ -1,69 +1,95 @@
 // The contact-pair table: every candidate pair (closer than R_i + R_j + skin at the last build)
-// once, grouped by pair_i in slot order (CSR rows), with the tangential history of each pair.
-// History is zero for pairs that do not touch; a pair that stops touching has its history reset
-// by the force loop, so a fresh contact always starts from u_t = 0 (the paper's rule).
+// once, grouped by pair_i in slot order (CSR rows), and the tangential history of the pairs that
+// touch.
+//
+// History is compact: only about 1 listed pair in 7 touches on a dense chute, so u_t lives in
+// per-chunk pools and each pair holds a 4-byte handle (an index into its chunk's pool, or
+// k_not_touching). The force loop gives a pair that starts touching a new pool entry (u_t = 0,
+// the paper's rule) and drops the handle of one that stops; the pools are compacted at every
+// build. Thread t owns chunk t (pairs [chunk_start[t], chunk_start[t+1])) and its pool: no race.
+// Per pair 12 B instead of 33 B with u_t stored for every pair.
 //
 // Across a rebuild or reorder, history moves by stable particle ids: carry_history() records the
 // touching pairs as (id, id, u_t) before, restore_history() finds each in the new table after.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
 
 #include "soa/particle_columns.hpp"
+#include "soa/vec3.hpp"
 
 namespace dem {
 
 struct ContactTable {
+  static constexpr std::uint32_t k_not_touching = 0xffffffffu;
+  static constexpr std::uint32_t k_touching_without_history = 0xfffffffeu;  // laws with mu = 0
+
   std::vector<ParticleIndex> pair_i, pair_j;  // pair_i < pair_j
-  std::vector<double> shear_x, shear_y, shear_z;
-  std::vector<std::uint8_t> touching;         // 1 if the pair touched at the last force evaluation
+  std::vector<std::uint32_t> history;         // per pair: handle into its chunk's pool
   std::vector<std::uint32_t> row_start;       // pairs of i: [row_start[i], row_start[i + 1])
-  // Thread t's pairs in the force loop: [chunk_start[t], chunk_start[t + 1]), set at each build
-  // so that every thread gets the same estimated cost (see balance_chunks).
-  std::vector<std::size_t> chunk_start;
+  std::vector<std::size_t> chunk_start;       // chunk t: pairs [chunk_start[t], chunk_start[t + 1])
+  std::vector<std::vector<Vec3>> pools;       // u_t of touching pairs, one pool per chunk
+  std::vector<std::vector<std::uint32_t>> free_handles;  // per chunk: pool entries free for reuse
 
   std::size_t size() const { return pair_i.size(); }
+  std::size_t chunks() const { return chunk_start.empty() ? 0 : chunk_start.size() - 1; }
+
+  bool touching(std::size_t c) const { return history[c] != k_not_touching; }
   std::size_t touching_count() const {
-    std::size_t n = 0;
-    for (std::uint8_t t : touching) n += t;
-    return n;
+    return static_cast<std::size_t>(std::count_if(history.begin(), history.end(), [](std::uint32_t h) {
+      return h != k_not_touching;
+    }));
+  }
+  std::size_t chunk_of(std::size_t c) const {
+    return static_cast<std::size_t>(std::upper_bound(chunk_start.begin(), chunk_start.end(), c) - chunk_start.begin()) - 1;
+  }
+  // u_t of pair c (zero if it does not touch or its law keeps no history). Not for hot loops.
+  Vec3 shear(std::size_t c) const {
+    const std::uint32_t h = history[c];
+    if (h >= k_touching_without_history) return {};
+    return pools[chunk_of(c)][h];
   }
 
   std::size_t bytes() const {
+    std::size_t pool_bytes = 0;
+    for (const auto& p : pools) pool_bytes += p.capacity() * sizeof(Vec3);
+    for (const auto& f : free_handles) pool_bytes += f.capacity() * sizeof(std::uint32_t);
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
-           (shear_x.capacity() + shear_y.capacity() + shear_z.capacity()) * sizeof(double) +
-           touching.capacity() + row_start.capacity() * sizeof(std::uint32_t);
+           (history.capacity() + row_start.capacity()) * sizeof(std::uint32_t) +
+           chunk_start.capacity() * sizeof(std::size_t) + pool_bytes;
   }
 };
-
-// Cuts the pairs into `threads` contiguous chunks of equal estimated cost: 1 per listed pair (the
-// touch test) plus `contact_weight` per pair touching now (the contact law). Contacts crowd the
-// dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
-void balance_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
 
 // One touching contact named by ids, oriented as stored (u_t belongs to particle `first`).
 struct CarriedHistory {
   ParticleId first, second;
-  double shear_x, shear_y, shear_z;
+  Vec3 shear;
 };
 
 template <int Dim>
 std::vector<CarriedHistory> carry_history(const ContactTable& table, const ParticleColumns<Dim>& p) {
   std::vector<CarriedHistory> carried;
-  for (std::size_t c = 0; c < table.size(); ++c) {
-    if (table.shear_x[c] == 0.0 && table.shear_y[c] == 0.0 && table.shear_z[c] == 0.0) continue;
-    carried.push_back({p.id[table.pair_i[c]], p.id[table.pair_j[c]], table.shear_x[c], table.shear_y[c],
-                       table.shear_z[c]});
-  }
+  for (std::size_t t = 0; t < table.chunks(); ++t)
+    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
+      if (table.history[c] < ContactTable::k_touching_without_history)
+        carried.push_back({p.id[table.pair_i[c]], p.id[table.pair_j[c]], table.pools[t][table.history[c]]});
   return carried;
 }
 
-// slot_of_id[id] is the current slot of each id. A carried contact missing from the new table
-// cannot be touching (the skin guarantees it), so it is dropped; the count is returned so tests
-// can assert that it is zero.
+// Cuts the pairs into `threads` contiguous chunks of equal estimated cost: 1 per listed pair (the
+// touch test) plus `contact_weight` per pair that touched at the last evaluation (the contact
+// law), and moves every touching pair's history into the pool of its new chunk. Contacts crowd the
+// dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
+void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
+
+// After a build: slot_of_id[id] is the current slot of each id; every carried contact is found in
+// the new table (a touching pair is always listed; the skin guarantees it) and given its history
+// back, and the pairs are cut into `threads` chunks. Returns the number of carried contacts not
+// found, which tests assert to be zero.
 std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex>& slot_of_id,
-                            const std::vector<CarriedHistory>& carried);
+                            const std::vector<CarriedHistory>& carried, int threads);
 
 }  // namespace dem

@@ -1,7 +1,9 @@
 // Per-thread force and torque buffers for the scatter force loop.
 //
 // Thread 0 adds straight into the particle columns; thread t >= 1 adds into slab t-1 and records
-// the slot range it touched. After one barrier, every thread sums the slabs, in slab order, into
+// the slot range it touched. Pairs are sorted by pair_i and pair_j > pair_i, so thread t never
+// touches a slot below the pair_i of its first pair: its slab covers only [base, N), which for
+// two threads is half the particles. After one barrier, every thread sums the slabs, in slab order, into
 // its own cache-line-aligned range of particles and zeroes what it read. No atomics; for a fixed
 // thread count the sum order, and so the result, is fixed.
 #pragma once
@@ -12,22 +14,26 @@
 namespace dem {
 
 struct ForceSlab {
-  std::vector<double> force_x, force_y, force_z, torque_x, torque_y, torque_z;
+  std::vector<double> force_x, force_y, force_z, torque_x, torque_y, torque_z;  // slot i at i - base
+  std::size_t base = 0;
   std::size_t touched_begin = 0, touched_end = 0;  // slots written since the last reduction
+
+  // Makes the slab cover slots [first, particles), all zero (the reduction leaves it zero).
+  void cover(std::size_t first, std::size_t particles) {
+    if (first == base && force_x.size() == particles - first) return;
+    base = first;
+    for (auto* column : {&force_x, &force_y, &force_z, &torque_x, &torque_y, &torque_z}) {
+      column->assign(particles - first, 0.0);
+      column->shrink_to_fit();
+    }
+    touched_begin = touched_end = 0;
+  }
 };
 
 struct ForceSlabs {
   std::vector<ForceSlab> slabs;  // one per thread beyond the first
 
-  void prepare(std::size_t particles, int threads) {
-    slabs.resize(threads > 1 ? threads - 1 : 0);
-    for (ForceSlab& s : slabs) {
-      if (s.force_x.size() == particles) continue;
-      for (auto* column : {&s.force_x, &s.force_y, &s.force_z, &s.torque_x, &s.torque_y, &s.torque_z})
-        column->assign(particles, 0.0);
-      s.touched_begin = s.touched_end = 0;
-    }
-  }
+  void resize(int threads) { slabs.resize(threads > 1 ? threads - 1 : 0); }
 
   std::size_t bytes() const {
     std::size_t total = 0;

@@ -37,8 +37,7 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
     for (std::size_t s = 0; s < p.size(); ++s) slot_of_id_[p.id[s].value] = static_cast<ParticleIndex>(s);
   }
   find_pairs(p, box, table);
-  lost_history_ += restore_history(table, slot_of_id_, carried);
-  balance_chunks(table, max_threads());
+  lost_history_ += restore_history(table, slot_of_id_, carried, max_threads());
   ref_x_ = p.pos_x;
   ref_y_ = p.pos_y;
   ref_z_ = p.pos_z;
@@ -161,10 +160,10 @@ void NeighborList<Dim>::emit_rows(std::size_t n, const std::vector<IndexRange>& 
   const std::size_t pairs = table.row_start[n];
   table.pair_i.resize(pairs);
   table.pair_j.resize(pairs);
-  table.shear_x.assign(pairs, 0.0);
-  table.shear_y.assign(pairs, 0.0);
-  table.shear_z.assign(pairs, 0.0);
-  table.touching.assign(pairs, 0);
+  table.history.assign(pairs, ContactTable::k_not_touching);
+  // The pair count varies from build to build; do not keep capacity from a larger one.
+  for (auto* column : {&table.pair_i, &table.pair_j, &table.history})
+    if (column->capacity() > pairs + pairs / 16) column->shrink_to_fit();
 #pragma omp parallel num_threads(threads)
   {
     const IndexRange range = ranges[thread_id()];
@@ -173,6 +172,8 @@ void NeighborList<Dim>::emit_rows(std::size_t n, const std::vector<IndexRange>& 
     for (std::size_t i = range.begin; i < range.end; ++i)
       std::fill(table.pair_i.begin() + table.row_start[i], table.pair_i.begin() + table.row_start[i + 1],
                 static_cast<ParticleIndex>(i));
+    // Scratch is released, not kept for the next build: it would double the table's memory.
+    std::vector<ParticleIndex>().swap(thread_pairs_[thread_id()]);
   }
 }
 

@@ -66,8 +66,13 @@ class Simulation {
   std::uint64_t steps_done() const { return step_; }
   double time() const { return static_cast<double>(step_) * settings_.dt; }
 
-  // Bytes held by particles, contact table, neighbour structures and force slabs.
-  std::size_t bytes() const { return particles_.bytes() + contacts_.bytes() + neighbors_.bytes() + slabs_.bytes(); }
+  // Bytes held (vector capacities) by each part of the state, and their sum.
+  struct MemoryUse {
+    std::size_t particles, contacts, neighbors, slabs;
+    std::size_t total() const { return particles + contacts + neighbors + slabs; }
+  };
+  MemoryUse memory() const { return {particles_.bytes(), contacts_.bytes(), neighbors_.bytes(), slabs_.bytes()}; }
+  std::size_t bytes() const { return memory().total(); }
 
  private:
   // Per step: the force stage's parallel region runs the pair loop, then on each thread the

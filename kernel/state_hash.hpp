@@ -44,8 +44,10 @@ std::uint64_t state_hash(const ParticleColumns<Dim>& p, const ContactTable& tabl
       std::swap(a, b);
       sign = -1.0;
     }
-    if (table.shear_x[c] != 0.0 || table.shear_y[c] != 0.0 || table.shear_z[c] != 0.0)
-      contacts.emplace_back(a, b, sign * table.shear_x[c], sign * table.shear_y[c], sign * table.shear_z[c]);
+    if (table.touching(c)) {
+      const Vec3 u = table.shear(c);
+      contacts.emplace_back(a, b, sign * u.x, sign * u.y, sign * u.z);
+    }
   }
   std::sort(contacts.begin(), contacts.end());
   for (const auto& c : contacts) h.add(c);

@@ -1,17 +1,18 @@
 // Pass 1 of the force loop: which listed pairs of a block touch now.
 //
 // For each pair: minimum-image separation and the test |r12| < R_i + R_j. The touching ones are
-// appended (slot in block, r12, |r12|^2) without a branch; a pair that touched before and does
-// not now has its history zeroed (a new contact starts from u_t = 0). On AVX-512 machines eight
+// appended (slot in block, r12, |r12|^2) without a branch; a pair that does not touch now loses
+// its history handle (so if it touches again it starts from u_t = 0). On AVX-512 machines eight
 // pairs go at once with gathers and a compress-store; elsewhere, and for the block's tail, the
 // scalar loop does the same work in the same order, so both paths give identical results.
 //
 // Per pair: reads pair_i, pair_j (8 B), positions and radii (64 B, mostly cached after the Morton
-// sort), reads and writes the touching flag (2 B); zeroes u_t (24 B) only when a contact ended.
+// sort), reads and writes the history handle (8 B).
 #pragma once
 
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__AVX512BW__)
 #include <immintrin.h>
@@ -38,15 +39,13 @@ struct TouchScanInput {
   const double* radius;
   const ParticleIndex* pair_i;
   const ParticleIndex* pair_j;
-  double* shear_x;
-  double* shear_y;
-  double* shear_z;
-  std::uint8_t* touching;
+  std::uint32_t* history;
+  std::vector<std::uint32_t>* free_handles;  // pool entries of contacts that ended, for reuse
   double length_x, length_y;
 };
 
-// Scans pairs [begin, end) (end - begin <= k_touch_block). ResetHistory: update flags and zero the
-// history of ended contacts (false for the setup force call, which must not change state).
+// Scans pairs [begin, end) (end - begin <= k_touch_block). ResetHistory: drop the history handles
+// of pairs not touching (false for the setup force call, which must not change state).
 template <int Dim, bool ResetHistory>
 inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size_t end, TouchingBlock& out) {
   std::size_t count = 0;
@@ -81,15 +80,13 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       _mm512_mask_compressstoreu_pd(out.dist_sq + count, hit, d2);
       count += static_cast<std::size_t>(__builtin_popcount(hit));
       if constexpr (ResetHistory) {
-        const __m128i before = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(in.touching + c));
-        const __mmask8 was = static_cast<__mmask8>(_mm_test_epi8_mask(before, before));
-        if (const unsigned ended = was & ~hit; ended != 0) {
-          for (unsigned b = ended; b != 0; b &= b - 1) {
-            const std::size_t e = c + static_cast<std::size_t>(__builtin_ctz(b));
-            in.shear_x[e] = in.shear_y[e] = in.shear_z[e] = 0.0;
-          }
-        }
-        _mm_storel_epi64(reinterpret_cast<__m128i*>(in.touching + c), _mm_maskz_set1_epi8(hit, 1));
+        __m256i* handles = reinterpret_cast<__m256i*>(in.history + c);
+        const __m256i old = _mm256_loadu_si256(handles);
+        // Handles below k_touching_without_history (0xfffffffe) point into the pool.
+        const __mmask8 pooled = _mm256_cmplt_epu32_mask(old, _mm256_set1_epi32(-2));
+        if (const unsigned ended = pooled & ~hit & 0xffu; ended != 0)
+          for (unsigned b = ended; b != 0; b &= b - 1) in.free_handles->push_back(in.history[c + __builtin_ctz(b)]);
+        _mm256_storeu_si256(handles, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
       }
     }
   }
@@ -109,8 +106,10 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     out.dist_sq[count] = d2;
     count += hit;
     if constexpr (ResetHistory) {
-      if (in.touching[c] && !hit) in.shear_x[c] = in.shear_y[c] = in.shear_z[c] = 0.0;
-      in.touching[c] = hit;
+      if (!hit) {
+        if (in.history[c] < 0xfffffffeu) in.free_handles->push_back(in.history[c]);
+        in.history[c] = 0xffffffffu;  // ContactTable::k_not_touching
+      }
     }
   }
   out.count = count;

@@ -54,9 +54,7 @@ int main(int argc, char** argv) try {
     double vx = 0.0;
     for (std::size_t i = 0; i < p.size(); ++i)
       if (!p.frozen[i]) vx += p.vel_x[i];
-    std::size_t touching = 0;
-    for (std::size_t c = 0; c < sim.contacts().size(); ++c)
-      touching += sim.contacts().shear_x[c] != 0.0 || sim.contacts().shear_z[c] != 0.0;
+    const std::size_t touching = sim.contacts().touching_count();
     std::printf("%10ld %10.2f %14.6g %14.6g %10zu\n", done, sim.time(), kinetic_energy(p).total() / spec.flowing,
                 vx / spec.flowing, touching);
   }

@@ -24,7 +24,7 @@ template <int Dim>
 HistoryById history_by_id(const ParticleColumns<Dim>& p, const ContactTable& t) {
   HistoryById h;
   for (std::size_t c = 0; c < t.size(); ++c)
-    h[{p.id[t.pair_i[c]].value, p.id[t.pair_j[c]].value}] = {t.shear_x[c], t.shear_y[c], t.shear_z[c]};
+    if (t.touching(c)) h[{p.id[t.pair_i[c]].value, p.id[t.pair_j[c]].value}] = t.shear(c);
   return h;
 }
 
