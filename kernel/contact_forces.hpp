@@ -40,15 +40,51 @@ inline Vec3 load_spin(const std::vector<double>& x, const std::vector<double>& y
   return {0.0, y[i], 0.0};
 }
 
+// Gather mode's reduction: particle i adds its row's results (as pair_i), then its column's (as
+// pair_j), each in ascending pair order, whatever the thread count.
+template <int Dim>
+void gather_pair_results(ParticleColumns<Dim>& p, const ContactTable& table, IndexRange own) {
+  for (std::size_t i = own.begin; i < own.end; ++i) {
+    Vec3 f{p.force_x[i], p.force_y[i], p.force_z[i]}, tq{p.torque_x[i], p.torque_y[i], p.torque_z[i]};
+    for (std::uint32_t c = table.row_start[i]; c < table.row_start[i + 1]; ++c) {
+      if (!table.touching(c)) continue;
+      f += table.pair_result[c].force_i;
+      tq += table.pair_result[c].torque_i;
+    }
+    for (std::uint32_t k = table.col_start[i]; k < table.col_start[i + 1]; ++k) {
+      const std::uint32_t c = table.col_pairs[k];
+      if (!table.touching(c)) continue;
+      f -= table.pair_result[c].force_i;
+      tq += table.pair_result[c].torque_j;
+    }
+    p.force_x[i] = f.x;
+    p.force_z[i] = f.z;
+    p.torque_y[i] = tq.y;
+    if constexpr (Dim == 3) {
+      p.force_y[i] = f.y;
+      p.torque_x[i] = tq.x;
+      p.torque_z[i] = tq.z;
+    }
+  }
+}
+
 // No-op for callers that only want the forces.
 struct NothingAfterReduce {
   void operator()(int, IndexRange) const {}
 };
 
+// How pair forces reach the particles.
+//   slabs:  each thread adds both particles' shares into its own slab, then slabs are summed per
+//           particle (fastest; bitwise repeatable for a fixed thread count).
+//   gather: each pair's result is stored; each particle then sums its pairs in pair order (its
+//           row, then its column). The same bits for any thread count, for 72 B more per pair.
+enum class ForceAccumulation { slabs, gather };
+
 // reset_forces: start from the body force (false when the previous step's integration sweep has
 // already reset them). after_reduce(t, range) runs on each thread right after it has reduced the
 // forces of its own slots, still inside the parallel region: the step puts its integration there.
-template <int Dim, class Law, bool UpdateHistory, class AfterReduce = NothingAfterReduce>
+template <int Dim, class Law, bool UpdateHistory, ForceAccumulation Mode = ForceAccumulation::slabs,
+          class AfterReduce = NothingAfterReduce>
 void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, const Law& law,
                             double dt, const BodyForce& body, ForceSlabs& slabs, bool reset_forces = true,
                             AfterReduce&& after_reduce = {}) {
@@ -58,9 +94,11 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   slabs.resize(threads);
   if (table.chunks() != static_cast<std::size_t>(threads)) partition_chunks(table, threads);
   auto chunk_of = [&](int t) { return IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}; };
-  for (int t = 1; t < threads; ++t) {
-    const IndexRange chunk = chunk_of(t);
-    slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
+  if constexpr (Mode == ForceAccumulation::slabs) {
+    for (int t = 1; t < threads; ++t) {
+      const IndexRange chunk = chunk_of(t);
+      slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
+    }
   }
 #pragma omp parallel num_threads(threads)
   {
@@ -70,7 +108,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       for (std::size_t i = own.begin; i < own.end; ++i) reset_to_body_force(p, i, body);
 #pragma omp barrier
     }
-    ForceSlab* slab = t == 0 ? nullptr : &slabs.slabs[t - 1];
+    ForceSlab* slab = t == 0 || Mode == ForceAccumulation::gather ? nullptr : &slabs.slabs[t - 1];
     const std::size_t base = slab ? slab->base : 0;  // slot i is entry i - base of fx..tz
     double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
     double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
@@ -148,6 +186,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
             handle = ContactTable::k_touching_without_history;
           }
         }
+        if constexpr (Mode == ForceAccumulation::gather) {
+          table.pair_result[c] = res;
+          continue;
+        }
         const std::size_t si = i - base, sj = j - base;
         fx[si] += res.force_i.x;
         fz[si] += res.force_i.z;
@@ -176,7 +218,9 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       slab->touched_end = std::max(touched_begin, touched_end);
     }
 #pragma omp barrier
+    if constexpr (Mode == ForceAccumulation::gather) gather_pair_results(p, table, own);
     for (ForceSlab& s : slabs.slabs) {
+      if constexpr (Mode == ForceAccumulation::gather) break;
       const std::size_t begin = std::max(own.begin, s.touched_begin);
       const std::size_t end = std::min(own.end, s.touched_end);
       for (std::size_t i = begin; i < end; ++i) {

@@ -42,6 +42,17 @@ void partition_chunks(ContactTable& table, int threads, double contact_weight) {
   table.free_handles.assign(threads, {});
 }
 
+void build_gather_index(ContactTable& table, std::size_t particles) {
+  const std::size_t pairs = table.size();
+  table.col_start.assign(particles + 1, 0);
+  for (std::size_t c = 0; c < pairs; ++c) ++table.col_start[table.pair_j[c] + 1];
+  for (std::size_t i = 0; i < particles; ++i) table.col_start[i + 1] += table.col_start[i];
+  table.col_pairs.resize(pairs);
+  std::vector<std::uint32_t> fill(table.col_start.begin(), table.col_start.end() - 1);
+  for (std::size_t c = 0; c < pairs; ++c) table.col_pairs[fill[table.pair_j[c]]++] = static_cast<std::uint32_t>(c);
+  table.pair_result.resize(pairs);
+}
+
 std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex>& slot_of_id,
                             const std::vector<CarriedHistory>& carried, int threads) {
   // Find each carried contact's new pair (parallel; each writes its own entry).

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "soa/particle_columns.hpp"
+#include "kernel/models/contact_kinematics.hpp"
 #include "soa/vec3.hpp"
 
 namespace dem {
@@ -33,6 +34,11 @@ struct ContactTable {
   std::vector<std::size_t> chunk_start;       // chunk t: pairs [chunk_start[t], chunk_start[t + 1])
   std::vector<std::vector<Vec3>> pools;       // u_t of touching pairs, one pool per chunk
   std::vector<std::vector<std::uint32_t>> free_handles;  // per chunk: pool entries free for reuse
+
+  // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in
+  // ascending pair order (the transpose of the rows), and every pair's last contact result.
+  std::vector<std::uint32_t> col_start, col_pairs;
+  std::vector<ContactResult> pair_result;
 
   std::size_t size() const { return pair_i.size(); }
   std::size_t chunks() const { return chunk_start.empty() ? 0 : chunk_start.size() - 1; }
@@ -59,7 +65,9 @@ struct ContactTable {
     for (const auto& f : free_handles) pool_bytes += f.capacity() * sizeof(std::uint32_t);
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
            (history.capacity() + row_start.capacity()) * sizeof(std::uint32_t) +
-           chunk_start.capacity() * sizeof(std::size_t) + pool_bytes;
+           chunk_start.capacity() * sizeof(std::size_t) + pool_bytes +
+           (col_start.capacity() + col_pairs.capacity()) * sizeof(std::uint32_t) +
+           pair_result.capacity() * sizeof(ContactResult);
   }
 };
 
@@ -84,6 +92,9 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
 // law), and moves every touching pair's history into the pool of its new chunk. Contacts crowd the
 // dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
+
+// Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.
+void build_gather_index(ContactTable& table, std::size_t particles);
 
 // After a build: slot_of_id[id] is the current slot of each id; every carried contact is found in
 // the new table (a touching pair is always listed; the skin guarantees it) and given its history

@@ -26,6 +26,7 @@ struct SimulationSettings {
   BodyForce body_force;
   double dt = 1e-4;
   NeighborSettings neighbors;
+  ForceAccumulation accumulation = ForceAccumulation::slabs;
   bool allow_unstable_dt = false;  // skip the stability check (for stability studies only)
 };
 
@@ -35,7 +36,7 @@ class Simulation {
   Simulation(ParticleColumns<Dim> particles, PeriodicBox box, SimulationSettings settings)
       : particles_(std::move(particles)), box_(box), settings_(settings), neighbors_(settings.neighbors) {
     validate();
-    neighbors_.rebuild(particles_, box_, contacts_);
+    rebuild_neighbors();
     refresh_forces();
   }
 
@@ -44,16 +45,28 @@ class Simulation {
   void refresh_forces() {
     visit_contact_law(settings_.contact, [&](const auto& law) {
       using Law = std::decay_t<decltype(law)>;
-      compute_contact_forces<Dim, Law, false>(particles_, box_, contacts_, law, settings_.dt, settings_.body_force,
-                                              slabs_);
+      if (settings_.accumulation == ForceAccumulation::gather)
+        compute_contact_forces<Dim, Law, false, ForceAccumulation::gather>(particles_, box_, contacts_, law,
+                                                                           settings_.dt, settings_.body_force, slabs_);
+      else
+        compute_contact_forces<Dim, Law, false>(particles_, box_, contacts_, law, settings_.dt, settings_.body_force,
+                                                slabs_);
     });
   }
 
   // Rebuilds the pair table now (reordering if due), keeping contact history.
-  void rebuild_neighbors() { neighbors_.rebuild(particles_, box_, contacts_); }
+  void rebuild_neighbors() {
+    neighbors_.rebuild(particles_, box_, contacts_);
+    if (settings_.accumulation == ForceAccumulation::gather) build_gather_index(contacts_, particles_.size());
+  }
 
   void run(std::uint64_t steps) {
-    visit_contact_law(settings_.contact, [&](const auto& law) { advance(law, steps); });
+    visit_contact_law(settings_.contact, [&](const auto& law) {
+      if (settings_.accumulation == ForceAccumulation::gather)
+        advance<ForceAccumulation::gather>(law, steps);
+      else
+        advance<ForceAccumulation::slabs>(law, steps);
+    });
   }
 
   ParticleColumns<Dim>& particles() { return particles_; }
@@ -78,17 +91,17 @@ class Simulation {
   // Per step: the force stage's parallel region runs the pair loop, then on each thread the
   // reduction of its slots and their integration sweep; between steps only the rebuild decision
   // (and, when due, the rebuild) runs outside it.
-  template <class Law>
+  template <ForceAccumulation Mode, class Law>
   void advance(const Law& law, std::uint64_t steps) {
     if (steps == 0) return;
     const double dt = settings_.dt;
     double moved_sq = velocity_verlet_first_half(particles_, dt, reference());
     std::vector<double> thread_moved_sq(static_cast<std::size_t>(max_threads()), 0.0);
     for (std::uint64_t s = 0; s < steps; ++s) {
-      if (neighbors_.due(moved_sq)) neighbors_.rebuild(particles_, box_, contacts_);
+      if (neighbors_.due(moved_sq)) rebuild_neighbors();
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference();
-      compute_contact_forces<Dim, Law, true>(
+      compute_contact_forces<Dim, Law, true, Mode>(
           particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
             if (last) {
               velocity_verlet_second_half(particles_, own, dt);

@@ -5,6 +5,10 @@
 #include <cmath>
 #include <set>
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
@@ -47,8 +51,10 @@ double max_relative_difference(Simulation<Dim>& sim) {
 }
 
 template <int Dim>
-Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false) {
+Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false,
+                              ForceAccumulation accumulation = ForceAccumulation::slabs) {
   SimulationSettings s;
+  s.accumulation = accumulation;
   s.contact = model;
   s.body_force = BodyForce::chute(24.0);
   s.dt = 1e-4;
@@ -130,4 +136,36 @@ TEST_CASE("reruns give the same state hash") {
     return state_hash(sim.particles(), sim.contacts());
   };
   CHECK(run_hash() == run_hash());
+}
+
+TEST_CASE("gather mode equals the reference and gives the same state hash at 1 and 2 threads") {
+  auto run_hash = [](int threads) {
+#ifdef _OPENMP
+    omp_set_num_threads(threads);
+#endif
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, false, ForceAccumulation::gather);
+    sim.run(400);
+    const double diff = max_relative_difference(sim);
+    CHECK(diff < 1e-12);
+    return state_hash(sim.particles(), sim.contacts());
+  };
+#ifdef _OPENMP
+  const int before = omp_get_max_threads();
+#endif
+  const std::uint64_t one = run_hash(1);
+  const std::uint64_t two = run_hash(2);
+#ifdef _OPENMP
+  omp_set_num_threads(before);
+#endif
+  CHECK(one == two);
+}
+
+TEST_CASE("a run split into pieces ends bitwise equal to one run") {
+  Simulation<3> whole = dense_packing<3>(contact_preset("3d-hertz"), 1);
+  Simulation<3> split = dense_packing<3>(contact_preset("3d-hertz"), 1);
+  whole.run(300);
+  split.run(1);
+  split.run(120);
+  split.run(179);
+  CHECK(state_hash(whole.particles(), whole.contacts()) == state_hash(split.particles(), split.contacts()));
 }
