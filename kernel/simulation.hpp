@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <sstream>
 #include <vector>
 #include <stdexcept>
 #include <string>
@@ -119,7 +120,7 @@ class Simulation {
 
   void validate() const {
     settings_.contact.validate();
-    if (!(settings_.dt > 0.0)) throw std::invalid_argument("time step dt must be > 0, got " + std::to_string(settings_.dt));
+    if (!(settings_.dt > 0.0)) throw std::invalid_argument("time step dt must be > 0, got " + exact(settings_.dt));
     if (particles_.size() == 0) throw std::invalid_argument("simulation has no particles");
     double min_mass = 0.0, min_radius = 0.0;
     for (std::size_t i = 0; i < particles_.size(); ++i) {
@@ -129,9 +130,16 @@ class Simulation {
     if (min_mass == 0.0 || settings_.allow_unstable_dt) return;
     const double limit = velocity_verlet_dt_limit(settings_.contact, Dim, min_mass, min_radius);
     if (settings_.dt >= limit)
-      throw std::invalid_argument("time step dt = " + std::to_string(settings_.dt) +
-                                  " is at or above the velocity Verlet stability limit " + std::to_string(limit) +
+      throw std::invalid_argument("time step dt = " + exact(settings_.dt) +
+                                  " is at or above the velocity Verlet stability limit " + exact(limit) +
                                   " of the stiffest contact (omega_0 dt < 2)");
+  }
+
+  static std::string exact(double v) {
+    std::ostringstream s;
+    s.precision(17);
+    s << v;
+    return s.str();
   }
 
   ParticleColumns<Dim> particles_;

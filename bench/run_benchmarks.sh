@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Runs the stage benchmarks at 1 and 2 threads and writes one JSON file per thread count.
+#   bench/run_benchmarks.sh OUT_PREFIX [extra Google Benchmark flags]
+# e.g. bench/run_benchmarks.sh results/main   ->  results/main-t1.json, results/main-t2.json
+# Each benchmark is repeated 5 times and reported as mean, median and standard deviation; compare
+# medians (the machine is shared and noisy).
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/.." && pwd)"
+prefix="${1:?usage: run_benchmarks.sh OUT_PREFIX [benchmark flags]}"
+shift
+mkdir -p "$(dirname "$prefix")"
+for threads in 1 2; do
+  OMP_NUM_THREADS=$threads OMP_PROC_BIND=true "$repo/build/bench/bench_stages" \
+    --benchmark_repetitions=5 --benchmark_report_aggregates_only=true \
+    --benchmark_out="$prefix-t$threads.json" --benchmark_out_format=json "$@"
+done
