@@ -6,18 +6,20 @@ numbers: kn 2e5, kt 2/7 kn, gamma_n 50, dampflag 0, mu 0.5, dt 1e-4, chute 26 de
 type 2 frozen) it runs, in a temporary directory:
 
   check run   both programs 1 step with per-atom dumps at steps 0 and 1 (%.17g);
-  timed run   both programs --steps steps without dumps (best of --repeat runs for the timing).
+  timed run   both programs --steps steps without dumps, alternating; the best of --repeat clean
+              runs is reported, clean meaning other processes held at most --foreign-max cores
+              during the run (from /proc/stat minus our children's CPU time).
 
 and checks that both simulated the same thing:
 
   (a) step-0 forces of the mobile atoms agree: max_i |f_ours_i - f_lammps_i| / max_i |f_lammps_i|
       <= --force-tol (1e-9). Frozen atoms are skipped: fix freeze zeroes their force in LAMMPS.
       At step 0 there is no shear history yet, so these are normal forces and gravity only;
-  (c) step-1 forces and torques of the mobile atoms agree to the same tolerance (same metric):
-      after one step every contact has a shear displacement, so this tests the tangential law;
   (b) translational kinetic energy after `steps` steps agrees to --ke-tol (1e-3) relative.
       LAMMPS's thermo `ke` (thermo_modify norm no) sums all atoms; the frozen ones are at rest
-      in data.chute, so it equals our sum over mobile atoms.
+      in data.chute, so it equals our sum over mobile atoms;
+  (c) step-1 forces and torques of the mobile atoms agree to --force-tol (same metric as (a)):
+      after one step every contact has a shear displacement, so this tests the tangential law.
 
 Also printed, not checked: a per-atom metric max_i |df_i| / max(|f_lammps_i|, mean_j |f_lammps_j|)
 (the floor keeps nearly force-free atoms from dominating), and the rotational kinetic energies.
@@ -26,7 +28,7 @@ Throughput counts every atom, frozen or not, as LAMMPS does: atoms * steps / loo
 the loop time excludes setup (LAMMPS's "Loop time"; our "Loop time" likewise).
 
 Usage:  python3 bench/side_by_side.py [--data FILE] [--steps 1000] [--laws hooke,hertz]
-            [--np 2] [--threads 2] [--repeat 1] [--newton off] [--keep DIR]
+            [--np 2] [--threads 2] [--repeat 1] [--foreign-max 0.1] [--newton off] [--keep DIR]
 Exit status: 0 all checks pass, 1 a physics check failed, 2 usage, 3 a program failed.
 """
 
@@ -34,11 +36,13 @@ import argparse
 import math
 import os
 import re
+import resource
 import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -80,16 +84,38 @@ class Failure(Exception):
     """A program did not run or wrote something unreadable (exit status 3)."""
 
 
+def busy_cpu_seconds():
+    """CPU seconds all processes have used since boot (Linux /proc/stat; steal counts as used)."""
+    try:
+        with open("/proc/stat") as f:
+            jiffies = [int(x) for x in f.readline().split()[1:9]]
+    except (OSError, ValueError):
+        return None
+    return (sum(jiffies) - jiffies[3] - jiffies[4]) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu_seconds():
+    u = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return u.ru_utime + u.ru_stime
+
+
 def run(cmd, cwd, env_extra, log_path):
+    """Runs cmd; returns its output and the foreign load during the run: CPU seconds that other
+    processes used per wall second (0.5 = another program held half a core on average)."""
     env = dict(os.environ)
     env.update(env_extra)
+    busy0, mine0, wall0 = busy_cpu_seconds(), children_cpu_seconds(), time.monotonic()
     with open(log_path, "w") as log:
         proc = subprocess.run(cmd, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         log.write(proc.stdout)
+    busy1, mine1, wall1 = busy_cpu_seconds(), children_cpu_seconds(), time.monotonic()
     if proc.returncode != 0:
         tail = "\n".join(proc.stdout.splitlines()[-15:])
         raise Failure(f"{' '.join(cmd)} exited with status {proc.returncode} (log {log_path}):\n{tail}")
-    return proc.stdout
+    foreign = float("nan")
+    if busy0 is not None and busy1 is not None:
+        foreign = max(0.0, (busy1 - busy0) - (mine1 - mine0)) / max(wall1 - wall0, 1e-9)
+    return proc.stdout, foreign
 
 
 def parse_lammps(out, log_path):
@@ -223,25 +249,36 @@ def side_by_side(args, law, workdir):
             result["torque1"] = compare_vectors(ours, lammps, "tq")
             result["position1"] = compare_vectors(ours, lammps, "", periodic=lengths)
 
-    # Timed runs, no dumps; the first run of each also gives the thermo series.
+    # Timed runs, no dumps, alternating LAMMPS and ours. A run during which other processes held
+    # more than --foreign-max cores is kept but not counted as clean; the runs go on until each
+    # program has --repeat clean runs or 3 * --repeat runs are done. The first run of each gives
+    # the thermo series (both programs are deterministic at a fixed process or thread count).
     name = write_input(args, workdir, f"in.run.{law}", law, args.steps)
-    lammps_times, our_times, loads = [], [], []
-    for k in range(args.repeat):
-        loads.append(os.getloadavg()[0])
-        log = os.path.join(workdir, f"log.run.lammps.{law}.{k}")
-        thermo, (seconds, steps, atoms) = parse_lammps(run(lammps_cmd(args, name), workdir, lmp_env, log), log)
-        if k == 0:
-            result["lammps_thermo"], result["atoms"] = thermo, atoms
-        lammps_times.append(seconds)
-        log = os.path.join(workdir, f"log.run.ours.{law}.{k}")
-        thermo, (seconds, steps, atoms_ours) = parse_ours(run(ours_cmd(args, law, args.steps), workdir, our_env, log), log)
-        if k == 0:
-            result["our_thermo"] = thermo
-        if atoms_ours != atoms:
-            raise Failure(f"LAMMPS ran {atoms} atoms, ours {atoms_ours}")
-        our_times.append(seconds)
-    result["lammps_seconds"], result["our_seconds"] = min(lammps_times), min(our_times)
-    result["lammps_all"], result["our_all"], result["loads"] = lammps_times, our_times, loads
+    runs = {"lammps": [], "ours": []}  # (seconds, foreign cores)
+    for k in range(3 * args.repeat):
+        clean = {p: sum(1 for _, f in v if not f > args.foreign_max) for p, v in runs.items()}
+        if min(clean.values()) >= args.repeat:
+            break
+        if clean["lammps"] < args.repeat or k < args.repeat:
+            log = os.path.join(workdir, f"log.run.lammps.{law}.{k}")
+            out, foreign = run(lammps_cmd(args, name), workdir, lmp_env, log)
+            thermo, (seconds, _steps, atoms) = parse_lammps(out, log)
+            result.setdefault("lammps_thermo", thermo)
+            result.setdefault("atoms", atoms)
+            runs["lammps"].append((seconds, foreign))
+        if clean["ours"] < args.repeat or k < args.repeat:
+            log = os.path.join(workdir, f"log.run.ours.{law}.{k}")
+            out, foreign = run(ours_cmd(args, law, args.steps), workdir, our_env, log)
+            thermo, (seconds, _steps, atoms_ours) = parse_ours(out, log)
+            result.setdefault("our_thermo", thermo)
+            if atoms_ours != result["atoms"]:
+                raise Failure(f"LAMMPS ran {result['atoms']} atoms, ours {atoms_ours}")
+            runs["ours"].append((seconds, foreign))
+    for program, v in runs.items():
+        good = [t for t, f in v if not f > args.foreign_max]
+        result[f"{program}_seconds"] = min(good or [t for t, _ in v])
+        result[f"{program}_clean"] = len(good)
+        result[f"{program}_all"] = v
     return result
 
 
@@ -281,18 +318,18 @@ def report(args, results):
         print(f"  {law:6s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
     print(f"\nthroughput ({args.steps} steps; LAMMPS: {args.np} MPI processes, newton {args.newton}; ours: "
-          f"{args.threads} OpenMP threads; best of {args.repeat})")
+          f"{args.threads} OpenMP threads; best of up to {args.repeat} clean runs, clean = other processes held "
+          f"<= {args.foreign_max:g} cores)")
     print(f"  {'law':6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} {'ours atom-steps/s':>18s} "
           f"{'ours/LAMMPS':>11s}")
     for r in results:
         work = r["atoms"] * args.steps
-        rl, ro = work / r["lammps_seconds"], work / r["our_seconds"]
-        print(f"  {r['law']:6s} {r['lammps_seconds']:9.3f} {r['our_seconds']:9.3f} {rl:20.4g} {ro:18.4g} {ro / rl:11.2f}")
-        if args.repeat > 1:
-            print(f"  {'':6s} all runs: LAMMPS {', '.join(f'{t:.3f}' for t in r['lammps_all'])}; ours "
-                  f"{', '.join(f'{t:.3f}' for t in r['our_all'])}")
-        print(f"  {'':6s} 1-minute load average before each LAMMPS/ours pair: "
-              f"{', '.join(f'{x:.2f}' for x in r['loads'])} (other processes distort the timing)")
+        rl, ro = work / r["lammps_seconds"], work / r["ours_seconds"]
+        print(f"  {r['law']:6s} {r['lammps_seconds']:9.3f} {r['ours_seconds']:9.3f} {rl:20.4g} {ro:18.4g} {ro / rl:11.2f}")
+        for program, label in (("lammps", "LAMMPS"), ("ours", "ours")):
+            runs = ", ".join(f"{t:.3f} s ({f:.2f})" for t, f in r[f"{program}_all"])
+            warn = "" if r[f"{program}_clean"] else "  NO CLEAN RUN: timing distorted by other processes"
+            print(f"  {'':6s} {label} runs (foreign cores): {runs}{warn}")
     return ok
 
 
@@ -303,7 +340,9 @@ def main():
     parser.add_argument("--laws", default="hooke,hertz")
     parser.add_argument("--np", type=int, default=2, help="MPI processes for LAMMPS (0: run lmp without mpirun)")
     parser.add_argument("--threads", type=int, default=2, help="OpenMP threads for dem_lammps_run")
-    parser.add_argument("--repeat", type=int, default=1, help="timed runs per program; the best is reported")
+    parser.add_argument("--repeat", type=int, default=1, help="clean timed runs per program; the best is reported")
+    parser.add_argument("--foreign-max", type=float, default=0.1,
+                        help="a timed run is clean if other processes held at most this many cores during it")
     parser.add_argument("--newton", choices=["on", "off"], default="off", help="LAMMPS newton setting (in.hooke: off)")
     parser.add_argument("--lmp", default="lmp")
     parser.add_argument("--dem", default=os.path.join(REPO, "build", "tools", "dem_lammps_run"))

@@ -1,1 +1,14 @@
+find_package(CLI11 REQUIRED)
 
+# Scenes, I/O and drivers shared by tests, benchmarks and the command-line tools.
+add_library(dem_tools STATIC lammps_data.cpp)
+add_library(dem::tools ALIAS dem_tools)
+target_link_libraries(dem_tools PUBLIC dem::kernel)
+
+# Runs a LAMMPS data file with the parameters of in.hooke (see bench/side_by_side.py).
+add_executable(dem_lammps_run lammps_run.cpp)
+target_link_libraries(dem_lammps_run PRIVATE dem::tools CLI11::CLI11)
+
+# The quick-start main job: a short 3D chute with a readable summary.
+add_executable(chute_demo chute_demo.cpp)
+target_link_libraries(chute_demo PRIVATE dem::kernel)

@@ -1,0 +1,4 @@
+# Regression suites (label `regression`, run at 1 and 2 threads like the unit suites).
+# Included from tests/CMakeLists.txt with add_subdirectory(regression), after dem_add_suite.
+dem_add_suite(test_lammps_data regression test_lammps_data.cpp)
+target_link_libraries(test_lammps_data PRIVATE dem::tools)

@@ -1,0 +1,158 @@
+// dem_lammps_run: runs a LAMMPS data file (the chute benchmark's data.chute) with the parameters
+// of shared/reference/lammps-chute/in.hooke, through ContactModel{Parametrization::lammps}, so
+// that bench/side_by_side.py can compare it with LAMMPS force for force and second for second.
+//
+//   in.hooke                                     here
+//   pair_style gran/hooke/history 2e5 NULL 50 NULL 0.5 0   --law hooke --kn 2e5 (kt = 2/7 kn)
+//                                                          --gamma-n 50 --gamma-t 0 --mu 0.5
+//   (gran/hertz/history with the same numbers)              --law hertz
+//   timestep 0.0001                               --dt 1e-4
+//   fix gravity 1.0 chute 26.0                    --angle 26
+//   neighbor 0.1 bin                              --skin 0.1
+//   fix freeze on type 2                          --frozen-type 2
+//   thermo 100                                    --thermo 100
+//
+// Output: thermo lines "step ke_trans ke_rot" (kinetic energies of the mobile particles; frozen
+// ones are at rest), then the loop time and atom-steps/s counting every atom, frozen or not, as
+// LAMMPS's "Loop time" and "Performance" lines do. Timing covers the stepping loop and the thermo
+// sums, not the setup (reading, first neighbour build, first forces, dumps), as LAMMPS's loop time.
+#include <CLI/CLI.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "kernel/energy.hpp"
+#include "kernel/simulation.hpp"
+#include "kernel/thread_range.hpp"
+#include "tools/lammps_data.hpp"
+
+namespace {
+
+struct Options {
+  std::string data;
+  std::string law = "hooke";
+  std::uint64_t steps = 1000;
+  double k_n = 2e5;
+  double k_t = -1.0;  // < 0: 2/7 k_n, LAMMPS's NULL
+  double gamma_n = 50.0;
+  double gamma_t = 0.0;  // dampflag 0
+  double mu = 0.5;
+  double dt = 1e-4;
+  double angle = 26.0;
+  double skin = 0.1;
+  int reorder_every = dem::NeighborSettings{}.reorder_every;
+  int frozen_type = 2;
+  std::uint64_t thermo = 100;
+  std::string dump_first, dump_last;
+};
+
+void print_thermo(const dem::Simulation<3>& sim) {
+  const dem::KineticEnergy e = dem::kinetic_energy(sim.particles());
+  std::printf("%10llu %.15g %.15g\n", static_cast<unsigned long long>(sim.steps_done()), e.translational,
+              e.rotational);
+  std::fflush(stdout);
+}
+
+int run(const Options& o) {
+  dem::LammpsData data = dem::read_lammps_data(o.data, o.frozen_type);
+  if (data.frozen_with_velocity > 0)
+    std::fprintf(stderr,
+                 "warning: %zu frozen particles have non-zero velocities in %s; they are set to rest here, "
+                 "while LAMMPS's fix freeze keeps them in the contact damping\n",
+                 data.frozen_with_velocity, o.data.c_str());
+  const std::size_t atoms = data.particles.size();
+
+  dem::SimulationSettings s;
+  s.contact.parametrization = dem::Parametrization::lammps;
+  s.contact.shape = o.law == "hertz" ? dem::ForceShape::hertz : dem::ForceShape::linear;
+  s.contact.k_n = o.k_n;
+  s.contact.k_t = o.k_t < 0.0 ? 2.0 / 7.0 * o.k_n : o.k_t;
+  s.contact.damping_n = o.gamma_n;
+  s.contact.damping_t = o.gamma_t;
+  s.contact.mu = o.mu;
+  s.body_force = dem::BodyForce::chute(o.angle);
+  s.dt = o.dt;
+  s.neighbors.skin = o.skin;
+  s.neighbors.reorder_every = o.reorder_every;
+
+  std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %g x %g, %s, dt %g, angle %g, skin %g, "
+              "%d threads\n",
+              o.data.c_str(), atoms, data.frozen, data.box.length_x, data.box.length_y, s.contact.describe().c_str(),
+              o.dt, o.angle, o.skin, dem::max_threads());
+
+  const auto t_setup = std::chrono::steady_clock::now();
+  dem::Simulation<3> sim(std::move(data.particles), data.box, s);
+  const double setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_setup).count();
+  if (!o.dump_first.empty()) dem::write_lammps_dump(o.dump_first, sim.particles(), sim.box(), sim.steps_done());
+
+  std::printf("#       step ke_trans ke_rot\n");
+  print_thermo(sim);
+  const auto t_loop = std::chrono::steady_clock::now();
+  while (sim.steps_done() < o.steps) {
+    const std::uint64_t left = o.steps - sim.steps_done();
+    const std::uint64_t to_thermo = o.thermo - sim.steps_done() % o.thermo;
+    sim.run(std::min(left, to_thermo));
+    if (sim.steps_done() % o.thermo == 0 || sim.steps_done() == o.steps) print_thermo(sim);
+  }
+  const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
+  if (!o.dump_last.empty()) dem::write_lammps_dump(o.dump_last, sim.particles(), sim.box(), sim.steps_done());
+
+  const auto& nb = sim.neighbors();
+  std::printf("Setup time: %.6f s\n", setup_seconds);
+  std::printf("Loop time: %.6f s for %llu steps with %zu atoms on %d threads\n", loop_seconds,
+              static_cast<unsigned long long>(o.steps), atoms, dem::max_threads());
+  std::printf("Performance: %.6g atom-steps/s\n",
+              loop_seconds > 0.0 ? static_cast<double>(atoms) * static_cast<double>(o.steps) / loop_seconds : 0.0);
+  std::printf("Neighbor builds: %zu, reorders: %zu, lost history: %zu, pairs: %zu, memory: %.1f MB\n", nb.builds(),
+              nb.reorders(), nb.lost_history(), sim.contacts().size(), static_cast<double>(sim.bytes()) / 1e6);
+  const auto mem = sim.memory();
+  const double per = 1.0 / static_cast<double>(sim.particles().size());
+  std::printf("Bytes per particle: %.0f (particles %.0f, pair table %.0f, cell grid and neighbour state %.0f, force slabs %.0f)\n",
+              static_cast<double>(mem.total()) * per, static_cast<double>(mem.particles) * per,
+              static_cast<double>(mem.contacts) * per, static_cast<double>(mem.neighbors) * per,
+              static_cast<double>(mem.slabs) * per);
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  CLI::App app{"Run a LAMMPS data file with the parameters of in.hooke (LAMMPS parametrisation)"};
+  app.add_option("--data", o.data, "LAMMPS data file (atom_style sphere)")->required();
+  app.add_option("--law", o.law, "contact law: hooke (gran/hooke/history) or hertz (gran/hertz/history)")
+      ->check(CLI::IsMember({"hooke", "hertz"}));
+  app.add_option("--steps", o.steps, "number of steps");
+  app.add_option("--kn", o.k_n, "normal stiffness k_n");
+  app.add_option("--kt", o.k_t, "tangential stiffness k_t (default 2/7 k_n)");
+  app.add_option("--gamma-n", o.gamma_n, "normal damping gamma_n (times m_eff)");
+  app.add_option("--gamma-t", o.gamma_t, "tangential damping gamma_t (0: dampflag 0)");
+  app.add_option("--mu", o.mu, "friction coefficient");
+  app.add_option("--dt", o.dt, "time step");
+  app.add_option("--angle", o.angle, "chute angle in degrees");
+  app.add_option("--skin", o.skin, "neighbour skin");
+  app.add_option("--reorder-every", o.reorder_every, "Morton reorder every this many neighbour builds (0: never)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");
+  app.add_option("--thermo", o.thermo, "thermo output every this many steps")->check(CLI::PositiveNumber);
+  app.add_option("--dump-first", o.dump_first, "dump custom file of the state and forces after setup (step 0)");
+  app.add_option("--dump-last", o.dump_last, "dump custom file of the state and forces after the last step");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+  try {
+    return run(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "dem_lammps_run: %s\n", e.what());
+    return 1;
+  }
+}
