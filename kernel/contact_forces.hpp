@@ -21,6 +21,7 @@
 #include "kernel/models/contact_kinematics.hpp"
 #include "kernel/periodic_box.hpp"
 #include "kernel/thread_range.hpp"
+#include "kernel/simd_double8.hpp"
 #include "kernel/touch_scan.hpp"
 
 namespace dem {
@@ -144,32 +145,9 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     TouchingBlock block_hits;
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
       scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits);
-      for (std::size_t m = 0; m < block_hits.count; ++m) {
-        const std::size_t c = block + block_hits.slot[m];
-        const ParticleIndex i = pair_i[c], j = pair_j[c];
-        ContactKinematics k;
-        k.r12 = {block_hits.r_x[m], block_hits.r_y[m], block_hits.r_z[m]};
-        k.dist_sq = block_hits.dist_sq[m];
-        k.radius_i = radius[i];
-        k.radius_j = radius[j];
-        k.inv_mass_i = inv_mass[i];
-        k.inv_mass_j = inv_mass[j];
-        if constexpr (Dim == 3) {
-          k.v12 = {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]};
-          k.omega_i = {wx[i], wy[i], wz[i]};
-          k.omega_j = {wx[j], wy[j], wz[j]};
-        } else {
-          k.v12 = {vx[i] - vx[j], 0.0, vz[i] - vz[j]};
-          k.omega_i = {0.0, wy[i], 0.0};
-          k.omega_j = {0.0, wy[j], 0.0};
-        }
+      // Keeps one contact's new history and adds its forces (thread-private: slab or column).
+      auto store = [&](std::size_t c, ParticleIndex i, ParticleIndex j, const Vec3& shear, const ContactResult& res) {
         std::uint32_t& handle = history[c];
-        Vec3 shear{};
-        if constexpr (Law::k_has_history) {
-          if (handle < ContactTable::k_touching_without_history) shear = pool[handle];
-        }
-        ContactResult res;
-        law.template evaluate<UpdateHistory>(k, shear, dt, res);
         if constexpr (UpdateHistory) {
           if constexpr (Law::k_has_history) {
             if (handle < ContactTable::k_touching_without_history) {
@@ -188,7 +166,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         }
         if constexpr (Mode == ForceAccumulation::gather) {
           table.pair_result[c] = res;
-          continue;
+          return;
         }
         const std::size_t si = i - base, sj = j - base;
         fx[si] += res.force_i.x;
@@ -211,6 +189,93 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         }
         touched_begin = std::min<std::size_t>(touched_begin, i);
         touched_end = std::max<std::size_t>(touched_end, j + 1);
+      };
+#ifdef DEM_SIMD_DOUBLE8
+      if constexpr (Dim == 3) {
+        // Eight contacts at a time through the same law code on Double8 lanes; every 3D contact
+        // takes this path (a short last group runs with idle lanes), so a contact's result never
+        // depends on where a thread's chunk begins: gather mode stays thread-count independent.
+        for (std::size_t m = 0; m < block_hits.count; m += 8) {
+          const std::size_t lanes = std::min<std::size_t>(8, block_hits.count - m);
+          const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
+          alignas(32) std::int32_t lane_i[8], lane_j[8], lane_h[8];
+          std::size_t lane_c[8];
+          for (std::size_t l = 0; l < 8; ++l) {
+            const std::size_t c = block + block_hits.slot[m + (l < lanes ? l : 0)];
+            lane_c[l] = c;
+            lane_i[l] = static_cast<std::int32_t>(pair_i[c]);
+            lane_j[l] = static_cast<std::int32_t>(pair_j[c]);
+            lane_h[l] = Law::k_has_history && history[c] < ContactTable::k_touching_without_history
+                            ? static_cast<std::int32_t>(3 * history[c])
+                            : -1;
+          }
+          const __m256i vi = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_i));
+          const __m256i vj = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_j));
+          auto gather = [](__m256i index, const double* base) { return Double8(_mm512_i32gather_pd(index, base, 8)); };
+          ContactKinematicsT<Double8> k;
+          k.r12 = {_mm512_maskz_loadu_pd(live, block_hits.r_x + m), _mm512_maskz_loadu_pd(live, block_hits.r_y + m),
+                   _mm512_maskz_loadu_pd(live, block_hits.r_z + m)};
+          // Idle lanes repeat lane 0's distance, so they compute finite numbers that are dropped.
+          k.dist_sq = _mm512_mask_loadu_pd(_mm512_set1_pd(block_hits.dist_sq[m]), live, block_hits.dist_sq + m);
+          k.radius_i = gather(vi, radius);
+          k.radius_j = gather(vj, radius);
+          k.inv_mass_i = gather(vi, inv_mass);
+          k.inv_mass_j = gather(vj, inv_mass);
+          k.v12 = {gather(vi, vx) - gather(vj, vx), gather(vi, vy) - gather(vj, vy), gather(vi, vz) - gather(vj, vz)};
+          k.omega_i = {gather(vi, wx), gather(vi, wy), gather(vi, wz)};
+          k.omega_j = {gather(vj, wx), gather(vj, wy), gather(vj, wz)};
+          Vec3T<Double8> shear;
+          if constexpr (Law::k_has_history) {
+            const __m256i vh = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_h));
+            const __mmask8 kept = _mm256_cmpge_epi32_mask(vh, _mm256_setzero_si256());
+            const double* base_u = reinterpret_cast<const double*>(pool.data());
+            const __m512d zero = _mm512_setzero_pd();
+            shear = {_mm512_mask_i32gather_pd(zero, kept, vh, base_u, 8),
+                     _mm512_mask_i32gather_pd(zero, kept, vh, base_u + 1, 8),
+                     _mm512_mask_i32gather_pd(zero, kept, vh, base_u + 2, 8)};
+          }
+          ContactResultT<Double8> res;
+          law.template evaluate<UpdateHistory>(k, shear, dt, res);
+          alignas(64) double out[12][8];
+          const Double8* parts[12] = {&res.force_i.x,  &res.force_i.y,  &res.force_i.z,  &res.torque_i.x,
+                                      &res.torque_i.y, &res.torque_i.z, &res.torque_j.x, &res.torque_j.y,
+                                      &res.torque_j.z, &shear.x,        &shear.y,        &shear.z};
+          for (int q = 0; q < 12; ++q) _mm512_store_pd(out[q], parts[q]->v);
+          for (std::size_t l = 0; l < lanes; ++l) {
+            const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
+                                  {out[6][l], out[7][l], out[8][l]}};
+            store(lane_c[l], pair_i[lane_c[l]], pair_j[lane_c[l]], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+          }
+        }
+        continue;
+      }
+#endif
+      for (std::size_t m = 0; m < block_hits.count; ++m) {
+        const std::size_t c = block + block_hits.slot[m];
+        const ParticleIndex i = pair_i[c], j = pair_j[c];
+        ContactKinematics k;
+        k.r12 = {block_hits.r_x[m], block_hits.r_y[m], block_hits.r_z[m]};
+        k.dist_sq = block_hits.dist_sq[m];
+        k.radius_i = radius[i];
+        k.radius_j = radius[j];
+        k.inv_mass_i = inv_mass[i];
+        k.inv_mass_j = inv_mass[j];
+        if constexpr (Dim == 3) {
+          k.v12 = {vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]};
+          k.omega_i = {wx[i], wy[i], wz[i]};
+          k.omega_j = {wx[j], wy[j], wz[j]};
+        } else {
+          k.v12 = {vx[i] - vx[j], 0.0, vz[i] - vz[j]};
+          k.omega_i = {0.0, wy[i], 0.0};
+          k.omega_j = {0.0, wy[j], 0.0};
+        }
+        Vec3 shear{};
+        if constexpr (Law::k_has_history) {
+          if (history[c] < ContactTable::k_touching_without_history) shear = pool[history[c]];
+        }
+        ContactResult res;
+        law.template evaluate<UpdateHistory>(k, shear, dt, res);
+        store(c, i, j, shear, res);
       }
     }
     if (slab) {

@@ -77,13 +77,18 @@ struct CarriedHistory {
   Vec3 shear;
 };
 
+// In pair order; each chunk is collected by its own thread, then the pieces are joined in order.
 template <int Dim>
 std::vector<CarriedHistory> carry_history(const ContactTable& table, const ParticleColumns<Dim>& p) {
-  std::vector<CarriedHistory> carried;
-  for (std::size_t t = 0; t < table.chunks(); ++t)
+  const std::size_t chunks = table.chunks();
+  std::vector<std::vector<CarriedHistory>> pieces(chunks);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (std::size_t t = 0; t < chunks; ++t)
     for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
       if (table.history[c] < ContactTable::k_touching_without_history)
-        carried.push_back({p.id[table.pair_i[c]], p.id[table.pair_j[c]], table.pools[t][table.history[c]]});
+        pieces[t].push_back({p.id[table.pair_i[c]], p.id[table.pair_j[c]], table.pools[t][table.history[c]]});
+  std::vector<CarriedHistory> carried;
+  for (auto& piece : pieces) carried.insert(carried.end(), piece.begin(), piece.end());
   return carried;
 }
 

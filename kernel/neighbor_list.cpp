@@ -56,7 +56,6 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
     if (dot(r, r) < reach * reach) out.push_back(j);
   };
   std::vector<IndexRange> ranges(threads);
-  candidates_.resize(threads);
   if (!uses_grid_) {
     // Boxes narrower than three cells (few-particle tests): every pair is a candidate.
     for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
@@ -96,49 +95,29 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
     }
     for (int t = 0; t < threads; ++t) ranges[t] = {start[first_cell[t]], start[first_cell[t + 1]]};
     emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
-      // Per cell, the candidates of its forward neighbourhood are copied into one contiguous
-      // buffer with their periodic image shift applied: cell r's own members first, then the
-      // others. Each i then scans one predictable loop, without minimum-image branches or the
-      // mispredicted exits of many 1-2 particle cell loops.
-      CandidateBuffer& cand = candidates_[t];
+      std::uint32_t near[27];
       std::size_t used = 0;
       for (std::uint32_t r = first_cell[t]; r < first_cell[t + 1]; ++r) {
         if (start[r] == start[r + 1]) continue;
-        cand.clear();
-        const CellCoord c = grid_.coord_of_rank(r);
-        cand.append_cell(p, start[r], start[r + 1], 0.0, 0.0);
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int z = c.z + dz;
-          if (z < 0 || z >= grid_.nz()) continue;
-          for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-            const int y = c.y + dy;
-            const int wy = (y + grid_.ny()) % grid_.ny();
-            const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int x = c.x + dx;
-              const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), wy, z});
-              if (q <= r) continue;  // earlier cells along the curve hold only j < i; r is already in
-              const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
-              cand.append_cell(p, start[q], start[q + 1], shift_x, shift_y);
-            }
-          }
-        }
-        const std::size_t total = cand.size;
-        const std::uint32_t own = start[r + 1] - start[r];
-        if (out.size() < used + own * total) out.resize(2 * (used + own * total));
-        for (std::uint32_t k = 0; k < own; ++k) {
-          const std::uint32_t i = start[r] + k;
+        int count = neighbour_ranks(grid_.coord_of_rank(r), near);
+        count = static_cast<int>(std::remove_if(near, near + count, [&](std::uint32_t q) { return q < r; }) - near);
+        std::size_t candidates = 0;
+        for (int k = 0; k < count; ++k) candidates += start[near[k] + 1] - start[near[k]];
+        for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
+          if (out.size() < used + candidates) out.resize(2 * (used + candidates));
           const std::size_t before = used;
-          const double xi = cand.x[k], yi = cand.y[k], zi = cand.z[k], ri = cand.r[k] + settings_.skin;
-          const std::uint8_t frozen_i = cand.frozen[k];
-          for (std::size_t m = k + 1; m < total; ++m) {
-            // Branch-free append: the slot is always written and kept only when the pair is close
-            // (a branch would mispredict about half the time). The relative margin 1e-12 makes
-            // rounding of the image shift never drop a pair at the edge of the skin.
-            const double dx = xi - cand.x[m], dy = yi - cand.y[m], dz = zi - cand.z[m];
-            const double reach = ri + cand.r[m];
-            out[used] = cand.j[m];
-            used += (dx * dx + dy * dy + dz * dz < reach * reach * (1.0 + 1e-12)) & !(frozen_i & cand.frozen[m]);
+          const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
+          const bool frozen_i = p.frozen[i];
+          for (int k = 0; k < count; ++k) {
+            const std::uint32_t q = near[k];
+            for (std::uint32_t j = q == r ? i + 1 : start[q]; j < start[q + 1]; ++j) {
+              // Branch-free append: about half the candidates are kept, which a branch would
+              // mispredict; the slot is always written and kept only when the pair is close.
+              const Vec3 d = box.separation<Dim>(xi, yi, zi, p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+              const double reach = ri + p.radius[j];
+              out[used] = j;
+              used += (dot(d, d) < reach * reach) & !(frozen_i && p.frozen[j]);
+            }
           }
           counts[i] = static_cast<std::uint32_t>(used - before);
         }
@@ -195,27 +174,6 @@ void NeighborList<Dim>::emit_rows(std::size_t n, const std::vector<IndexRange>& 
                 static_cast<ParticleIndex>(i));
     // Scratch is released, not kept for the next build: it would double the table's memory.
     std::vector<ParticleIndex>().swap(thread_pairs_[thread_id()]);
-  }
-}
-
-template <int Dim>
-void NeighborList<Dim>::CandidateBuffer::append_cell(const ParticleColumns<Dim>& p, std::uint32_t begin,
-                                                     std::uint32_t end, double shift_x, double shift_y) {
-  const std::size_t at = size, count = end - begin;
-  size += count;
-  if (j.size() < size) {
-    for (auto* v : {&x, &y, &z, &r}) v->resize(2 * size);
-    j.resize(2 * size);
-    frozen.resize(2 * size);
-  }
-  for (std::size_t k = 0; k < count; ++k) {
-    const std::size_t s = begin + k;
-    j[at + k] = static_cast<ParticleIndex>(s);
-    x[at + k] = p.pos_x[s] + shift_x;
-    y[at + k] = p.pos_y[s] + shift_y;
-    z[at + k] = p.pos_z[s];
-    r[at + k] = p.radius[s];
-    frozen[at + k] = p.frozen[s];
   }
 }
 

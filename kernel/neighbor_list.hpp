@@ -59,17 +59,6 @@ class NeighborList {
   std::vector<double> ref_x_, ref_y_, ref_z_;
   std::vector<ParticleIndex> slot_of_id_;
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread
-  // Scratch of the sorted-slot build: one cell's forward neighbourhood, image-shifted.
-  struct CandidateBuffer {
-    std::vector<ParticleIndex> j;
-    std::vector<double> x, y, z, r;
-    std::vector<std::uint8_t> frozen;
-    std::size_t size = 0;  // entries in use (the vectors only grow)
-    void clear() { size = 0; }
-    void append_cell(const ParticleColumns<Dim>& p, std::uint32_t begin, std::uint32_t end, double shift_x,
-                     double shift_y);
-  };
-  std::vector<CandidateBuffer> candidates_;
   std::size_t builds_ = 0, reorders_ = 0, lost_history_ = 0;
 };
 

@@ -26,9 +26,11 @@ namespace dem {
 
 constexpr std::size_t k_touch_block = 256;
 
+// Sized one SIMD group beyond the block, so eight-lane loads past the last hit stay in bounds.
 struct TouchingBlock {
-  std::uint32_t slot[k_touch_block];  // pair index relative to the block start
-  double r_x[k_touch_block], r_y[k_touch_block], r_z[k_touch_block], dist_sq[k_touch_block];
+  static constexpr std::size_t k_capacity = k_touch_block + 8;
+  std::uint32_t slot[k_capacity];  // pair index relative to the block start
+  double r_x[k_capacity], r_y[k_capacity], r_z[k_capacity], dist_sq[k_capacity];
   std::size_t count = 0;
 };
 

@@ -85,11 +85,14 @@ struct ParticleColumns {
     const_cast<ParticleColumns*>(this)->for_each_column([&](const auto& column) { f(column); });
   }
 
-  // Moves every column so that new slot s holds what old slot new_to_old[s] held.
+  // Moves every column so that new slot s holds what old slot new_to_old[s] held (each column's
+  // gather split across threads; one column of scratch at a time).
   void apply_permutation(const std::vector<ParticleIndex>& new_to_old) {
+    const std::size_t n = new_to_old.size();
     for_each_column([&](auto& column) {
       auto moved = column;
-      for (std::size_t s = 0; s < new_to_old.size(); ++s) moved[s] = column[new_to_old[s]];
+#pragma omp parallel for schedule(static)
+      for (std::size_t s = 0; s < n; ++s) moved[s] = column[new_to_old[s]];
       column.swap(moved);
     });
   }

@@ -9,20 +9,26 @@
 
 namespace dem {
 
-struct ContactKinematics {
-  Vec3 r12;          // r_i - r_j (minimum image)
-  double dist_sq;    // |r12|^2, already known to be below (R_i + R_j)^2
-  double radius_i, radius_j;
-  double inv_mass_i, inv_mass_j;  // 0 for frozen particles
-  Vec3 v12;          // v_i - v_j
-  Vec3 omega_i, omega_j;
+// R is double, or Double8 for eight contacts at once (kernel/simd_double8.hpp).
+template <class R>
+struct ContactKinematicsT {
+  Vec3T<R> r12;      // r_i - r_j (minimum image)
+  R dist_sq;         // |r12|^2, already known to be below (R_i + R_j)^2
+  R radius_i, radius_j;
+  R inv_mass_i, inv_mass_j;  // 0 for frozen particles
+  Vec3T<R> v12;      // v_i - v_j
+  Vec3T<R> omega_i, omega_j;
 };
 
-struct ContactResult {
-  Vec3 force_i;
-  Vec3 torque_i;
-  Vec3 torque_j;
+template <class R>
+struct ContactResultT {
+  Vec3T<R> force_i;
+  Vec3T<R> torque_i;
+  Vec3T<R> torque_j;
 };
+
+using ContactKinematics = ContactKinematicsT<double>;
+using ContactResult = ContactResultT<double>;
 
 enum class ForceShape { linear, hertz };
 

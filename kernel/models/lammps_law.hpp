@@ -26,48 +26,46 @@ struct LammpsLaw {
 
   double k_n = 0.0, k_t = 0.0, gamma_n = 0.0, gamma_t = 0.0, mu = 0.0;
 
-  template <bool UpdateHistory>
-  void evaluate(const ContactKinematics& c, Vec3& shear, double dt, ContactResult& out) const {
-    const double dist = std::sqrt(c.dist_sq);
-    const double inv_dist = 1.0 / dist;
-    const double inv_dist_sq = inv_dist * inv_dist;
-    const double radius_sum = c.radius_i + c.radius_j;
-    const double v12_dot_r = dot(c.v12, c.r12);
-    const Vec3 v_n = (v12_dot_r * inv_dist_sq) * c.r12;
-    const double m_eff = 1.0 / (c.inv_mass_i + c.inv_mass_j);
-    double normal_scalar = k_n * (radius_sum - dist) * inv_dist - m_eff * gamma_n * v12_dot_r * inv_dist_sq;
-    double hertz = 1.0;
+  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select.
+  template <bool UpdateHistory, class R>
+  void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& shear, double dt, ContactResultT<R>& out) const {
+    using std::fabs;
+    using std::sqrt;
+    const R dist = sqrt(c.dist_sq);
+    const R inv_dist = R(1.0) / dist;
+    const R inv_dist_sq = inv_dist * inv_dist;
+    const R radius_sum = c.radius_i + c.radius_j;
+    const R v12_dot_r = dot(c.v12, c.r12);
+    const Vec3T<R> v_n = (v12_dot_r * inv_dist_sq) * c.r12;
+    const R m_eff = R(1.0) / (c.inv_mass_i + c.inv_mass_j);
+    R normal_scalar = R(k_n) * (radius_sum - dist) * inv_dist - m_eff * R(gamma_n) * v12_dot_r * inv_dist_sq;
+    R hertz = R(1.0);
     if constexpr (Shape == ForceShape::hertz) {
-      hertz = std::sqrt((radius_sum - dist) * c.radius_i * c.radius_j / radius_sum);
-      normal_scalar *= hertz;
+      hertz = sqrt((radius_sum - dist) * c.radius_i * c.radius_j / radius_sum);
+      normal_scalar = normal_scalar * hertz;
     }
     out.force_i = normal_scalar * c.r12;
     if constexpr (Friction) {
-      const Vec3 spin = inv_dist * (c.radius_i * c.omega_i + c.radius_j * c.omega_j);
-      const Vec3 v_t = c.v12 - v_n - cross(spin, c.r12);
-      Vec3 s = shear;
-      if constexpr (UpdateHistory) s += dt * v_t;
-      const bool had_displacement = dot(s, s) != 0.0;  // before the projection, as LAMMPS tests it
+      const Vec3T<R> spin = inv_dist * (c.radius_i * c.omega_i + c.radius_j * c.omega_j);
+      const Vec3T<R> v_t = c.v12 - v_n - cross(spin, c.r12);
+      Vec3T<R> s = shear;
+      if constexpr (UpdateHistory) s += R(dt) * v_t;
+      const auto had_displacement = dot(s, s) != R(0.0);  // before the projection, as LAMMPS tests it
       if constexpr (UpdateHistory) s -= (dot(s, c.r12) * inv_dist_sq) * c.r12;
-      const double damp_t = TangentialDamping ? m_eff * gamma_t : 0.0;
-      Vec3 force_t = -hertz * (k_t * s + damp_t * v_t);
-      const double limit = mu * std::fabs(normal_scalar * dist);
-      const double force_t_sq = dot(force_t, force_t);
-      if (force_t_sq > limit * limit) {  // squares: no square root unless the contact slides
-        if (had_displacement) {
-          const double ratio = limit / std::sqrt(force_t_sq);
-          if constexpr (UpdateHistory) {
-            const Vec3 damp_part = (damp_t / k_t) * v_t;
-            s = ratio * (s + damp_part) - damp_part;
-          }
-          force_t *= ratio;
-        } else {
-          force_t = Vec3{};
-        }
+      const R damp_t = TangentialDamping ? m_eff * R(gamma_t) : R(0.0);
+      Vec3T<R> force_t = -hertz * (R(k_t) * s + damp_t * v_t);
+      const R limit = R(mu) * fabs(normal_scalar * dist);
+      const R force_t_sq = dot(force_t, force_t);
+      const auto capped = force_t_sq > limit * limit;
+      const R ratio = select(capped, limit / sqrt(force_t_sq), R(1.0));
+      if constexpr (UpdateHistory) {
+        const Vec3T<R> damp_part = (damp_t / R(k_t)) * v_t;
+        s = select(capped & had_displacement, ratio * (s + damp_part) - damp_part, s);
       }
+      force_t = select(capped, select(had_displacement, ratio * force_t, Vec3T<R>{}), force_t);
       if constexpr (UpdateHistory) shear = s;
       out.force_i += force_t;
-      const Vec3 n_cross_f = inv_dist * cross(c.r12, force_t);
+      const Vec3T<R> n_cross_f = inv_dist * cross(c.r12, force_t);
       out.torque_i = -c.radius_i * n_cross_f;
       out.torque_j = -c.radius_j * n_cross_f;
     }

@@ -17,6 +17,7 @@
 // component that a finite step leaves is then removed, so u_t stays in the tangent plane as the
 // continuous equation guarantees. The Coulomb cap truncates u_t so that the capped force is
 // exactly reproduced: u_t = -F_t / (k_s f) - tau_s v_t.
+// The law is written over a number type R (double, or eight contacts in a Double8).
 //
 // Compile-time traits: Friction = false (mu = 0) removes the tangential force, the history and the
 // torque; TangentialDamping = false (tau_s = 0, Table I) removes the tangential dashpot.
@@ -36,44 +37,45 @@ struct PaperLaw {
 
   double k_n = 0.0, k_s = 0.0, tau_n = 0.0, tau_s = 0.0, mu = 0.0;
 
+  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select.
   // flops: ~60 for the normal part, ~90 more with friction; no memory traffic of its own.
-  template <bool UpdateHistory>
-  void evaluate(const ContactKinematics& c, Vec3& u_t, double dt, ContactResult& out) const {
-    const double dist = std::sqrt(c.dist_sq);
-    const double inv_dist = 1.0 / dist;
-    const double contact_diameter = c.radius_i + c.radius_j;
-    const double delta = contact_diameter - dist;                       // (1)
-    const Vec3 n = c.r12 * inv_dist;
-    const Vec3 v_n = dot(c.v12, n) * n;                                  // (2)
-    double f = 1.0;
-    if constexpr (Shape == ForceShape::hertz) f = std::sqrt(delta / contact_diameter);
-    const Vec3 force_n = (k_n * f) * (delta * n - tau_n * v_n);          // (5)
+  template <bool UpdateHistory, class R>
+  void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& u_t, double dt, ContactResultT<R>& out) const {
+    using std::sqrt;
+    const R dist = sqrt(c.dist_sq);
+    const R inv_dist = R(1.0) / dist;
+    const R contact_diameter = c.radius_i + c.radius_j;
+    const R delta = contact_diameter - dist;                             // (1)
+    const Vec3T<R> n = c.r12 * inv_dist;
+    const Vec3T<R> v_n = dot(c.v12, n) * n;                              // (2)
+    R f = R(1.0);
+    if constexpr (Shape == ForceShape::hertz) f = sqrt(delta / contact_diameter);
+    const Vec3T<R> force_n = (R(k_n) * f) * (delta * n - R(tau_n) * v_n);  // (5)
     out.force_i = force_n;
     if constexpr (Friction) {
-      const double lever_i = c.radius_i / contact_diameter;
-      const double lever_j = c.radius_j / contact_diameter;
-      const Vec3 spin = lever_i * c.omega_i + lever_j * c.omega_j;
-      const Vec3 v_t = c.v12 - v_n - cross(spin, c.r12);                 // (3)
-      Vec3 u = u_t;
+      const R lever_i = c.radius_i / contact_diameter;
+      const R lever_j = c.radius_j / contact_diameter;
+      const Vec3T<R> spin = lever_i * c.omega_i + lever_j * c.omega_j;
+      const Vec3T<R> v_t = c.v12 - v_n - cross(spin, c.r12);             // (3)
+      Vec3T<R> u = u_t;
       if constexpr (UpdateHistory) {
-        u += dt * (v_t - (dot(u, c.v12) * inv_dist * inv_dist) * c.r12);  // (4)
+        u += R(dt) * (v_t - (dot(u, c.v12) * inv_dist * inv_dist) * c.r12);  // (4)
         u -= dot(u, n) * n;
       }
-      const double k_s_f = k_s * f;
-      Vec3 force_t = -k_s_f * u;                                         // (6)
-      if constexpr (TangentialDamping) force_t -= (k_s_f * tau_s) * v_t;
-      const double limit_sq = mu * mu * dot(force_n, force_n);
-      const double force_t_sq = dot(force_t, force_t);
-      if (force_t_sq > limit_sq) {
-        force_t *= std::sqrt(limit_sq / force_t_sq);
-        if constexpr (UpdateHistory) {
-          u = (-1.0 / k_s_f) * force_t;
-          if constexpr (TangentialDamping) u -= tau_s * v_t;
-        }
+      const R k_s_f = R(k_s) * f;
+      Vec3T<R> force_t = -k_s_f * u;                                     // (6)
+      if constexpr (TangentialDamping) force_t -= (k_s_f * R(tau_s)) * v_t;
+      const R limit_sq = R(mu * mu) * dot(force_n, force_n);
+      const R force_t_sq = dot(force_t, force_t);
+      const auto capped = force_t_sq > limit_sq;
+      force_t = select(capped, sqrt(limit_sq / force_t_sq) * force_t, force_t);
+      if constexpr (UpdateHistory) {
+        Vec3T<R> truncated = (R(-1.0) / k_s_f) * force_t;
+        if constexpr (TangentialDamping) truncated -= R(tau_s) * v_t;
+        u_t = select(capped, truncated, u);
       }
-      if constexpr (UpdateHistory) u_t = u;
       out.force_i += force_t;
-      const Vec3 r_cross_f = cross(c.r12, force_t);
+      const Vec3T<R> r_cross_f = cross(c.r12, force_t);
       out.torque_i = -lever_i * r_cross_f;
       out.torque_j = -lever_j * r_cross_f;
     }
