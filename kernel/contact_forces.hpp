@@ -144,7 +144,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
     TouchingBlock block_hits;
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
-      scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits);
+      scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits,
+                                        table.uniform_diameter);
       // Keeps one contact's new history and adds its forces (thread-private: slab or column).
       auto store = [&](std::size_t c, ParticleIndex i, ParticleIndex j, const Vec3& shear, const ContactResult& res) {
         std::uint32_t& handle = history[c];

@@ -33,6 +33,7 @@ struct ContactTable {
   std::vector<std::uint32_t> row_start;       // pairs of i: [row_start[i], row_start[i + 1])
   std::vector<std::size_t> chunk_start;       // chunk t: pairs [chunk_start[t], chunk_start[t + 1])
   std::vector<std::vector<Vec3>> pools;       // u_t of touching pairs, one pool per chunk
+  double uniform_diameter = 0.0;              // > 0: every particle has this diameter (set at build)
   std::vector<std::vector<std::uint32_t>> free_handles;  // per chunk: pool entries free for reuse
 
   // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in

@@ -21,8 +21,13 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
   const std::vector<CarriedHistory> carried = carry_history(table, p);
   wrap_into_box(p, box);
   const bool reorder = settings_.reorder_every > 0 && builds_ % settings_.reorder_every == 0;
-  double max_radius = 0.0;
-  for (double r : p.radius) max_radius = std::max(max_radius, r);
+  double max_radius = 0.0, min_radius = p.radius.empty() ? 0.0 : p.radius[0];
+  for (double r : p.radius) {
+    max_radius = std::max(max_radius, r);
+    min_radius = std::min(min_radius, r);
+  }
+  // Exactly equal radii: then R_i + R_j is the same double for every pair.
+  table.uniform_diameter = max_radius == min_radius ? max_radius + min_radius : 0.0;
   const double cutoff = 2.0 * max_radius + settings_.skin;
   uses_grid_ = grid_.build(p, box, cutoff);
   if (reorder && uses_grid_) {

@@ -48,8 +48,11 @@ struct TouchScanInput {
 
 // Scans pairs [begin, end) (end - begin <= k_touch_block). ResetHistory: drop the history handles
 // of pairs not touching (false for the setup force call, which must not change state).
+// uniform_diameter > 0 says every particle has that diameter (the paper's monodisperse scenes):
+// the contact distance is then a constant and the two radius gathers per pair are skipped.
 template <int Dim, bool ResetHistory>
-inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size_t end, TouchingBlock& out) {
+inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size_t end, TouchingBlock& out,
+                          double uniform_diameter) {
   std::size_t count = 0;
   std::size_t c = begin;
   const double lx = in.length_x, ly = in.length_y;
@@ -72,7 +75,10 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       dy = _mm512_mask_add_pd(dy, _mm512_cmp_pd_mask(dy, v_neg_half_ly, _CMP_LT_OQ), dy, v_ly);
       // Same operation order as dot(): x*x + y*y + z*z, left to right.
       const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
-      const __m512d reach = _mm512_add_pd(_mm512_i32gather_pd(vi, in.radius, 8), _mm512_i32gather_pd(vj, in.radius, 8));
+      const __m512d reach =
+          uniform_diameter > 0.0
+              ? _mm512_set1_pd(uniform_diameter)
+              : _mm512_add_pd(_mm512_i32gather_pd(vi, in.radius, 8), _mm512_i32gather_pd(vj, in.radius, 8));
       const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
       _mm256_mask_compressstoreu_epi32(out.slot + count, hit, slot);
@@ -99,7 +105,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     const double dy = Dim == 3 ? PeriodicBox::min_image(in.pos_y[i] - in.pos_y[j], ly) : 0.0;
     const double dz = in.pos_z[i] - in.pos_z[j];
     const double d2 = dx * dx + dy * dy + dz * dz;
-    const double reach = in.radius[i] + in.radius[j];
+    const double reach = uniform_diameter > 0.0 ? uniform_diameter : in.radius[i] + in.radius[j];
     const bool hit = d2 < reach * reach;
     out.slot[count] = static_cast<std::uint32_t>(c - begin);
     out.r_x[count] = dx;
