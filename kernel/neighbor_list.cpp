@@ -5,6 +5,7 @@
 #include <string>
 
 #include "integrators/velocity_verlet.hpp"
+#include "kernel/simd_double8.hpp"
 #include "kernel/thread_range.hpp"
 
 namespace dem {
@@ -48,6 +49,51 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
   ref_z_ = p.pos_z;
   ++builds_;
 }
+
+namespace {
+
+// Appends to out the slots j in [first, end) within R_i + R_j + skin of the point (x, y, z) (the
+// image-shifted i), except frozen-frozen pairs; returns how many. Branch-free: about half the
+// candidates are kept, which a branch would mispredict. Eight at a time with AVX-512, from
+// contiguous (unit-stride) slots; out must have room for end - first + 8 entries.
+template <int Dim>
+inline std::size_t keep_close(const ParticleColumns<Dim>& p, std::uint32_t first, std::uint32_t end, double x,
+                              double y, double z, double reach_i, std::uint8_t frozen_i, ParticleIndex* out) {
+  std::size_t kept = 0;
+  std::uint32_t j = first;
+#ifdef DEM_SIMD_DOUBLE8
+  if constexpr (Dim == 3) {
+    const __m512d vx = _mm512_set1_pd(x), vy = _mm512_set1_pd(y), vz = _mm512_set1_pd(z);
+    const __m512d vr = _mm512_set1_pd(reach_i), margin = _mm512_set1_pd(1.0 + 1e-12);
+    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    for (; j < end; j += 8) {
+      const __mmask8 live = static_cast<__mmask8>(end - j >= 8 ? 0xffu : (1u << (end - j)) - 1u);
+      const __m512d dx = _mm512_sub_pd(vx, _mm512_maskz_loadu_pd(live, p.pos_x.data() + j));
+      const __m512d dy = _mm512_sub_pd(vy, _mm512_maskz_loadu_pd(live, p.pos_y.data() + j));
+      const __m512d dz = _mm512_sub_pd(vz, _mm512_maskz_loadu_pd(live, p.pos_z.data() + j));
+      const __m512d reach = _mm512_add_pd(vr, _mm512_maskz_loadu_pd(live, p.radius.data() + j));
+      const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
+      __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, _mm512_mul_pd(_mm512_mul_pd(reach, reach), margin), _CMP_LT_OQ);
+      if (frozen_i) {
+        const __m128i f = _mm_maskz_loadu_epi8(live, p.frozen.data() + j);
+        hit = static_cast<__mmask8>(hit & ~_mm_test_epi8_mask(f, f));
+      }
+      _mm256_mask_compressstoreu_epi32(out + kept, hit, _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(j))));
+      kept += static_cast<std::size_t>(__builtin_popcount(hit));
+    }
+    return kept;
+  }
+#endif
+  for (; j < end; ++j) {
+    const double dx = x - p.pos_x[j], dy = Dim == 3 ? y - p.pos_y[j] : 0.0, dz = z - p.pos_z[j];
+    const double reach = reach_i + p.radius[j];
+    out[kept] = j;
+    kept += (dx * dx + dy * dy + dz * dz < reach * reach * (1.0 + 1e-12)) & !(frozen_i && p.frozen[j]);
+  }
+  return kept;
+}
+
+}  // namespace
 
 template <int Dim>
 void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table) {
@@ -100,29 +146,50 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
     }
     for (int t = 0; t < threads; ++t) ranges[t] = {start[first_cell[t]], start[first_cell[t + 1]]};
     emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
-      std::uint32_t near[27];
+      // Per cell: the slot ranges of the cell itself and of its forward neighbours (slots are
+      // sorted by cell, so each neighbour cell is one contiguous range), with the periodic image
+      // shift of each. Each i then tests every range with no minimum-image branch.
+      struct SlotRange {
+        std::uint32_t begin, end;
+        double shift_x, shift_y;
+      };
+      SlotRange near[27];
       std::size_t used = 0;
       for (std::uint32_t r = first_cell[t]; r < first_cell[t + 1]; ++r) {
         if (start[r] == start[r + 1]) continue;
-        int count = neighbour_ranks(grid_.coord_of_rank(r), near);
-        count = static_cast<int>(std::remove_if(near, near + count, [&](std::uint32_t q) { return q < r; }) - near);
+        const CellCoord c = grid_.coord_of_rank(r);
+        int count = 0;
         std::size_t candidates = 0;
-        for (int k = 0; k < count; ++k) candidates += start[near[k] + 1] - start[near[k]];
+        near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
+        for (int dz = -1; dz <= 1; ++dz) {
+          const int z = c.z + dz;
+          if (z < 0 || z >= grid_.nz()) continue;
+          for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+            const int y = c.y + dy;
+            const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int x = c.x + dx;
+              const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
+              if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
+              const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
+              near[count++] = {start[q], start[q + 1], shift_x, shift_y};
+              candidates += start[q + 1] - start[q];
+            }
+          }
+        }
+        candidates += start[r + 1] - start[r];
+        const std::uint32_t members = start[r + 1] - start[r];
+        if (out.size() < used + members * candidates + 8) out.resize(2 * (used + members * candidates + 8));
         for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
-          if (out.size() < used + candidates) out.resize(2 * (used + candidates));
           const std::size_t before = used;
           const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
-          const bool frozen_i = p.frozen[i];
+          const std::uint8_t frozen_i = p.frozen[i];
           for (int k = 0; k < count; ++k) {
-            const std::uint32_t q = near[k];
-            for (std::uint32_t j = q == r ? i + 1 : start[q]; j < start[q + 1]; ++j) {
-              // Branch-free append: about half the candidates are kept, which a branch would
-              // mispredict; the slot is always written and kept only when the pair is close.
-              const Vec3 d = box.separation<Dim>(xi, yi, zi, p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-              const double reach = ri + p.radius[j];
-              out[used] = j;
-              used += (dot(d, d) < reach * reach) & !(frozen_i && p.frozen[j]);
-            }
+            const std::uint32_t first = k == 0 ? i + 1 : near[k].begin;
+            // The relative margin 1e-12 keeps rounding of the image shift from dropping a pair at
+            // the very edge of the skin.
+            used += keep_close<Dim>(p, first, near[k].end, xi - near[k].shift_x, yi - near[k].shift_y, zi, ri,
+                                    frozen_i, out.data() + used);
           }
           counts[i] = static_cast<std::uint32_t>(used - before);
         }
