@@ -1,3 +1,5 @@
 find_package(benchmark REQUIRED)
 add_executable(bench_stages bench_stages.cpp)
 target_link_libraries(bench_stages PRIVATE dem::kernel benchmark::benchmark)
+add_executable(bench_chute bench_chute.cpp)
+target_link_libraries(bench_chute PRIVATE dem::tools benchmark::benchmark)

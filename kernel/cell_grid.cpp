@@ -35,7 +35,7 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
   inv_cell_y_ = Dim == 3 ? ny / box.length_y : 0.0;
   inv_cell_z_ = 1.0 / cutoff;
   z_min_ = z_lo;
-  if (reshaped) rank_cells_along_morton_curve();
+  if (reshaped) rank_cells();
 
   // Count, prefix sum, fill. The fill walks particles in slot order: stable and deterministic.
   const std::size_t cells = rank_of_cell_.size();
@@ -58,14 +58,18 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
 }
 
 template <int Dim>
-void CellGrid<Dim>::rank_cells_along_morton_curve() {
+void CellGrid<Dim>::rank_cells() {
   const std::size_t cells = static_cast<std::size_t>(nx_) * ny_ * nz_;
   std::vector<std::pair<std::uint64_t, std::uint32_t>> code_and_cell(cells);
   for (int z = 0; z < nz_; ++z)
     for (int y = 0; y < ny_; ++y)
       for (int x = 0; x < nx_; ++x) {
         const std::uint32_t linear = static_cast<std::uint32_t>((z * ny_ + y) * nx_ + x);
-        const std::uint64_t code = Dim == 3 ? morton_encode_3(x, y, z) : morton_encode_2(x, z);
+        std::uint64_t code = 0;
+        if (order_ == CellOrder::morton)
+          code = Dim == 3 ? morton_encode_3(x, y, z) : morton_encode_2(x, z);
+        else
+          code = (static_cast<std::uint64_t>(x) * ny_ + y) * nz_ + z;
         code_and_cell[linear] = {code, linear};
       }
   std::sort(code_and_cell.begin(), code_and_cell.end());

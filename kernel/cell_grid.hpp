@@ -1,4 +1,11 @@
-// Cell list over the periodic box, with cells numbered along a Morton (Z-order) curve.
+// Cell list over the periodic box, with cells numbered along a space-filling order.
+//
+// Two orders (CellOrder): `morton`, the Z-order curve; and `columns`, x slowest, then y, z fastest,
+// so that each vertical column of cells is consecutive. Chute scenes are thin slabs (tens of cells
+// in z, many in x and y): in column order the three cells (x, y, z-1..z+1) are one contiguous slot
+// range and every neighbour lies within about two y-z planes of slots, while the Z-order curve
+// puts a share of neighbours half the system away. Measured on data.chute (2 threads, atom-steps/s):
+// 32k 47M (morton) vs 53M (columns), 960k 22M vs 27M; so columns is the default.
 //
 // Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
 // adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles
@@ -22,9 +29,13 @@ struct CellCoord {
   int x, y, z;
 };
 
+enum class CellOrder { columns, morton };
+
 template <int Dim>
 class CellGrid {
  public:
+  explicit CellGrid(CellOrder order = CellOrder::columns) : order_(order) {}
+
   // Returns false (and leaves the grid empty) if the periodic box is narrower than three cells in a
   // periodic direction, where a 3-wide stencil would visit a cell twice.
   bool build(const ParticleColumns<Dim>& p, const PeriodicBox& box, double cutoff);
@@ -55,8 +66,9 @@ class CellGrid {
   std::size_t bytes() const;
 
  private:
-  void rank_cells_along_morton_curve();
+  void rank_cells();
 
+  CellOrder order_;
   int nx_ = 0, ny_ = 1, nz_ = 0;
   double inv_cell_x_ = 0.0, inv_cell_y_ = 0.0, inv_cell_z_ = 0.0, z_min_ = 0.0;
   std::vector<std::uint32_t> rank_of_cell_;  // linear cell index -> Morton rank

@@ -11,7 +11,7 @@
 namespace dem {
 
 template <int Dim>
-NeighborList<Dim>::NeighborList(NeighborSettings settings) : settings_(settings) {
+NeighborList<Dim>::NeighborList(NeighborSettings settings) : settings_(settings), grid_(settings.cell_order) {
   if (!(settings_.skin > 0.0)) throw std::invalid_argument("neighbor skin must be > 0, got " + std::to_string(settings_.skin));
   if (settings_.reorder_every < 0)
     throw std::invalid_argument("reorder_every must be >= 0, got " + std::to_string(settings_.reorder_every));
@@ -177,6 +177,18 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
             }
           }
         }
+        // Neighbour cells that follow each other in slot order (a column's z-1, z, z+1 in column
+        // order) merge into one longer range: fewer, fuller vector passes.
+        std::sort(near + 1, near + count, [](const SlotRange& a, const SlotRange& b) { return a.begin < b.begin; });
+        int merged = 1;
+        for (int k = 1; k < count; ++k) {
+          SlotRange& last = near[merged - 1];
+          if (merged > 1 && last.end == near[k].begin && last.shift_x == near[k].shift_x && last.shift_y == near[k].shift_y)
+            last.end = near[k].end;
+          else
+            near[merged++] = near[k];
+        }
+        count = merged;
         candidates += start[r + 1] - start[r];
         const std::uint32_t members = start[r + 1] - start[r];
         if (out.size() < used + members * candidates + 8) out.resize(2 * (used + members * candidates + 8));

@@ -19,7 +19,8 @@ namespace dem {
 
 struct NeighborSettings {
   double skin = 0.1;          // in units of d; LAMMPS's chute benchmark uses 0.1
-  int reorder_every = 1;      // Morton reorder every this many rebuilds; 0 = never
+  int reorder_every = 1;      // reorder slots along the cell order every this many rebuilds; 0 = never
+  CellOrder cell_order = CellOrder::columns;
 };
 
 template <int Dim>

@@ -100,6 +100,7 @@ class Simulation {
     std::vector<double> thread_moved_sq(static_cast<std::size_t>(max_threads()), 0.0);
     for (std::uint64_t s = 0; s < steps; ++s) {
       if (neighbors_.due(moved_sq)) rebuild_neighbors();
+      std::fill(thread_moved_sq.begin(), thread_moved_sq.end(), 0.0);
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference();
       compute_contact_forces<Dim, Law, true, Mode>(
@@ -107,8 +108,8 @@ class Simulation {
             if (last) {
               velocity_verlet_second_half(particles_, own, dt);
             } else {
-              thread_moved_sq[t] =
-                  velocity_verlet_between_steps(particles_, own, dt, ref, settings_.body_force);
+              thread_moved_sq[t] = std::max(thread_moved_sq[t], velocity_verlet_between_steps(
+                                                                     particles_, own, dt, ref, settings_.body_force));
             }
           });
       moved_sq = *std::max_element(thread_moved_sq.begin(), thread_moved_sq.end());

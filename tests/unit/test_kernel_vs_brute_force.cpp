@@ -52,9 +52,11 @@ double max_relative_difference(Simulation<Dim>& sim) {
 
 template <int Dim>
 Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false,
-                              ForceAccumulation accumulation = ForceAccumulation::slabs) {
+                              ForceAccumulation accumulation = ForceAccumulation::slabs,
+                              CellOrder order = CellOrder::columns) {
   SimulationSettings s;
   s.accumulation = accumulation;
+  s.neighbors.cell_order = order;
   s.contact = model;
   s.body_force = BodyForce::chute(24.0);
   s.dt = 1e-4;
@@ -72,7 +74,8 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
   constexpr int dim = T::value;
   for (const ContactModel& model : {contact_preset("3d-hertz"), contact_preset("2d-linear"), lammps_damped_hertz()}) {
     for (bool poly : {false, true}) {
-      Simulation<dim> sim = dense_packing<dim>(model, 1, poly);
+      Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::slabs,
+                                               poly ? CellOrder::morton : CellOrder::columns);
       CHECK(sim.neighbors().uses_grid());
       CHECK(max_relative_difference(sim) < 1e-12);
       sim.run(300);
@@ -87,7 +90,8 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
 }
 
 TEST_CASE("no touching pair is ever missing from the pair table") {
-  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3);
+  for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
+  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::slabs, order);
   for (int step = 0; step < 400; ++step) {
     sim.run(1);
     const auto& p = sim.particles();
@@ -106,6 +110,7 @@ TEST_CASE("no touching pair is ever missing from the pair table") {
     REQUIRE(missing == 0);
   }
   CHECK(sim.neighbors().builds() > 3);
+  }
 }
 
 TEST_CASE("contact history survives a rebuild with a Morton reorder exactly") {

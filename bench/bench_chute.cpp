@@ -1,0 +1,62 @@
+// The chute macro benchmark: whole time steps on LAMMPS's benchmark state data.chute (32 000
+// spheres, steady flow at 26 degrees) with the parameters of its in.hooke, Hooke and Hertz, as
+// is and replicated in x and y (2 x 4: 256 000; 5 x 6: 960 000 spheres). The data file is found
+// beside the repository (../shared/reference/lammps-chute/data.chute) or at $DEM_CHUTE_DATA.
+// Counters: atom-steps/s (items/s), pairs per atom, bytes per particle.
+#include <benchmark/benchmark.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include "kernel/simulation.hpp"
+#include "tools/lammps_data.hpp"
+#include "tools/replicate.hpp"
+
+namespace {
+
+using namespace dem;
+
+std::string chute_data_path() {
+  if (const char* env = std::getenv("DEM_CHUTE_DATA")) return env;
+  return (std::filesystem::path(__FILE__).parent_path() / ".." / ".." / "shared" / "reference" / "lammps-chute" /
+          "data.chute")
+      .string();
+}
+
+ContactModel in_hooke_model(ForceShape shape) {
+  ContactModel m;
+  m.parametrization = Parametrization::lammps;
+  m.shape = shape;
+  m.k_n = 2e5;
+  m.k_t = 2.0 / 7.0 * m.k_n;
+  m.damping_n = 50.0;
+  m.mu = 0.5;
+  return m;
+}
+
+void BM_ChuteStep(benchmark::State& state, ForceShape shape) {
+  static const LammpsData data = read_lammps_data(chute_data_path(), 2);
+  const int copies = static_cast<int>(state.range(0));
+  const int copies_x = copies == 1 ? 1 : (copies == 8 ? 2 : 5), copies_y = copies == 1 ? 1 : (copies == 8 ? 4 : 6);
+  PeriodicBox box;
+  SimulationSettings s;
+  s.contact = in_hooke_model(shape);
+  s.body_force = BodyForce::chute(26.0);
+  s.dt = 1e-4;
+  Simulation<3> sim(replicate_xy(data.particles, data.box, copies_x, copies_y, box), box, s);
+  sim.run(50);
+  const std::uint64_t steps_per_iteration = 10;
+  for (auto _ : state) sim.run(steps_per_iteration);
+  const double n = static_cast<double>(sim.particles().size());
+  state.counters["atoms"] = n;
+  state.counters["items/s"] = benchmark::Counter(n * steps_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["pairs_per_atom"] = static_cast<double>(sim.contacts().size()) / n;
+  state.counters["bytes/particle"] = static_cast<double>(sim.bytes()) / n;
+}
+
+}  // namespace
+
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear)->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz)->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_MAIN();
