@@ -6,7 +6,7 @@ numbers: kn 2e5, kt 2/7 kn, gamma_n 50, dampflag 0, mu 0.5, dt 1e-4, chute 26 de
 type 2 frozen) it runs, in a temporary directory:
 
   check run   both programs 1 step with per-atom dumps at steps 0 and 1 (%.17g);
-  timed run   both programs --steps steps without dumps, alternating; the best of --repeat clean
+  timed run   both programs --steps steps without dumps, alternating; the median of --repeat clean
               runs is reported, clean meaning other processes held at most --foreign-max cores
               during the run (from /proc/stat minus our children's CPU time).
 
@@ -276,7 +276,9 @@ def side_by_side(args, law, workdir):
             runs["ours"].append((seconds, foreign))
     for program, v in runs.items():
         good = [t for t, f in v if not f > args.foreign_max]
-        result[f"{program}_seconds"] = min(good or [t for t, _ in v])
+        # Median of the clean runs (the machine is shared and noisy; the best is printed too).
+        result[f"{program}_seconds"] = statistics.median(good or [t for t, _ in v])
+        result[f"{program}_best"] = min(good or [t for t, _ in v])
         result[f"{program}_clean"] = len(good)
         result[f"{program}_all"] = v
     return result
@@ -318,14 +320,16 @@ def report(args, results):
         print(f"  {law:6s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
     print(f"\nthroughput ({args.steps} steps; LAMMPS: {args.np} MPI processes, newton {args.newton}; ours: "
-          f"{args.threads} OpenMP threads; best of up to {args.repeat} clean runs, clean = other processes held "
+          f"{args.threads} OpenMP threads; median of up to {args.repeat} clean runs, clean = other processes held "
           f"<= {args.foreign_max:g} cores)")
     print(f"  {'law':6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} {'ours atom-steps/s':>18s} "
           f"{'ours/LAMMPS':>11s}")
     for r in results:
         work = r["atoms"] * args.steps
         rl, ro = work / r["lammps_seconds"], work / r["ours_seconds"]
-        print(f"  {r['law']:6s} {r['lammps_seconds']:9.3f} {r['ours_seconds']:9.3f} {rl:20.4g} {ro:18.4g} {ro / rl:11.2f}")
+        best = (work / r["ours_best"]) / (work / r["lammps_best"])
+        print(f"  {r['law']:6s} {r['lammps_seconds']:9.3f} {r['ours_seconds']:9.3f} {rl:20.4g} {ro:18.4g} {ro / rl:11.2f}"
+              f"   (best runs: {best:.2f})")
         for program, label in (("lammps", "LAMMPS"), ("ours", "ours")):
             runs = ", ".join(f"{t:.3f} s ({f:.2f})" for t, f in r[f"{program}_all"])
             warn = "" if r[f"{program}_clean"] else "  NO CLEAN RUN: timing distorted by other processes"
@@ -340,7 +344,7 @@ def main():
     parser.add_argument("--laws", default="hooke,hertz")
     parser.add_argument("--np", type=int, default=2, help="MPI processes for LAMMPS (0: run lmp without mpirun)")
     parser.add_argument("--threads", type=int, default=2, help="OpenMP threads for dem_lammps_run")
-    parser.add_argument("--repeat", type=int, default=1, help="clean timed runs per program; the best is reported")
+    parser.add_argument("--repeat", type=int, default=1, help="clean timed runs per program; the median is reported")
     parser.add_argument("--foreign-max", type=float, default=0.1,
                         help="a timed run is clean if other processes held at most this many cores during it")
     parser.add_argument("--newton", choices=["on", "off"], default="off", help="LAMMPS newton setting (in.hooke: off)")

@@ -2,3 +2,7 @@
 # Included from tests/CMakeLists.txt with add_subdirectory(regression), after dem_add_suite.
 dem_add_suite(test_lammps_data regression test_lammps_data.cpp)
 target_link_libraries(test_lammps_data PRIVATE dem::tools)
+
+dem_add_suite(test_data_chute regression test_data_chute.cpp)
+target_link_libraries(test_data_chute PRIVATE dem::tools)
+target_compile_definitions(test_data_chute PRIVATE DEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
