@@ -9,7 +9,7 @@ function(dem_add_suite name label)
   target_link_libraries(${name} PRIVATE dem::kernel dem_test_main doctest::doctest)
   foreach(threads 1 2)
     add_test(NAME ${name}_t${threads} COMMAND ${name})
-    set_tests_properties(${name}_t${threads} PROPERTIES LABELS ${label} ENVIRONMENT "OMP_NUM_THREADS=${threads};OMP_WAIT_POLICY=passive")
+    set_tests_properties(${name}_t${threads} PROPERTIES LABELS ${label} ENVIRONMENT OMP_NUM_THREADS=${threads})
   endforeach()
 endfunction()
 

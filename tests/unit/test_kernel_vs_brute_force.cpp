@@ -113,7 +113,7 @@ TEST_CASE("no touching pair is ever missing from the pair table") {
   }
 }
 
-TEST_CASE("contact history survives a rebuild with a Morton reorder exactly") {
+TEST_CASE("contact history survives a rebuild with a reorder exactly") {
   Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1);
   sim.run(200);
   const HistoryById before = history_by_id(sim.particles(), sim.contacts());
