@@ -90,7 +90,6 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
                             double dt, const BodyForce& body, ForceSlabs& slabs, bool reset_forces = true,
                             AfterReduce&& after_reduce = {}) {
   const std::size_t n = p.size();
-  const std::size_t pairs = table.size();
   const int threads = max_threads();
   slabs.resize(threads);
   if (table.chunks() != static_cast<std::size_t>(threads)) partition_chunks(table, threads);
@@ -212,7 +211,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           }
           const __m256i vi = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_i));
           const __m256i vj = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_j));
-          auto gather = [](__m256i index, const double* base) { return Double8(_mm512_i32gather_pd(index, base, 8)); };
+          auto gather = [](__m256i index, const double* column) { return Double8(gather8(index, column)); };
           ContactKinematicsT<Double8> k;
           k.r12 = {_mm512_maskz_loadu_pd(live, block_hits.r_x + m), _mm512_maskz_loadu_pd(live, block_hits.r_y + m),
                    _mm512_maskz_loadu_pd(live, block_hits.r_z + m)};

@@ -190,8 +190,8 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
         }
         count = merged;
         candidates += start[r + 1] - start[r];
-        const std::uint32_t members = start[r + 1] - start[r];
-        if (out.size() < used + members * candidates + 8) out.resize(2 * (used + members * candidates + 8));
+        const std::uint32_t own_count = start[r + 1] - start[r];
+        if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
         for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
           const std::size_t before = used;
           const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;

@@ -8,9 +8,23 @@
 
 #if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__AVX512BW__)
 #define DEM_SIMD_DOUBLE8 1
+// GCC 12's AVX-512 headers seed many intrinsics with a self-initialised "undefined" register,
+// which its uninitialised-use warnings report in every caller; the warnings are about the
+// header, not our code.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
 #include <immintrin.h>
+#pragma GCC diagnostic pop
 
 namespace dem {
+
+// All-lane gather of base[index[l]]. Written as a masked gather into zeros because GCC 12's
+// unmasked _mm512_i32gather_pd starts from an "undefined" register that -Wmaybe-uninitialized
+// reports in every caller.
+inline __m512d gather8(__m256i index, const double* base) {
+  return _mm512_mask_i32gather_pd(_mm512_setzero_pd(), static_cast<__mmask8>(0xff), index, base, 8);
+}
 
 struct Mask8 {
   __mmask8 m;

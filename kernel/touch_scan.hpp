@@ -15,8 +15,8 @@
 #include <vector>
 
 #if defined(__AVX512F__) && defined(__AVX512VL__) && defined(__AVX512BW__)
-#include <immintrin.h>
 #define DEM_TOUCH_SCAN_AVX512 1
+#include "kernel/simd_double8.hpp"
 #endif
 
 #include "kernel/periodic_box.hpp"
@@ -65,9 +65,9 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     for (; c + 8 <= end; c += 8) {
       const __m256i vi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_i + c));
       const __m256i vj = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_j + c));
-      __m512d dx = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_x, 8), _mm512_i32gather_pd(vj, in.pos_x, 8));
-      __m512d dy = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_y, 8), _mm512_i32gather_pd(vj, in.pos_y, 8));
-      const __m512d dz = _mm512_sub_pd(_mm512_i32gather_pd(vi, in.pos_z, 8), _mm512_i32gather_pd(vj, in.pos_z, 8));
+      __m512d dx = _mm512_sub_pd(gather8(vi, in.pos_x), gather8(vj, in.pos_x));
+      __m512d dy = _mm512_sub_pd(gather8(vi, in.pos_y), gather8(vj, in.pos_y));
+      const __m512d dz = _mm512_sub_pd(gather8(vi, in.pos_z), gather8(vj, in.pos_z));
       // Minimum image exactly as PeriodicBox::min_image: one conditional shift per axis.
       dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, v_half_lx, _CMP_GT_OQ), dx, v_lx);
       dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, v_neg_half_lx, _CMP_LT_OQ), dx, v_lx);
@@ -78,7 +78,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       const __m512d reach =
           uniform_diameter > 0.0
               ? _mm512_set1_pd(uniform_diameter)
-              : _mm512_add_pd(_mm512_i32gather_pd(vi, in.radius, 8), _mm512_i32gather_pd(vj, in.radius, 8));
+              : _mm512_add_pd(gather8(vi, in.radius), gather8(vj, in.radius));
       const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
       _mm256_mask_compressstoreu_epi32(out.slot + count, hit, slot);

@@ -55,13 +55,15 @@ int main(int argc, char** argv) try {
     for (std::size_t i = 0; i < p.size(); ++i)
       if (!p.frozen[i]) vx += p.vel_x[i];
     const std::size_t touching = sim.contacts().touching_count();
-    std::printf("%10ld %10.2f %14.6g %14.6g %10zu\n", done, sim.time(), kinetic_energy(p).total() / spec.flowing,
-                vx / spec.flowing, touching);
+    const double flowing = static_cast<double>(spec.flowing);
+    std::printf("%10ld %10.2f %14.6g %14.6g %10zu\n", done, sim.time(), kinetic_energy(p).total() / flowing, vx / flowing,
+                touching);
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double n = static_cast<double>(sim.particles().size()), steps_done = static_cast<double>(steps);
   std::printf("done: %ld steps in %.2f s = %.0f steps/s, %.3g M atom-steps/s, %zu neighbour builds, %.0f bytes/particle\n",
-              steps, seconds, steps / seconds, steps * static_cast<double>(sim.particles().size()) / seconds / 1e6,
-              sim.neighbors().builds(), static_cast<double>(sim.bytes()) / sim.particles().size());
+              steps, seconds, steps_done / seconds, steps_done * n / seconds / 1e6, sim.neighbors().builds(),
+              static_cast<double>(sim.bytes()) / n);
   return 0;
 } catch (const std::exception& e) {
   std::fprintf(stderr, "chute_demo: %s\n", e.what());
