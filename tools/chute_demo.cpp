@@ -1,7 +1,9 @@
 // The quick-start main job: a small 3D chute (paper cell, 3d-hertz, 24 degrees) from a loose
 // start, run for a fixed number of steps on all cores, with a readable summary.
 //   chute_demo [steps] [flowing particles]
+#include <algorithm>
 #include <chrono>
+#include <vector>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -22,6 +24,45 @@ long parse_positive(const char* text, const char* what) {
     std::exit(2);
   }
   return v;
+}
+
+// A quick look at the flow (the chute driver's profiles do this properly, with error bars):
+// bulk packing fraction between 4 d above the base and 6 d below the surface, surface velocity
+// (mobile particles in the top 2 d), and the mass flux per unit width.
+void print_flow_summary(const dem::Simulation<3>& sim, const dem::ChuteSceneSpec& spec) {
+  const auto& p = sim.particles();
+  std::vector<double> heights;
+  double base = 0.0, flux = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.frozen[i]) {
+      base = std::max(base, p.pos_z[i]);
+    } else {
+      heights.push_back(p.pos_z[i]);
+      flux += p.mass[i] * p.vel_x[i];
+    }
+  }
+  std::sort(heights.begin(), heights.end());
+  const double surface = heights[heights.size() * 99 / 100];
+  const double bulk_low = base + 4.0, bulk_high = surface - 6.0;
+  std::size_t in_bulk = 0;
+  double surface_vx = 0.0;
+  std::size_t at_surface = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (p.frozen[i]) continue;
+    in_bulk += p.pos_z[i] >= bulk_low && p.pos_z[i] < bulk_high;
+    if (p.pos_z[i] >= surface - 2.0) {
+      surface_vx += p.vel_x[i];
+      ++at_surface;
+    }
+  }
+  const double area = spec.length_x * spec.length_y;
+  const double phi = bulk_high > bulk_low ? static_cast<double>(in_bulk) * (3.14159265358979 / 6.0) /
+                                                (area * (bulk_high - bulk_low))
+                                          : 0.0;
+  std::printf("summary at t = %.1f t_0: surface at z = %.1f d (base top %.2f d), bulk packing fraction %.3f, "
+              "surface v_x = %.3f sqrt(g d), mass flux %.3f m/(d t_0) per unit width\n",
+              sim.time(), surface, base, phi, at_surface ? surface_vx / static_cast<double>(at_surface) : 0.0,
+              flux / spec.length_y / spec.length_x);
 }
 
 }  // namespace
@@ -60,6 +101,7 @@ int main(int argc, char** argv) try {
                 touching);
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  print_flow_summary(sim, spec);
   const double n = static_cast<double>(sim.particles().size()), steps_done = static_cast<double>(steps);
   std::printf("done: %ld steps in %.2f s = %.0f steps/s, %.3g M atom-steps/s, %zu neighbour builds, %.0f bytes/particle\n",
               steps, seconds, steps_done / seconds, steps_done * n / seconds / 1e6, sim.neighbors().builds(),
