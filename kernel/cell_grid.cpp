@@ -38,7 +38,7 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
   if (reshaped) rank_cells();
 
   // Count, prefix sum, fill. The fill walks particles in slot order: stable and deterministic.
-  const std::size_t cells = rank_of_cell_.size();
+  const std::size_t cells = cell_count();
   particle_rank_.resize(n);
 #pragma omp parallel for schedule(static)
   for (std::size_t i = 0; i < n; ++i) particle_rank_[i] = rank_of(cell_of(p.pos_x[i], p.pos_y[i], p.pos_z[i]));
@@ -54,11 +54,17 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
     in_cell_order_ = in_cell_order_ && s == i;
   }
   std::vector<std::uint32_t>().swap(particle_rank_);  // scratch: not worth 4 B per particle between builds
+  if (in_cell_order_) std::vector<ParticleIndex>().swap(cell_particles_);
   return true;
 }
 
 template <int Dim>
 void CellGrid<Dim>::rank_cells() {
+  if (order_ == CellOrder::columns) {
+    rank_of_cell_.clear();
+    cell_of_rank_.clear();
+    return;
+  }
   const std::size_t cells = static_cast<std::size_t>(nx_) * ny_ * nz_;
   std::vector<std::pair<std::uint64_t, std::uint32_t>> code_and_cell(cells);
   for (int z = 0; z < nz_; ++z)

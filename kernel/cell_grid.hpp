@@ -48,8 +48,16 @@ class CellGrid {
     c.z = c.z < 0 ? 0 : (c.z >= nz_ ? nz_ - 1 : c.z);
     return c;
   }
-  std::uint32_t rank_of(const CellCoord& c) const { return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x]; }
+  // Column order is arithmetic; only the Morton order keeps rank tables.
+  std::uint32_t rank_of(const CellCoord& c) const {
+    if (order_ == CellOrder::columns) return static_cast<std::uint32_t>((c.x * ny_ + c.y) * nz_ + c.z);
+    return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x];
+  }
   CellCoord coord_of_rank(std::uint32_t r) const {
+    if (order_ == CellOrder::columns) {
+      const int rank = static_cast<int>(r);
+      return {rank / (ny_ * nz_), (rank / nz_) % ny_, rank % nz_};
+    }
     const int linear = static_cast<int>(cell_of_rank_[r]);
     return {linear % nx_, (linear / nx_) % ny_, linear / (nx_ * ny_)};
   }
@@ -59,8 +67,10 @@ class CellGrid {
   int nx() const { return nx_; }
   int ny() const { return ny_; }
   int nz() const { return nz_; }
-  std::size_t cell_count() const { return rank_of_cell_.size(); }
-  // Particles of the cell with Morton rank r: cell_particles()[cell_start()[r] .. cell_start()[r+1]).
+  std::size_t cell_count() const { return static_cast<std::size_t>(nx_) * ny_ * nz_; }
+  // Particles of the cell with rank r: cell_particles()[cell_start()[r] .. cell_start()[r+1]), or
+  // simply the slots cell_start()[r] .. cell_start()[r+1] when slots_in_cell_order() (the list is
+  // then not kept: it would be the identity).
   const std::vector<std::uint32_t>& cell_start() const { return cell_start_; }
   const std::vector<ParticleIndex>& cell_particles() const { return cell_particles_; }
   std::size_t bytes() const;

@@ -31,7 +31,7 @@ void NeighborList<Dim>::rebuild(ParticleColumns<Dim>& p, const PeriodicBox& box,
   table.uniform_diameter = max_radius == min_radius ? max_radius + min_radius : 0.0;
   const double cutoff = 2.0 * max_radius + settings_.skin;
   uses_grid_ = grid_.build(p, box, cutoff);
-  if (reorder && uses_grid_) {
+  if (reorder && uses_grid_ && !grid_.slots_in_cell_order()) {
     p.apply_permutation(grid_.cell_particles());
     grid_.build(p, box, cutoff);
     ++reorders_;

@@ -42,6 +42,7 @@ class NeighborList {
   const std::vector<double>& ref_z() const { return ref_z_; }
   const std::vector<ParticleIndex>& slot_of_id() const { return slot_of_id_; }
   std::size_t builds() const { return builds_; }
+  // Builds that permuted the slots (a due reorder is skipped when the slots are already in order).
   std::size_t reorders() const { return reorders_; }
   // Touching contacts whose history found no pair in the new table; zero unless the skin rule broke.
   std::size_t lost_history() const { return lost_history_; }

@@ -80,7 +80,7 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
       CHECK(max_relative_difference(sim) < 1e-12);
       sim.run(300);
       CHECK(sim.neighbors().builds() > 2);
-      CHECK(sim.neighbors().reorders() > 2);
+      CHECK(sim.neighbors().reorders() >= 1);  // permutations actually applied (none when already in order)
       CHECK(sim.neighbors().lost_history() == 0);
       const double diff = max_relative_difference(sim);
       MESSAGE(model.describe() << " poly " << poly << ": builds " << sim.neighbors().builds() << ", diff " << diff);
@@ -113,25 +113,33 @@ TEST_CASE("no touching pair is ever missing from the pair table") {
   }
 }
 
-TEST_CASE("contact history survives a rebuild with a reorder exactly") {
-  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1);
-  sim.run(200);
-  const HistoryById before = history_by_id(sim.particles(), sim.contacts());
-  const std::uint64_t hash_before = state_hash(sim.particles(), sim.contacts());
-  const auto reorders = sim.neighbors().reorders();
-  sim.rebuild_neighbors();
-  CHECK(sim.neighbors().reorders() == reorders + 1);
-  CHECK(state_hash(sim.particles(), sim.contacts()) == hash_before);
-  const HistoryById after = history_by_id(sim.particles(), sim.contacts());
-  std::size_t touching = 0;
-  for (const auto& [ids, shear] : before) {
-    if (shear.x == 0.0 && shear.y == 0.0 && shear.z == 0.0) continue;
-    ++touching;
-    auto it = after.find(ids);
-    const Vec3 now = it != after.end() ? it->second : -after.at({ids.second, ids.first});
-    CHECK((now.x == shear.x && now.y == shear.y && now.z == shear.z));
+TEST_CASE("contact history survives a rebuild that reorders the slots exactly") {
+  for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, true, ForceAccumulation::slabs, order);
+    // Force rebuilds until one really permutes the slots (some particle changed cell since the
+    // last build), then compare every touching contact's history before and after it.
+    bool permuted = false;
+    for (int attempt = 0; attempt < 80 && !permuted; ++attempt) {
+      sim.run(25);
+      const HistoryById before = history_by_id(sim.particles(), sim.contacts());
+      const std::uint64_t hash_before = state_hash(sim.particles(), sim.contacts());
+      const auto reorders = sim.neighbors().reorders();
+      sim.rebuild_neighbors();
+      permuted = sim.neighbors().reorders() == reorders + 1;
+      CHECK(state_hash(sim.particles(), sim.contacts()) == hash_before);
+      if (!permuted) continue;
+      const HistoryById after = history_by_id(sim.particles(), sim.contacts());
+      std::size_t touching = 0;
+      for (const auto& [ids, shear] : before) {
+        ++touching;
+        auto it = after.find(ids);
+        const Vec3 now = it != after.end() ? it->second : -after.at({ids.second, ids.first});
+        CHECK((now.x == shear.x && now.y == shear.y && now.z == shear.z));
+      }
+      CHECK(touching > 50);
+    }
+    CHECK(permuted);
   }
-  CHECK(touching > 50);
 }
 
 TEST_CASE("reruns give the same state hash") {
