@@ -83,7 +83,8 @@ enum class ForceAccumulation { slabs, gather };
 
 // reset_forces: start from the body force (false when the previous step's integration sweep has
 // already reset them). after_reduce(t, range) runs on each thread right after it has reduced the
-// forces of its own slots, still inside the parallel region: the step puts its integration there.
+// forces of a block of its own slots (blocks in slot order), still inside the parallel region: the
+// step puts its integration there.
 template <int Dim, class Law, bool UpdateHistory, ForceAccumulation Mode = ForceAccumulation::slabs,
           class AfterReduce = NothingAfterReduce>
 void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, const Law& law,
@@ -283,26 +284,34 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       slab->touched_end = std::max(touched_begin, touched_end);
     }
 #pragma omp barrier
-    if constexpr (Mode == ForceAccumulation::gather) gather_pair_results(p, table, own);
-    for (ForceSlab& s : slabs.slabs) {
-      if constexpr (Mode == ForceAccumulation::gather) break;
-      const std::size_t begin = std::max(own.begin, s.touched_begin);
-      const std::size_t end = std::min(own.end, s.touched_end);
-      for (std::size_t i = begin; i < end; ++i) {
-        const std::size_t k = i - s.base;
-        p.force_x[i] += s.force_x[k];
-        p.force_z[i] += s.force_z[k];
-        p.torque_y[i] += s.torque_y[k];
-        s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
-        if constexpr (Dim == 3) {
-          p.force_y[i] += s.force_y[k];
-          p.torque_x[i] += s.torque_x[k];
-          p.torque_z[i] += s.torque_z[k];
-          s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+    // Reduce and hand over in blocks of slots, so that the integration sweep finds the block's
+    // forces still in L1 instead of streaming the force columns from memory a second time.
+    constexpr std::size_t k_reduce_block = 512;
+    for (std::size_t block = own.begin; block < own.end; block += k_reduce_block) {
+      const IndexRange part{block, std::min(block + k_reduce_block, own.end)};
+      if constexpr (Mode == ForceAccumulation::gather) {
+        gather_pair_results(p, table, part);
+      } else {
+        for (ForceSlab& s : slabs.slabs) {
+          const std::size_t begin = std::max(part.begin, s.touched_begin);
+          const std::size_t end = std::min(part.end, s.touched_end);
+          for (std::size_t i = begin; i < end; ++i) {
+            const std::size_t k = i - s.base;
+            p.force_x[i] += s.force_x[k];
+            p.force_z[i] += s.force_z[k];
+            p.torque_y[i] += s.torque_y[k];
+            s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
+            if constexpr (Dim == 3) {
+              p.force_y[i] += s.force_y[k];
+              p.torque_x[i] += s.torque_x[k];
+              p.torque_z[i] += s.torque_z[k];
+              s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+            }
+          }
         }
       }
+      after_reduce(t, part);
     }
-    after_reduce(t, own);
   }
 }
 
