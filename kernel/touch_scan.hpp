@@ -62,9 +62,13 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     const __m512d v_half_lx = _mm512_set1_pd(0.5 * lx), v_half_ly = _mm512_set1_pd(0.5 * ly);
     const __m512d v_neg_half_lx = _mm512_set1_pd(-0.5 * lx), v_neg_half_ly = _mm512_set1_pd(-0.5 * ly);
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    for (; c + 8 <= end; c += 8) {
-      const __m256i vi = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_i + c));
-      const __m256i vj = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(in.pair_j + c));
+    // Every pair goes through the vector code, the last group with idle lanes, so a pair's numbers
+    // never depend on where a block or a thread's chunk begins (the scalar loop below is for
+    // machines without AVX-512 and for 2D).
+    for (; c < end; c += 8) {
+      const __mmask8 live = static_cast<__mmask8>(end - c >= 8 ? 0xffu : (1u << (end - c)) - 1u);
+      const __m256i vi = _mm256_maskz_loadu_epi32(live, in.pair_i + c);  // idle lanes: particle 0
+      const __m256i vj = _mm256_maskz_loadu_epi32(live, in.pair_j + c);
       __m512d dx = _mm512_sub_pd(gather8(vi, in.pos_x), gather8(vj, in.pos_x));
       __m512d dy = _mm512_sub_pd(gather8(vi, in.pos_y), gather8(vj, in.pos_y));
       const __m512d dz = _mm512_sub_pd(gather8(vi, in.pos_z), gather8(vj, in.pos_z));
@@ -79,7 +83,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
           uniform_diameter > 0.0
               ? _mm512_set1_pd(uniform_diameter)
               : _mm512_add_pd(gather8(vi, in.radius), gather8(vj, in.radius));
-      const __mmask8 hit = _mm512_cmp_pd_mask(d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
+      const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
       _mm256_mask_compressstoreu_epi32(out.slot + count, hit, slot);
       _mm512_mask_compressstoreu_pd(out.r_x + count, hit, dx);
@@ -88,15 +92,16 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       _mm512_mask_compressstoreu_pd(out.dist_sq + count, hit, d2);
       count += static_cast<std::size_t>(__builtin_popcount(hit));
       if constexpr (ResetHistory) {
-        __m256i* handles = reinterpret_cast<__m256i*>(in.history + c);
-        const __m256i old = _mm256_loadu_si256(handles);
+        const __m256i old = _mm256_maskz_loadu_epi32(live, in.history + c);
         // Handles below k_touching_without_history (0xfffffffe) point into the pool.
-        const __mmask8 pooled = _mm256_cmplt_epu32_mask(old, _mm256_set1_epi32(-2));
+        const __mmask8 pooled = _mm256_mask_cmplt_epu32_mask(live, old, _mm256_set1_epi32(-2));
         if (const unsigned ended = pooled & ~hit & 0xffu; ended != 0)
           for (unsigned b = ended; b != 0; b &= b - 1) in.free_handles->push_back(in.history[c + __builtin_ctz(b)]);
-        _mm256_storeu_si256(handles, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
+        _mm256_mask_storeu_epi32(in.history + c, live, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
       }
     }
+    out.count = count;
+    return;
   }
 #endif
   for (; c < end; ++c) {
