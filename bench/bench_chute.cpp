@@ -24,24 +24,13 @@ std::string chute_data_path() {
       .string();
 }
 
-ContactModel in_hooke_model(ForceShape shape) {
-  ContactModel m;
-  m.parametrization = Parametrization::lammps;
-  m.shape = shape;
-  m.k_n = 2e5;
-  m.k_t = 2.0 / 7.0 * m.k_n;
-  m.damping_n = 50.0;
-  m.mu = 0.5;
-  return m;
-}
-
 void BM_ChuteStep(benchmark::State& state, ForceShape shape) {
   static const LammpsData data = read_lammps_data(chute_data_path(), 2);
   const int copies = static_cast<int>(state.range(0));
   const int copies_x = copies == 1 ? 1 : (copies == 8 ? 2 : 5), copies_y = copies == 1 ? 1 : (copies == 8 ? 4 : 6);
   PeriodicBox box;
   SimulationSettings s;
-  s.contact = in_hooke_model(shape);
+  s.contact = contact_preset(shape == ForceShape::linear ? "lammps-chute-hooke" : "lammps-chute-hertz");
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
   Simulation<3> sim(replicate_xy(data.particles, data.box, copies_x, copies_y, box), box, s);

@@ -13,24 +13,13 @@ namespace {
 
 using namespace dem;
 
-ContactModel chute_model(ForceShape shape) {
-  ContactModel m;
-  m.parametrization = Parametrization::lammps;
-  m.shape = shape;
-  m.k_n = 2e5;
-  m.k_t = 2.0 / 7.0 * m.k_n;
-  m.damping_n = 50.0;
-  m.mu = 0.5;
-  return m;
-}
-
 // A dense packing of about n spheres: lattice 2:1:(n/200)^(1/3) aspect like the chute, spacing 1.02.
 Simulation<3> dense_box(std::int64_t n, ForceShape shape) {
   const int nz = static_cast<int>(std::cbrt(static_cast<double>(n) / 8.0));
   const int ny = nz * 2 / 2 > 0 ? nz : 1;
   const int nx = static_cast<int>(n / (static_cast<std::int64_t>(ny) * nz));
   SimulationSettings s;
-  s.contact = chute_model(shape);
+  s.contact = contact_preset(shape == ForceShape::linear ? "lammps-chute-hooke" : "lammps-chute-hertz");
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
   auto p = test::jittered_lattice<3>(nx, ny, nz, 1.0, 0.03, true, 42);

@@ -52,9 +52,13 @@ ContactModel contact_preset(std::string_view name) {
   } else if (name == "3d-linear") {
     m.shape = ForceShape::linear;
     m.damping_n = 1.25e-4;
+  } else if (name == "lammps-chute-hooke" || name == "lammps-chute-hertz") {
+    m.parametrization = Parametrization::lammps;
+    m.shape = name == "lammps-chute-hooke" ? ForceShape::linear : ForceShape::hertz;
+    m.damping_n = 50.0;  // gamma_n; gamma_t 0 (dampflag 0)
   } else {
     throw std::invalid_argument("unknown contact preset '" + std::string(name) +
-                                "' (known: 2d-linear, 3d-hertz, 3d-linear)");
+                                "' (known: 2d-linear, 3d-hertz, 3d-linear, lammps-chute-hooke, lammps-chute-hertz)");
   }
   return m;
 }

@@ -32,6 +32,8 @@ struct ContactModel {
 //   "2d-linear": k_n = 2e5, tau_n = 8.375e-5, k_s/k_n = 2/7, tau_s = 0, mu = 0.5
 //   "3d-hertz":  the same with Hertz springs and tau_n = 1.25e-4
 //   "3d-linear": the paper's 3D runs with linear springs, all else as "3d-hertz"
+//   "lammps-chute-hooke", "lammps-chute-hertz": LAMMPS's chute benchmark (in.hooke): LAMMPS
+//     parametrisation, k_n = 2e5, k_t = 2/7 k_n, gamma_n = 50, gamma_t = 0, mu = 0.5
 // Throws std::invalid_argument for an unknown name.
 ContactModel contact_preset(std::string_view name);
 

@@ -3,6 +3,7 @@
 // itself is proven against analytic results elsewhere).
 #pragma once
 
+#include <algorithm>
 #include <map>
 #include <utility>
 #include <vector>
@@ -10,6 +11,7 @@
 #include "integrators/body_force.hpp"
 #include "kernel/contact_table.hpp"
 #include "kernel/contact_forces.hpp"
+#include "kernel/simulation.hpp"
 
 namespace dem::test {
 
@@ -68,6 +70,26 @@ ReferenceForces brute_force_forces(const ParticleColumns<Dim>& p, const Periodic
     }
   }
   return out;
+}
+
+// Refreshes the kernel's forces of the current state and returns the largest force or torque
+// difference from the reference, relative to the largest reference force or torque.
+template <int Dim>
+double kernel_vs_reference_difference(Simulation<Dim>& sim) {
+  sim.refresh_forces();
+  const auto& p = sim.particles();
+  double worst = 0.0, scale = 0.0;
+  visit_contact_law(sim.settings().contact, [&](const auto& law) {
+    const ReferenceForces ref =
+        brute_force_forces<Dim>(p, sim.box(), law, sim.settings().body_force, history_by_id(p, sim.contacts()));
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const Vec3 f = ref.force.at(p.id[i].value), t = ref.torque.at(p.id[i].value);
+      scale = std::max({scale, norm(f), norm(t)});
+      worst = std::max(worst, norm(Vec3{p.force_x[i], p.force_y[i], p.force_z[i]} - f));
+      worst = std::max(worst, norm(Vec3{p.torque_x[i], p.torque_y[i], p.torque_z[i]} - t));
+    }
+  });
+  return worst / scale;
 }
 
 }  // namespace dem::test

@@ -31,25 +31,6 @@ ContactModel lammps_damped_hertz() {
   return m;
 }
 
-// Largest difference between kernel and reference, relative to the largest reference force.
-template <int Dim>
-double max_relative_difference(Simulation<Dim>& sim) {
-  sim.refresh_forces();
-  const auto& p = sim.particles();
-  double worst = 0.0, scale = 0.0;
-  visit_contact_law(sim.settings().contact, [&](const auto& law) {
-    const ReferenceForces ref =
-        brute_force_forces<Dim>(p, sim.box(), law, sim.settings().body_force, history_by_id(p, sim.contacts()));
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      const Vec3 f = ref.force.at(p.id[i].value), t = ref.torque.at(p.id[i].value);
-      scale = std::max({scale, norm(f), norm(t)});
-      worst = std::max(worst, norm(Vec3{p.force_x[i], p.force_y[i], p.force_z[i]} - f));
-      worst = std::max(worst, norm(Vec3{p.torque_x[i], p.torque_y[i], p.torque_z[i]} - t));
-    }
-  });
-  return worst / scale;
-}
-
 template <int Dim>
 Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false,
                               ForceAccumulation accumulation = ForceAccumulation::slabs,
@@ -77,12 +58,12 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
       Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::slabs,
                                                poly ? CellOrder::morton : CellOrder::columns);
       CHECK(sim.neighbors().uses_grid());
-      CHECK(max_relative_difference(sim) < 1e-12);
+      CHECK(kernel_vs_reference_difference(sim) < 1e-12);
       sim.run(300);
       CHECK(sim.neighbors().builds() > 2);
       CHECK(sim.neighbors().reorders() >= 1);  // permutations actually applied (none when already in order)
       CHECK(sim.neighbors().lost_history() == 0);
-      const double diff = max_relative_difference(sim);
+      const double diff = kernel_vs_reference_difference(sim);
       MESSAGE(model.describe() << " poly " << poly << ": builds " << sim.neighbors().builds() << ", diff " << diff);
       CHECK(diff < 1e-12);
     }
@@ -158,7 +139,7 @@ TEST_CASE("gather mode equals the reference and gives the same state hash at 1 a
 #endif
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, false, ForceAccumulation::gather);
     sim.run(400);
-    const double diff = max_relative_difference(sim);
+    const double diff = kernel_vs_reference_difference(sim);
     CHECK(diff < 1e-12);
     return state_hash(sim.particles(), sim.contacts());
   };
