@@ -40,18 +40,4 @@ double normal_spring_energy(const ParticleColumns<Dim>& p, const PeriodicBox& bo
   return e;
 }
 
-// Potential energy of the body force, m g . x with unwrapped positions (so it is continuous
-// across the periodic boundary).
-template <int Dim>
-double body_force_energy(const ParticleColumns<Dim>& p, const PeriodicBox& box, double g_x, double g_y, double g_z) {
-  double e = 0.0;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    if (p.frozen[i]) continue;
-    const double x = p.pos_x[i] + p.image_x[i] * box.length_x;
-    const double y = p.pos_y[i] + p.image_y[i] * box.length_y;
-    e -= p.mass[i] * (g_x * x + g_y * y + g_z * p.pos_z[i]);
-  }
-  return e;
-}
-
 }  // namespace dem
