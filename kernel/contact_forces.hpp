@@ -11,6 +11,7 @@
 #pragma once
 
 #include <algorithm>
+#include <vector>
 #include <cstddef>
 #include <cstdint>
 
@@ -69,6 +70,45 @@ void gather_pair_results(ParticleColumns<Dim>& p, const ContactTable& table, Ind
   }
 }
 
+// Particle ranges for the reduction-and-sweep phase, of equal estimated cost: a particle costs
+// 1 for the integration sweep plus 0.75 for each slab that covers it (measured on data.chute:
+// 5.3 ns and 3.9 ns). With two threads the second would otherwise sum the first's whole slab on
+// top of an equal share of the sweep. Boundaries at multiples of 8 slots (one cache line).
+inline std::vector<std::size_t> split_by_sweep_cost(std::size_t n, int threads, const ForceSlabs& slabs) {
+  constexpr double k_slab_cost = 0.75;
+  auto covering = [&](std::size_t i) {
+    int k = 0;
+    for (const ForceSlab& s : slabs.slabs) k += i >= s.base && i < s.base + s.force_x.size();
+    return k;
+  };
+  // The cover count changes only at slab ends: walk those pieces.
+  std::vector<std::size_t> edges{0, n};
+  for (const ForceSlab& s : slabs.slabs) {
+    edges.push_back(std::min(n, s.base));
+    edges.push_back(std::min(n, s.base + s.force_x.size()));
+  }
+  std::sort(edges.begin(), edges.end());
+  double total = 0.0;
+  for (std::size_t e = 0; e + 1 < edges.size(); ++e)
+    total += static_cast<double>(edges[e + 1] - edges[e]) * (1.0 + k_slab_cost * covering(edges[e]));
+  std::vector<std::size_t> start(static_cast<std::size_t>(threads) + 1, n);
+  start[0] = 0;
+  double cost = 0.0;
+  int next = 1;
+  for (std::size_t e = 0; e + 1 < edges.size() && next < threads; ++e) {
+    const double per = 1.0 + k_slab_cost * covering(edges[e]);
+    const double piece = static_cast<double>(edges[e + 1] - edges[e]) * per;
+    while (next < threads && cost + piece >= total * next / threads) {
+      std::size_t cut = edges[e] + static_cast<std::size_t>((total * next / threads - cost) / per);
+      cut -= cut % 8;
+      start[next] = std::max(cut, start[next - 1]);
+      ++next;
+    }
+    cost += piece;
+  }
+  return start;
+}
+
 // No-op for callers that only want the forces.
 struct NothingAfterReduce {
   void operator()(int, IndexRange) const {}
@@ -101,10 +141,14 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
     }
   }
+  const std::vector<std::size_t> own_start = Mode == ForceAccumulation::slabs
+                                                  ? split_by_sweep_cost(n, threads, slabs)
+                                                  : std::vector<std::size_t>{};
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
-    const IndexRange own = split_range(n, threads, t);
+    const IndexRange own = Mode == ForceAccumulation::slabs ? IndexRange{own_start[t], own_start[t + 1]}
+                                                            : split_range(n, threads, t);
     if (reset_forces) {
       for (std::size_t i = own.begin; i < own.end; ++i) reset_to_body_force(p, i, body);
 #pragma omp barrier
