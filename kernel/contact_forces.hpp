@@ -4,7 +4,7 @@
 // first force evaluation of a run, which must see the stored history without advancing it).
 //
 // Pair loop, per pair c: reads pair_i, pair_j (8 B), positions and radii of i and j (64 B, mostly
-// cache hits after the Morton sort) and its history handle (4 B); a touching pair (about 1 in 7
+// cache hits after the reorder along the cell order) and its history handle (4 B); a touching pair (about 1 in 7
 // on data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
 // in its chunk's pool (48 B). No race: thread t writes only its own chunk's handles and pool and
 // its own slab (thread 0: the force columns, which no thread reads here).

@@ -135,7 +135,7 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
     return count;
   };
   if (grid_.slots_in_cell_order()) {
-    // Fast path (slots sorted by cell, as after every Morton reorder): walk cell by cell, so the
+    // Fast path (slots sorted by cell, as after every reorder): walk cell by cell, so the
     // neighbour cells are found once per cell, and a pair (i < j) is only sought in cells of equal
     // or higher rank, since j > i means j's cell does not come before i's along the curve.
     const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());

@@ -1,6 +1,6 @@
 // Keeps the contact-pair table valid: decides when to rebuild (Verlet skin), rebuilds it from the
-// cell grid, Morton-reorders the particle columns at a set interval, and carries contact history
-// across both by stable ids.
+// cell grid, reorders the particle columns along the cell order at a set interval, and carries
+// contact history across both by stable ids.
 //
 // Guarantee: a pair absent from the table was at least R_i + R_j + skin apart at the last build;
 // the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair

@@ -1,6 +1,6 @@
 // The time step, as a short list of named stages:
 //   1. first half-kick and drift (velocity Verlet), measuring displacement since the last build
-//   2. rebuild the pair table if some particle moved more than skin/2 (Morton reorder when due)
+//   2. rebuild the pair table if some particle moved more than skin/2 (reorder along the cell order when due)
 //   3. contact and body forces
 //   4. second half-kick
 // The run-time contact model becomes a compile-time law once per run() call; no virtual call or

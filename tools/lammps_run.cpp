@@ -135,7 +135,7 @@ int main(int argc, char** argv) {
   app.add_option("--dt", o.dt, "time step");
   app.add_option("--angle", o.angle, "chute angle in degrees");
   app.add_option("--skin", o.skin, "neighbour skin");
-  app.add_option("--reorder-every", o.reorder_every, "Morton reorder every this many neighbour builds (0: never)")
+  app.add_option("--reorder-every", o.reorder_every, "reorder slots along the cell order every this many neighbour builds (0: never)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");
   app.add_option("--thermo", o.thermo, "thermo output every this many steps")->check(CLI::PositiveNumber);
