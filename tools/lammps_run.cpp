@@ -32,15 +32,18 @@
 
 namespace {
 
+// in.hooke's contact numbers, from the one place that defines them.
+const dem::ContactModel k_in_hooke = dem::contact_preset("lammps-chute-hooke");
+
 struct Options {
   std::string data;
   std::string law = "hooke";
   std::uint64_t steps = 1000;
-  double k_n = 2e5;
+  double k_n = k_in_hooke.k_n;
   double k_t = -1.0;  // < 0: 2/7 k_n, LAMMPS's NULL
-  double gamma_n = 50.0;
-  double gamma_t = 0.0;  // dampflag 0
-  double mu = 0.5;
+  double gamma_n = k_in_hooke.damping_n;
+  double gamma_t = k_in_hooke.damping_t;  // dampflag 0
+  double mu = k_in_hooke.mu;
   double dt = 1e-4;
   double angle = 26.0;
   double skin = 0.1;

@@ -72,6 +72,22 @@ ReferenceForces brute_force_forces(const ParticleColumns<Dim>& p, const Periodic
   return out;
 }
 
+// Listed pairs that overlap now, counted from positions alone (R_i + R_j), not from the kernel's
+// touching flags.
+template <int Dim>
+std::size_t overlapping_pairs(const Simulation<Dim>& sim) {
+  const auto& p = sim.particles();
+  const ContactTable& t = sim.contacts();
+  std::size_t count = 0;
+  for (std::size_t c = 0; c < t.size(); ++c) {
+    const ParticleIndex i = t.pair_i[c], j = t.pair_j[c];
+    const Vec3 r = sim.box().template separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+    const double reach = p.radius[i] + p.radius[j];
+    count += dot(r, r) < reach * reach;
+  }
+  return count;
+}
+
 // Refreshes the kernel's forces of the current state and returns the largest force or torque
 // difference from the reference, relative to the largest reference force or torque.
 template <int Dim>

@@ -24,6 +24,7 @@
 
 #include "kernel/energy.hpp"
 #include "kernel/simulation.hpp"
+#include "tests/support/brute_force.hpp"
 
 using namespace dem;
 
@@ -100,12 +101,7 @@ EnergyRecord run_energy_check(ForceShape shape) {
   auto sample = [&] {
     const auto& p = sim.particles();
     const auto& table = sim.contacts();
-    std::size_t touching = 0;
-    for (std::size_t c = 0; c < table.size(); ++c) {
-      const ParticleIndex i = table.pair_i[c], j = table.pair_j[c];
-      const Vec3 d = sim.box().separation<3>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-      if (dot(d, d) < 1.0) ++touching;
-    }
+    const std::size_t touching = test::overlapping_pairs(sim);
     r.touching_min = std::min(r.touching_min, touching);
     r.touching_max = std::max(r.touching_max, touching);
     const double kinetic = kinetic_energy(p).total();

@@ -8,6 +8,8 @@
 // Units: d = m = 1.
 #include <doctest/doctest.h>
 
+#include "tests/support/brute_force.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -124,18 +126,6 @@ Vec3 net_torque(const ParticleColumns<3>& p, const PeriodicBox& box) {
   return tau;
 }
 
-std::size_t touching_pairs(const Simulation<3>& sim) {
-  const auto& p = sim.particles();
-  const ContactTable& t = sim.contacts();
-  std::size_t touching = 0;
-  for (std::size_t c = 0; c < t.size(); ++c) {
-    const ParticleIndex i = t.pair_i[c], j = t.pair_j[c];
-    const Vec3 r = sim.box().separation<3>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-    if (dot(r, r) < 1.0) ++touching;
-  }
-  return touching;
-}
-
 Drift run_cluster(const ContactModel& model, Cluster kind) {
   SimulationSettings settings;
   settings.contact = model;
@@ -153,7 +143,7 @@ Drift run_cluster(const ContactModel& model, Cluster kind) {
       const Vec3 tau_next = net_torque(sim.particles(), sim.box());
       torque_integral += (0.5 * settings.dt) * (tau + tau_next);
       tau = tau_next;
-      const std::size_t touching = touching_pairs(sim);
+      const std::size_t touching = test::overlapping_pairs(sim);
       d.contact_steps += touching;
       d.max_touching = std::max(d.max_touching, touching);
     }
