@@ -6,6 +6,7 @@
 //      displacements exact, and the memory stays flat.
 #include <doctest/doctest.h>
 
+#include <array>
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -19,13 +20,6 @@ using namespace dem;
 
 namespace {
 
-double largest_speed(const ParticleColumns<3>& p) {
-  double v2 = 0.0;
-  for (std::size_t i = 0; i < p.size(); ++i)
-    v2 = std::max(v2, p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
-  return std::sqrt(v2);
-}
-
 std::size_t resident_bytes() {
   std::ifstream statm("/proc/self/statm");
   std::size_t pages = 0, resident = 0;
@@ -33,63 +27,93 @@ std::size_t resident_bytes() {
   return resident * 4096;
 }
 
-}  // namespace
+// Preparing a static pile. Left to its own dashpots a pile does not come to rest within millions
+// of steps: the dashpot damps a mode at the rate omega^2 tau_n / 2, and the slowest modes of a
+// 40-layer pile (omega of a few per t_0) ring for ~1e7 steps after the impact. Measured on this
+// pile with the dashpots alone after 2e6 steps: speeds of 1e-4 (linear) to 0.1 sqrt(g d) (Hertz),
+// the whole pile oscillating. So the pile is settled the way static packings are prepared: free
+// fall and impact, then a background viscous damping (rate 10 / t_0, applied here between steps;
+// the contact law is untouched), and then it is watched with the plain law alone.
+struct PileWatch {
+  double worst_speed = 0.0;  // largest speed of any particle at any watched step block, sqrt(g d)
+  double creep = 0.0;        // largest displacement of any particle over the watch, d
+  std::uint64_t fastest_id = 0;
+  double fastest_z = 0.0, top = 0.0;
+};
 
-// An open failure, kept visible (may_fail reports it without failing `ctest -L physics`): the pile
-// does not come to rest. Measured on 5 d x 5 d, 1194 particles: with Table I (tau_s = 0) the
-// largest speed after 1e6 settling steps is 0.16 sqrt(g d) and stays 0.14 over the next 1e6, with
-// 1150 particles above 1e-4 and the fastest in the bulk, yet no particle moves more than 0.15 d:
-// it vibrates (amplitude ~1e-4 d at the contact frequencies) rather than flows. With tau_s = tau_n
-// (as here) 0.026 and 0.043, largest displacement 0.024 d. Damped vibrations should have died out
-// within a few t_0, so something feeds them: slow creep of so narrow a cell, or energy the
-// tangential history's rotation and Coulomb truncation put back. Not yet found.
-TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after settling" * doctest::may_fail()) {
-  ChuteConfig c = parse_chute_config("", "test", {"scene.length_x=5", "scene.length_y=5", "scene.flowing=1150",
-                                                  "scene.loose_packing_fraction=0.35", "run.tilt=15",
-                                                  "contact.tau_s=1.25e-4"});
+PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_steps) {
+  sets.insert(sets.end(), {"scene.length_x=5", "scene.length_y=5", "scene.flowing=1150",
+                           "scene.loose_packing_fraction=0.35", "run.tilt=15"});
+  ChuteConfig c = parse_chute_config("", "test", sets);
   ChuteScene<3> scene = make_chute_scene<3>(c.scene);
   SimulationSettings s;
   s.contact = c.contact;
   s.body_force = BodyForce::chute(15.0);
   Simulation<3> sim(std::move(scene.particles), scene.box, s);
-  // Settle: fall, impact and the slow decay of what is left.
-  sim.run(1000000);
-  const double settled_speed = largest_speed(sim.particles());
-  std::vector<double> x0(sim.particles().size()), z0(sim.particles().size());
-  auto unwrapped_x = [&](std::size_t slot) {
-    return sim.particles().pos_x[slot] + sim.particles().image_x[slot] * sim.box().length_x;
-  };
-  auto by_id = [&](auto value) {
-    std::vector<double> out(sim.particles().size());
-    for (std::size_t k = 0; k < out.size(); ++k) out[sim.particles().id[k].value] = value(k);
+  sim.run(300000);
+  const double keep = 1.0 - 10.0 * s.dt;  // background damping at rate 10 / t_0
+  for (int step = 0; step < 1000000; ++step) {
+    auto& p = sim.particles();
+    for (auto* column : {&p.vel_x, &p.vel_y, &p.vel_z, &p.omega_x, &p.omega_y, &p.omega_z})
+      for (double& v : *column) v *= keep;
+    sim.run(1);
+  }
+  auto positions_by_id = [&] {
+    const auto& p = sim.particles();
+    std::vector<std::array<double, 3>> out(p.size());
+    for (std::size_t k = 0; k < p.size(); ++k)
+      out[p.id[k].value] = {p.pos_x[k] + p.image_x[k] * sim.box().length_x,
+                            p.pos_y[k] + p.image_y[k] * sim.box().length_y, p.pos_z[k]};
     return out;
   };
-  x0 = by_id(unwrapped_x);
-  z0 = by_id([&](std::size_t k) { return sim.particles().pos_z[k]; });
-  double worst_speed = 0.0;
-  for (int chunk = 0; chunk < 100; ++chunk) {
-    sim.run(10000);
-    worst_speed = std::max(worst_speed, largest_speed(sim.particles()));
+  const auto before = positions_by_id();
+  PileWatch w;
+  for (std::uint64_t done = 0; done < watch_steps; done += 1000) {
+    sim.run(1000);
+    const auto& p = sim.particles();
+    for (std::size_t i = 0; i < p.size(); ++i) {
+      const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
+      if (v > w.worst_speed) w = {v, w.creep, p.id[i].value, p.pos_z[i], w.top};
+    }
   }
-  const std::vector<double> x1 = by_id(unwrapped_x), z1 = by_id([&](std::size_t k) { return sim.particles().pos_z[k]; });
-  double creep = 0.0;
-  for (std::size_t k = 0; k < x0.size(); ++k) creep = std::max(creep, std::hypot(x1[k] - x0[k], z1[k] - z0[k]));
-  // Where the motion is: how many particles move, and how high the fastest one sits.
-  const auto& p = sim.particles();
-  std::size_t moving = 0, fastest = 0;
-  double top = 0.0;
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
-    moving += v > 1e-4;
-    if (v > std::sqrt(p.vel_x[fastest] * p.vel_x[fastest] + p.vel_z[fastest] * p.vel_z[fastest] + p.vel_y[fastest] * p.vel_y[fastest])) fastest = i;
-    top = std::max(top, p.pos_z[i]);
-  }
-  MESSAGE(moving << " of " << p.size() << " particles faster than 1e-4; the fastest at z = " << p.pos_z[fastest]
-                 << " (top " << top << ")");
-  MESSAGE("after settling (1e6 steps): largest speed " << settled_speed << "; over the next 1e6 steps: largest speed "
-                                                       << worst_speed << " sqrt(g d), largest displacement " << creep << " d");
-  CHECK(worst_speed < 1e-6);
-  CHECK(creep < 1e-4);
+  const auto after = positions_by_id();
+  for (std::size_t id = 0; id < after.size(); ++id)
+    w.creep = std::max(w.creep, std::hypot(after[id][0] - before[id][0], after[id][1] - before[id][1],
+                                           after[id][2] - before[id][2]));
+  for (double z : sim.particles().pos_z) w.top = std::max(w.top, z);
+  MESSAGE("over " << watch_steps << " watched steps: largest speed " << w.worst_speed << " sqrt(g d) (particle id "
+                  << w.fastest_id << " at z = " << w.fastest_z << ", top " << w.top << "), largest displacement "
+                  << w.creep << " d");
+  return w;
+}
+
+}  // namespace
+
+// Static friction holds the pile: 40 layers (1150 spheres on 5 d x 5 d) at 15 degrees, well below
+// the angle of repose, with tangential damping (tau_s = tau_n) so that no contact mode is undamped.
+TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after settling") {
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.tau_s=1.25e-4"}, 1000000);
+  CHECK(w.worst_speed < 1e-6);
+  CHECK(w.creep < 1e-6);
+}
+
+// An open failure, kept visible (may_fail reports it without failing `ctest -L physics`). The same
+// pile with the Hertz law: every particle but one is static, and the pile's centre of mass holds
+// to 4e-9 d, but one sphere rocks with a period of about 25 t_0 and a speed of 6.7e-4 sqrt(g d),
+// undamped over 1e6 steps. A rolling motion loads neither spring nor dashpot (the paper's law has
+// no rolling resistance), and Hertz dashpots vanish at the small overlaps of the surface.
+TEST_CASE("the pile with the Hertz law stays static for a million steps after settling" * doctest::may_fail()) {
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-hertz\"", "contact.tau_s=1.25e-4"}, 1000000);
+  CHECK(w.worst_speed < 1e-6);
+  CHECK(w.creep < 1e-6);
+}
+
+// The control: the same preparation without friction cannot hold the slope, so the checks above
+// can fail.
+TEST_CASE("without friction the same pile does not stay at rest") {
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.mu=0"}, 100000);
+  CHECK(w.worst_speed > 1e-3);
+  CHECK(w.creep > 1e-3);
 }
 
 TEST_CASE("at 40 degrees the flow accelerates, and the driver says so and stops") {
