@@ -129,19 +129,18 @@ def plot(rows, reference_dt, png):
     for ax, (key, title) in zip(axes, METRICS):
         for short, (marker, line, colour) in {"verlet": ("o", "-", "tab:red"), "gear3": ("s", "--", "tab:purple")}.items():
             pts = sorted((r for r in rows if r["metric"] == key and r["integrator"] == short), key=lambda r: -r["dt"])
-            x = [r["cost_s_per_time_per_particle"] for r in pts]
-            ax.errorbar(x, [r["error"] for r in pts], yerr=[r["statistical_error"] for r in pts], marker=marker,
-                        linestyle=line, color=colour, capsize=3, label=f"{short}: |difference| +- block error")
-            ax.plot(x, [r["statistical_error"] for r in pts], linestyle=":", color=colour, alpha=0.6,
-                    label=f"{short}: combined block error")
+            ax.errorbar([r["cost_s_per_time_per_particle"] for r in pts], [r["value"] - r["reference"] for r in pts],
+                        yerr=[r["statistical_error"] for r in pts], marker=marker, linestyle=line, color=colour,
+                        capsize=3, label=short + ", dt = " + ", ".join(f"{r['dt']:g}" for r in pts))
+        ax.axhline(0.0, color="k", linewidth=0.8)
         ax.set_xscale("log")
-        ax.set_yscale("symlog", linthresh=1e-4)
         ax.set_title(f"(d) chute: {title}", fontsize=10)
         ax.set_xlabel("cost: s per time unit per particle")
-        ax.set_ylabel(f"|value - value(dt = {reference_dt:g})|")
+        ax.set_ylabel(f"value - value(Verlet, dt = {reference_dt:g})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Work-precision (d): 3D Hertz chute, 400 spheres at 24 degrees; dt from 2e-4 (left) down")
+    fig.suptitle("Work-precision (d): 3D Hertz chute, 400 spheres at 24 degrees, bulk averages against the small-dt "
+                 "reference; error bars: combined block errors")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     print(f"wrote {png}")
