@@ -370,8 +370,13 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     case FlowState::steady:
       s.verdict = "steady flow, reached at step " + std::to_string(steady_at_ > 0 ? steady_at_ : s.steps); break;
     case FlowState::developing:
-      s.verdict = config_.run.mode == RunMode::steady ? "no steady state within run.max_steps"
-                                                      : "not judged steady by the detector (fixed-length run)";
+      if (config_.run.mode == RunMode::fixed)
+        s.verdict = "not judged steady by the detector (fixed-length run)";
+      else if (steady_at_ > 0)  // steady, averaged, and then the detector saw the flow drift again
+        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
+                    ", drifting again by the end of the averaging window (the averages include the drift)";
+      else
+        s.verdict = "no steady state within run.max_steps";
       break;
   }
   return s;
