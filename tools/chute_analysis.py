@@ -136,7 +136,12 @@ class Run:
 
     @property
     def flow_state(self) -> str:
-        return self.summary.get("flow_state", "developing")
+        """The driver's final state, except that a steady-mode run which was judged steady (and
+        averaged) but drifted again inside its averaging window still counts as steady."""
+        state = self.summary.get("flow_state", "developing")
+        if state == "developing" and (self.summary.get("steady_at_step") or 0) > 0:
+            return "steady"
+        return state
 
     def number(self, key: str) -> float:
         """A summary number; nan when missing or null (JSON has no nan)."""

@@ -296,6 +296,15 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
     (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "summary": summary}))
 
 
+def test_flow_state_of_a_run_that_drifted_after_steady():
+    def run(summary):
+        return ca.Run(Path("."), "finished", 3, 24.0, {}, summary, None)
+    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "steady"
+    assert run({"flow_state": "developing", "steady_at_step": 0}).flow_state == "developing"
+    assert run({"flow_state": "stopped", "steady_at_step": 500}).flow_state == "stopped"
+    assert run({}).flow_state == "developing"
+
+
 def test_synthetic_run_end_to_end():
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
