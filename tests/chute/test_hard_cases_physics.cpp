@@ -98,9 +98,9 @@ TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after 
 }
 
 // An open failure, kept visible (may_fail reports it without failing `ctest -L physics`). The same
-// pile with the Hertz law: every particle but one is static, and the pile's centre of mass holds
-// to 4e-9 d, but one sphere rocks with a period of about 25 t_0 and a speed of 6.7e-4 sqrt(g d),
-// undamped over 1e6 steps. Likely (not yet proven): a rolling motion loads neither spring nor
+// pile with the Hertz law: every particle but one is static, but one sphere in a pocket of the
+// frozen base rocks with a period of about 25 t_0 at 6.9e-4 sqrt(g d), undamped over 1e6 steps.
+// Likely (not yet proven): an unloaded sphere rolls in its pocket; a roll loads neither spring nor
 // dashpot (the paper's law has no rolling resistance), and Hertz dashpots vanish at small overlaps.
 TEST_CASE("the pile with the Hertz law stays static for a million steps after settling" * doctest::may_fail()) {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-hertz\"", "contact.tau_s=1.25e-4"}, 1000000);
