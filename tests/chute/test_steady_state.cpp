@@ -91,6 +91,30 @@ TEST_CASE("a flow that dies out is stopped") {
   CHECK(states.back() == FlowState::stopped);
 }
 
+// A pile below the angle of repose whose contacts ring (KE/N near 1e-4, as Hertz piles do for
+// millions of steps) but whose flux averages to zero is stopped once a stopped flux is set; a slow
+// flow of five times that flux is not.
+TEST_CASE("a ringing pile that does not flow is stopped by its flux; a slow flow is not") {
+  auto states_of = [](double mean_flux, double stopped_flux) {
+    SteadyStateDetector d(k_window, k_max_speed);
+    d.set_stopped_flux(stopped_flux);
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> gauss(0.0, 1.0);
+    std::vector<FlowState> states;
+    for (std::size_t w = 0; w < 6; ++w) {
+      for (std::size_t k = 0; k < k_window; ++k) d.add(1e-4 * (1.0 + 0.5 * gauss(rng)), mean_flux + 1e-3 * gauss(rng));
+      states.push_back(d.state());
+    }
+    return states;
+  };
+  const auto ringing = states_of(0.0, 0.01);
+  CHECK(ringing[0] == FlowState::developing);
+  CHECK(ringing[1] == FlowState::stopped);
+  CHECK(ringing.back() == FlowState::stopped);
+  for (FlowState s : states_of(0.0, 0.0)) CHECK(s != FlowState::stopped);  // the energy rule alone
+  for (FlowState s : states_of(0.05, 0.01)) CHECK(s != FlowState::stopped);
+}
+
 TEST_CASE("the detector's state survives a round trip through text exactly") {
   SteadyStateDetector d(k_window, k_max_speed);
   feed(d, 2, [](double) { return 3.0; }, 0.1);

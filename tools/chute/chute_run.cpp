@@ -114,6 +114,17 @@ ChuteRun<Dim>::ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim
   mobile_ = static_cast<double>(std::count(p.frozen.begin(), p.frozen.end(), std::uint8_t{0}));
   const std::uint64_t per_window = config_.run.window_steps / config_.measure.sample_every;
   detector_ = SteadyStateDetector(per_window, config_.run.max_speed);
+  detector_.set_stopped_flux(stopped_flux());
+}
+
+// The flux of the mobile mass moving downslope at 1e-3 sqrt(g d): below it a window does not flow.
+template <int Dim>
+double ChuteRun<Dim>::stopped_flux() const {
+  const auto& p = sim_->particles();
+  double mass = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i) mass += p.frozen[i] ? 0.0 : p.mass[i];
+  const double width = Dim == 3 ? sim_->box().length_x * sim_->box().length_y : sim_->box().length_x;
+  return 1e-3 * mass / width;
 }
 
 template <int Dim>
@@ -451,6 +462,7 @@ void ChuteRun<Dim>::restore_driver_state(const std::string& text) {
   std::getline(in, line);
   std::getline(in, line);
   detector_ = SteadyStateDetector::deserialize(line);
+  detector_.set_stopped_flux(stopped_flux());
   std::string rest((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (phase_ != RunPhase::developing) averager_ = SliceAverager::deserialize(rest);
 }

@@ -68,8 +68,10 @@ void SteadyStateDetector::close_window() {
 
 FlowState SteadyStateDetector::judge() const {
   const std::size_t k = windows_.size();
-  if (k >= 2 && windows_[k - 1].energy < k_stopped_energy && windows_[k - 2].energy < k_stopped_energy)
-    return FlowState::stopped;
+  auto still = [&](const Window& w) {
+    return w.energy < k_stopped_energy || (stopped_flux_ > 0.0 && std::abs(w.flux) + 2.0 * w.flux_error < stopped_flux_);
+  };
+  if (k >= 2 && still(windows_[k - 1]) && still(windows_[k - 2])) return FlowState::stopped;
   if (k >= 5) {
     bool rising = true;
     double previous_rise = 0.0;

@@ -3,7 +3,10 @@
 //
 // The series is cut into windows of equal length; each window's mean carries a standard error from
 // block averages inside it (10 blocks). Rules, checked whenever a window closes (docs/chute.md):
-//   stopped      the last two windows have kinetic energy per particle below k_stopped_energy;
+//   stopped      the last two windows have kinetic energy per particle below k_stopped_energy, or
+//                (when a stopped flux is set) a flux whose magnitude plus twice its error is below
+//                it: a pile whose contacts still ring (Hertz dashpots damp slow modes weakly, so
+//                KE/N can stay near 1e-4 for millions of steps) but does not flow;
 //   steady       over the last three windows, successive means of both the kinetic energy and the
 //                flux differ by less than three times their combined standard error (or 0.1 % of the
 //                mean, whichever is larger: a floor for series with no noise at all);
@@ -36,6 +39,10 @@ class SteadyStateDetector {
   SteadyStateDetector() = default;
   SteadyStateDetector(std::size_t samples_per_window, double max_speed, std::size_t blocks_per_window = 10);
 
+  // The flux below which a window counts as not flowing (0: the energy rule alone). Not part of
+  // the serialized state: the owner derives it from the scene and sets it again after a resume.
+  void set_stopped_flux(double flux) { stopped_flux_ = flux; }
+
   // One sample: kinetic energy per mobile particle (m g d) and mass flux per unit width.
   void add(double energy_per_particle, double flux);
 
@@ -52,7 +59,7 @@ class SteadyStateDetector {
   FlowState judge() const;
 
   std::size_t samples_per_window_ = 0, blocks_per_window_ = 10;
-  double max_speed_ = 50.0;
+  double max_speed_ = 50.0, stopped_flux_ = 0.0;
   std::vector<double> energy_, flux_;  // samples of the open window
   std::vector<Window> windows_;
   FlowState state_ = FlowState::developing;
