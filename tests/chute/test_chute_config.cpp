@@ -71,7 +71,8 @@ TEST_CASE("bad configs are refused with the file, the key and the problem") {
   refused("[run]\ndt = 1e-3\n", "run.dt = 0.001 exceeds the safe limit");
   refused("[run]\ntilt = 24\n[run]\ndt = 1\n", "bad.toml:3");  // a table defined twice: a TOML error with its line
   refused("run = 3\n", "'run' must be a table");
-  refused("[run]\nsteps = 10\naverage_steps = 20\n", "run.average_steps (20) exceeds run.steps (10)");
+  refused("[run]\nsteps = 10\naverage_steps = 20\n", "run.average_steps (20) must be below run.steps (10)");
+  refused("[run]\nsteps = 20\naverage_steps = 20\n", "run.average_steps (20) must be below run.steps (20)");
   CHECK_THROWS_WITH_AS(parse_chute_config("", "c.toml", {"run.tilt"}), doctest::Contains("must read table.key=value"),
                        std::invalid_argument);
   CHECK_THROWS_WITH_AS(parse_chute_config("", "c.toml", {"run.tilt=steep"}), doctest::Contains("run.tilt must be a number"),

@@ -3,6 +3,8 @@
 // accelerating, a dead flow is stopped.
 #include <doctest/doctest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -113,6 +115,34 @@ TEST_CASE("a ringing pile that does not flow is stopped by its flux; a slow flow
   CHECK(ringing.back() == FlowState::stopped);
   for (FlowState s : states_of(0.0, 0.0)) CHECK(s != FlowState::stopped);  // the energy rule alone
   for (FlowState s : states_of(0.05, 0.01)) CHECK(s != FlowState::stopped);
+}
+
+// Window means that scatter far more than their block errors (slow fluctuations, as in a deep
+// flow): the three-window rule cannot pass, the no-trend rule does once five windows are in; the
+// same scatter on a ramp of twice its size per window is never steady.
+TEST_CASE("slow fluctuations: steady by the no-trend rule without a trend, never with one") {
+  auto states_of = [](double ramp_per_window, unsigned seed) {
+    SteadyStateDetector d(k_window, k_max_speed);
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> gauss(0.0, 1.0);
+    std::vector<FlowState> states;
+    for (std::size_t w = 0; w < 12; ++w) {
+      const double offset = 0.5 * gauss(rng) + ramp_per_window * static_cast<double>(w);
+      for (std::size_t k = 0; k < k_window; ++k)
+        d.add(2.0 + offset + 1e-3 * gauss(rng), 5.0 + 2.0 * offset + 1e-3 * gauss(rng));
+      states.push_back(d.state());
+    }
+    return states;
+  };
+  int steady_by_window_8 = 0;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    const auto flat = states_of(0.0, seed);
+    for (std::size_t w = 0; w < 4; ++w) CHECK(flat[w] == FlowState::developing);  // needs five windows
+    steady_by_window_8 += std::find(flat.begin(), flat.begin() + 8, FlowState::steady) != flat.begin() + 8;
+    for (FlowState s : states_of(1.0, seed)) CHECK(s != FlowState::steady);
+  }
+  MESSAGE(steady_by_window_8 << " of 20 trendless series steady by the eighth window");
+  CHECK(steady_by_window_8 >= 16);
 }
 
 TEST_CASE("the detector's state survives a round trip through text exactly") {

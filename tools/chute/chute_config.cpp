@@ -236,8 +236,12 @@ void read_run(TableReader& t, RunConfig& r) {
   t.read("average_steps", r.average_steps, 0, k_max_count);
   t.read("max_speed", r.max_speed, 0.0, 1e6, true);
   t.read("threads", r.threads, 0, 4096);
-  if (r.mode == RunMode::fixed && r.average_steps > r.steps)
-    t.fail("average_steps", "(" + std::to_string(r.average_steps) + ") exceeds run.steps (" + std::to_string(r.steps) + ")",
+  // The averaging starts at a sample after step run.steps - average_steps, and no sample is taken
+  // at step 0: a fixed run must develop for at least one step before it averages.
+  if (r.mode == RunMode::fixed && r.average_steps > 0 && r.average_steps >= r.steps)
+    t.fail("average_steps",
+           "(" + std::to_string(r.average_steps) + ") must be below run.steps (" + std::to_string(r.steps) +
+               ") in a fixed run: averaging begins at a sample after the first step",
            nullptr);
 }
 

@@ -410,7 +410,7 @@ void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& statu
       .add("bulk_to_z", s.bulk_high)
       .add("bulk_sigma_xz_over_sigma_zz", s.shear_ratio.mean)
       .add("bulk_sigma_xz_over_sigma_zz_error", s.shear_ratio.error)
-      .add("bulk_normal_stress_anomaly", s.xx_ratio.mean - 1.0)
+      .add("bulk_normal_stress_anomaly", s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : std::nan(""))
       .add("bulk_normal_stress_anomaly_error", s.xx_ratio.error)
       .add("bulk_sigma_yy_over_sigma_zz", s.yy_ratio.mean)
       .add("bulk_sigma_yy_over_sigma_zz_error", s.yy_ratio.error)

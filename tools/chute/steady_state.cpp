@@ -30,6 +30,32 @@ bool flat(double a, double a_error, double b, double b_error) {
   return std::abs(a - b) <= allowed;
 }
 
+// Whether the last n window means of one series show no trend: their least-squares slope against
+// the window index is within twice its standard error, the error taken from the residuals. The
+// residuals measure the scatter between windows, which includes fluctuations slower than a block
+// (a deep flow's window means scatter several times more than their block errors say).
+bool trendless(const std::vector<SteadyStateDetector::Window>& windows, std::size_t n,
+               double SteadyStateDetector::Window::*mean) {
+  const std::size_t first = windows.size() - n;
+  const double t_mean = 0.5 * static_cast<double>(n - 1);
+  double y_mean = 0.0;
+  for (std::size_t i = 0; i < n; ++i) y_mean += windows[first + i].*mean / static_cast<double>(n);
+  double stt = 0.0, sty = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double t = static_cast<double>(i) - t_mean;
+    stt += t * t;
+    sty += t * (windows[first + i].*mean - y_mean);
+  }
+  const double slope = sty / stt;
+  double residuals = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double r = windows[first + i].*mean - y_mean - slope * (static_cast<double>(i) - t_mean);
+    residuals += r * r;
+  }
+  const double slope_error = std::sqrt(residuals / static_cast<double>(n - 2) / stt);
+  return std::abs(slope) <= 2.0 * slope_error;
+}
+
 }  // namespace
 
 const char* flow_state_name(FlowState s) {
@@ -90,6 +116,9 @@ FlowState SteadyStateDetector::judge() const {
         flat(a.flux, a.flux_error, b.flux, b.flux_error) && flat(b.flux, b.flux_error, c.flux, c.flux_error))
       return FlowState::steady;
   }
+  if (k >= k_trend_windows && trendless(windows_, k_trend_windows, &Window::energy) &&
+      trendless(windows_, k_trend_windows, &Window::flux))
+    return FlowState::steady;
   return FlowState::developing;
 }
 

@@ -9,7 +9,10 @@
 //                KE/N can stay near 1e-4 for millions of steps) but does not flow;
 //   steady       over the last three windows, successive means of both the kinetic energy and the
 //                flux differ by less than three times their combined standard error (or 0.1 % of the
-//                mean, whichever is larger: a floor for series with no noise at all);
+//                mean, whichever is larger: a floor for series with no noise at all); or, over the
+//                last five windows, neither series has a trend: the least-squares slope of the
+//                window means is within twice its error from their residuals (block errors miss
+//                fluctuations slower than a block, which deep flows have);
 //   accelerating the kinetic energy rose significantly (more than twice the combined error) over
 //                each of the last four window steps, no rise smaller than the one before, and the
 //                rms speed sqrt(2 KE/N m) is above max_speed. The rises alone cannot tell: a flow
@@ -31,6 +34,7 @@ const char* flow_state_name(FlowState s);
 class SteadyStateDetector {
  public:
   static constexpr double k_stopped_energy = 1e-6;  // m g d per particle: speeds ~1e-3 sqrt(g d)
+  static constexpr std::size_t k_trend_windows = 5;  // windows of the no-trend rule for steady
 
   struct Window {
     double energy = 0.0, energy_error = 0.0, flux = 0.0, flux_error = 0.0;
