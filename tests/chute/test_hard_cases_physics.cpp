@@ -90,8 +90,14 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
 }  // namespace
 
 // Static friction holds the pile: 40 layers (1150 spheres on 5 d x 5 d) at 15 degrees, well below
-// the angle of repose, with tangential damping (tau_s = tau_n) so that no contact mode is undamped.
+// the angle of repose; Table I's linear law as it is (no tangential dashpot), and with one.
 TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after settling") {
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\""}, 1000000);
+  CHECK(w.worst_speed < 1e-6);
+  CHECK(w.creep < 1e-6);
+}
+
+TEST_CASE("the same pile with a tangential dashpot (tau_s = tau_n) stays static too") {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.tau_s=1.25e-4"}, 1000000);
   CHECK(w.worst_speed < 1e-6);
   CHECK(w.creep < 1e-6);
