@@ -383,6 +383,9 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     case FlowState::developing:
       if (config_.run.mode == RunMode::fixed)
         s.verdict = "not judged steady by the detector (fixed-length run)";
+      else if (steady_at_ > 0 && !averager_.complete())
+        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
+                    "; run.max_steps came before the averaging window was complete";
       else if (steady_at_ > 0)  // steady, averaged, and then the detector saw the flow drift again
         s.verdict = "judged steady at step " + std::to_string(steady_at_) +
                     ", drifting again by the end of the averaging window (the averages include the drift)";
