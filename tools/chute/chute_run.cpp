@@ -117,14 +117,19 @@ ChuteRun<Dim>::ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim
   detector_.set_stopped_flux(stopped_flux());
 }
 
+// The base's area (3D) or length (2D): fluxes and slice densities are per unit of it.
+template <int Dim>
+double ChuteRun<Dim>::base_area() const {
+  return Dim == 3 ? sim_->box().length_x * sim_->box().length_y : sim_->box().length_x;
+}
+
 // The flux of the mobile mass moving downslope at 1e-3 sqrt(g d): below it a window does not flow.
 template <int Dim>
 double ChuteRun<Dim>::stopped_flux() const {
   const auto& p = sim_->particles();
   double mass = 0.0;
   for (std::size_t i = 0; i < p.size(); ++i) mass += p.frozen[i] ? 0.0 : p.mass[i];
-  const double width = Dim == 3 ? sim_->box().length_x * sim_->box().length_y : sim_->box().length_x;
-  return 1e-3 * mass / width;
+  return 1e-3 * mass / base_area();
 }
 
 template <int Dim>
@@ -267,8 +272,7 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   double momentum_x = 0.0;
   for (std::size_t i = 0; i < p.size(); ++i) momentum_x += p.frozen[i] ? 0.0 : p.mass[i] * p.vel_x[i];
   // Mass flux per unit width: the integral of rho v_x over z, i.e. total x momentum per base area.
-  const double width = Dim == 3 ? sim_->box().length_x * sim_->box().length_y : sim_->box().length_x;
-  const double flux = momentum_x / width;
+  const double flux = momentum_x / base_area();
   last_row_ = {step, sim_->time(), ke.translational, ke.rotational, flux, sim_->contacts().touching_count(), max_overlap_, 0.0};
   detector_.add(ke.translational / mobile_, flux);
   if (phase_ == RunPhase::averaging) {
@@ -306,7 +310,7 @@ void ChuteRun<Dim>::begin_averaging() {
   layout.width = config_.measure.slice_width;
   layout.z_min = std::floor(z_min);
   layout.count = static_cast<std::size_t>(std::ceil((z_top + 3.0 - layout.z_min) / layout.width));
-  layout.area = Dim == 3 ? sim_->box().length_x * sim_->box().length_y : sim_->box().length_x;
+  layout.area = base_area();
   const std::uint64_t samples = config_.run.average_steps / config_.measure.sample_every;
   averager_ = SliceAverager(layout, config_.measure.blocks, samples / config_.measure.blocks);
   averaging_from_ = sim_->steps_done();

@@ -71,6 +71,7 @@ class ChuteRun {
   ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim);
   void sample(bool& stop_now);
   void begin_averaging();
+  double base_area() const;
   double stopped_flux() const;
   void write_checkpoint_now();
   void write_snapshot();
