@@ -6,8 +6,15 @@
 // Pair loop, per pair c: reads pair_i, pair_j (8 B), positions and radii of i and j (64 B, mostly
 // cache hits after the reorder along the cell order) and its history handle (4 B); a touching pair (about 1 in 7
 // on data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
-// in its chunk's pool (48 B). No race: thread t writes only its own chunk's handles and pool and
-// its own slab (thread 0: the force columns, which no thread reads here).
+// in its chunk's pool (48 B). No race: thread t writes only its own chunk's handles and pool, its
+// own slab, and the force columns of particles no other chunk names (thread 0: of every particle
+// it meets, the shared ones included, which no other thread writes in the columns).
+//
+// Streaming: a particle's pairs all lie in rows at or below it, so once a thread's pair loop has
+// passed a particle that only its chunk names, that particle's force is final; the thread
+// integrates it right then (after_reduce), while its columns are still in cache, instead of in a
+// second pass over all columns after the barrier. No later pair of any thread reads it: pairs of
+// later rows name only later particles. The rest, the shared particles, follow the barrier.
 #pragma once
 
 #include <algorithm>
@@ -70,45 +77,6 @@ void gather_pair_results(ParticleColumns<Dim>& p, const ContactTable& table, Ind
   }
 }
 
-// Particle ranges for the reduction-and-sweep phase, of equal estimated cost: a particle costs
-// 1 for the integration sweep plus 0.75 for each slab that covers it (measured on data.chute:
-// 5.3 ns and 3.9 ns). With two threads the second would otherwise sum the first's whole slab on
-// top of an equal share of the sweep. Boundaries at multiples of 8 slots (one cache line).
-inline std::vector<std::size_t> split_by_sweep_cost(std::size_t n, int threads, const ForceSlabs& slabs) {
-  constexpr double k_slab_cost = 0.75;
-  auto covering = [&](std::size_t i) {
-    int k = 0;
-    for (const ForceSlab& s : slabs.slabs) k += i >= s.base && i < s.base + s.force_x.size();
-    return k;
-  };
-  // The cover count changes only at slab ends: walk those pieces.
-  std::vector<std::size_t> edges{0, n};
-  for (const ForceSlab& s : slabs.slabs) {
-    edges.push_back(std::min(n, s.base));
-    edges.push_back(std::min(n, s.base + s.force_x.size()));
-  }
-  std::sort(edges.begin(), edges.end());
-  double total = 0.0;
-  for (std::size_t e = 0; e + 1 < edges.size(); ++e)
-    total += static_cast<double>(edges[e + 1] - edges[e]) * (1.0 + k_slab_cost * covering(edges[e]));
-  std::vector<std::size_t> start(static_cast<std::size_t>(threads) + 1, n);
-  start[0] = 0;
-  double cost = 0.0;
-  int next = 1;
-  for (std::size_t e = 0; e + 1 < edges.size() && next < threads; ++e) {
-    const double per = 1.0 + k_slab_cost * covering(edges[e]);
-    const double piece = static_cast<double>(edges[e + 1] - edges[e]) * per;
-    while (next < threads && cost + piece >= total * next / threads) {
-      std::size_t cut = edges[e] + static_cast<std::size_t>((total * next / threads - cost) / per);
-      cut -= cut % 8;
-      start[next] = std::max(cut, start[next - 1]);
-      ++next;
-    }
-    cost += piece;
-  }
-  return start;
-}
-
 // No-op for callers that only want the forces.
 struct NothingAfterReduce {
   void operator()(int, IndexRange) const {}
@@ -141,14 +109,12 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
     }
   }
-  const std::vector<std::size_t> own_start = Mode == ForceAccumulation::slabs
-                                                  ? split_by_sweep_cost(n, threads, slabs)
-                                                  : std::vector<std::size_t>{};
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
-    const IndexRange own = Mode == ForceAccumulation::slabs ? IndexRange{own_start[t], own_start[t + 1]}
-                                                            : split_range(n, threads, t);
+    constexpr bool streaming = Mode == ForceAccumulation::slabs;
+    const IndexRange own = streaming ? IndexRange{table.own_start[t], table.own_start[t + 1]}
+                                     : split_range(n, threads, t);
     if (reset_forces) {
       for (std::size_t i = own.begin; i < own.end; ++i) reset_to_body_force(p, i, body);
 #pragma omp barrier
@@ -161,6 +127,13 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     double* __restrict tx = slab ? slab->torque_x.data() : p.torque_x.data();
     double* __restrict ty = slab ? slab->torque_y.data() : p.torque_y.data();
     double* __restrict tz = slab ? slab->torque_z.data() : p.torque_z.data();
+    double* __restrict column_fx = p.force_x.data();
+    double* __restrict column_fy = p.force_y.data();
+    double* __restrict column_fz = p.force_z.data();
+    double* __restrict column_tx = p.torque_x.data();
+    double* __restrict column_ty = p.torque_y.data();
+    double* __restrict column_tz = p.torque_z.data();
+    const std::uint8_t* __restrict shared = Mode == ForceAccumulation::slabs ? table.shared.data() : nullptr;
     // Column pointers in locals: the compiler then keeps them in registers instead of reloading
     // them from the columns after every store through fx..tz.
     const double* __restrict px = p.pos_x.data();
@@ -186,10 +159,61 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
     // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
     // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
+    // Reduce-and-integrate in blocks of slots, so that the integration sweep finds the block's
+    // forces still in L1.
+    constexpr std::size_t k_reduce_block = 512;
+    // Streaming (slab mode): this thread's particles that no other chunk names have their whole
+    // force in the columns once the pair loop has passed their rows; they are integrated then, in
+    // pieces of at least this many slots (or the rest of a run), while still in cache.
+    constexpr std::size_t k_stream_piece = 128;
+    static const std::vector<IndexRange> k_none;
+    const std::vector<IndexRange>& runs = streaming ? table.streamed[t] : k_none;
+    std::size_t run = 0, next = 0;
+    auto stream_below = [&](std::size_t done) {  // every particle below `done` has all its pairs done
+      if constexpr (streaming) {
+        while (run < runs.size()) {
+          const IndexRange r = runs[run];
+          const std::size_t b = std::max(next, r.begin), e = std::min(r.end, done);
+          if (e < r.end && (e <= b || e - b < k_stream_piece)) return;
+          for (std::size_t from = b; from < e; from += k_reduce_block) {
+            const IndexRange part{from, std::min(from + k_reduce_block, e)};
+            after_reduce(t, part);
+          }
+          next = e;
+          if (e < r.end) return;
+          ++run;
+        }
+      }
+    };
     TouchingBlock block_hits;
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
+      stream_below(pair_i[block]);
       scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits,
                                         table.uniform_diameter);
+      // Adds one particle's share of a contact. Thread 0, and any thread for a particle that only
+      // its own chunk names, adds straight into the columns (no other thread writes or reads that
+      // particle's force this step); a shared particle goes to the thread's slab.
+      auto add_share = [&](std::size_t q, const Vec3& f, const Vec3& tq) {
+        const bool to_slab = slab && shared[q];
+        const std::size_t k = to_slab ? q - base : q;
+        double* __restrict ax = to_slab ? fx : column_fx;
+        double* __restrict az = to_slab ? fz : column_fz;
+        double* __restrict aty = to_slab ? ty : column_ty;
+        ax[k] += f.x;
+        az[k] += f.z;
+        if constexpr (Dim == 3) (to_slab ? fy : column_fy)[k] += f.y;
+        if constexpr (Law::k_makes_torque) {
+          aty[k] += tq.y;
+          if constexpr (Dim == 3) {
+            (to_slab ? tx : column_tx)[k] += tq.x;
+            (to_slab ? tz : column_tz)[k] += tq.z;
+          }
+        }
+        if (to_slab) {
+          touched_begin = std::min(touched_begin, q);
+          touched_end = std::max(touched_end, q + 1);
+        }
+      };
       // Keeps one contact's new history and adds its forces (thread-private: slab or column).
       auto store = [&](std::size_t c, ParticleIndex i, ParticleIndex j, const Vec3& shear, const ContactResult& res) {
         std::uint32_t& handle = history[c];
@@ -208,32 +232,17 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           } else {
             handle = ContactTable::k_touching_without_history;
           }
+        } else if constexpr (Mode == ForceAccumulation::gather) {
+          // The gather step sums the pairs marked touching, so a contact new in this (first)
+          // evaluation is marked too; with u_t = 0 either way, the next step treats it the same.
+          if (handle == ContactTable::k_not_touching) handle = ContactTable::k_touching_without_history;
         }
         if constexpr (Mode == ForceAccumulation::gather) {
           table.pair_result[c] = res;
           return;
         }
-        const std::size_t si = i - base, sj = j - base;
-        fx[si] += res.force_i.x;
-        fz[si] += res.force_i.z;
-        fx[sj] -= res.force_i.x;
-        fz[sj] -= res.force_i.z;
-        if constexpr (Dim == 3) {
-          fy[si] += res.force_i.y;
-          fy[sj] -= res.force_i.y;
-        }
-        if constexpr (Law::k_makes_torque) {
-          ty[si] += res.torque_i.y;
-          ty[sj] += res.torque_j.y;
-          if constexpr (Dim == 3) {
-            tx[si] += res.torque_i.x;
-            tz[si] += res.torque_i.z;
-            tx[sj] += res.torque_j.x;
-            tz[sj] += res.torque_j.z;
-          }
-        }
-        touched_begin = std::min<std::size_t>(touched_begin, i);
-        touched_end = std::max<std::size_t>(touched_end, j + 1);
+        add_share(i, res.force_i, res.torque_i);
+        add_share(j, -res.force_i, res.torque_j);
       };
 #ifdef DEM_SIMD_DOUBLE8
       if constexpr (Dim == 3) {
@@ -243,19 +252,17 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         for (std::size_t m = 0; m < block_hits.count; m += 8) {
           const std::size_t lanes = std::min<std::size_t>(8, block_hits.count - m);
           const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-          alignas(32) std::int32_t lane_i[8], lane_j[8], lane_h[8];
-          std::size_t lane_c[8];
-          for (std::size_t l = 0; l < 8; ++l) {
-            const std::size_t c = block + block_hits.slot[m + (l < lanes ? l : 0)];
-            lane_c[l] = c;
-            lane_i[l] = static_cast<std::int32_t>(pair_i[c]);
-            lane_j[l] = static_cast<std::int32_t>(pair_j[c]);
-            lane_h[l] = Law::k_has_history && history[c] < ContactTable::k_touching_without_history
-                            ? static_cast<std::int32_t>(3 * history[c])
-                            : -1;
-          }
-          const __m256i vi = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_i));
-          const __m256i vj = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_j));
+          // Slots, pairs and handles of the group as vectors straight from memory (gathers, not
+          // eight scalar stores read back as one vector: that read cannot be forwarded from the
+          // store buffer and stalled every group). Idle lanes repeat lane 0.
+          const __m256i slots = _mm256_mask_blend_epi32(
+              live, _mm256_set1_epi32(static_cast<int>(block_hits.slot[m])),
+              _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block_hits.slot + m)));
+          const auto* pairs_i = reinterpret_cast<const int*>(pair_i + block);
+          const auto* pairs_j = reinterpret_cast<const int*>(pair_j + block);
+          const __m256i vi = _mm256_i32gather_epi32(pairs_i, slots, 4);
+          const __m256i vj = _mm256_i32gather_epi32(pairs_j, slots, 4);
+          const __m256i handles = _mm256_i32gather_epi32(reinterpret_cast<const int*>(history + block), slots, 4);
           auto gather = [](__m256i index, const double* column) { return Double8(gather8(index, column)); };
           ContactKinematicsT<Double8> k;
           k.r12 = {_mm512_maskz_loadu_pd(live, block_hits.r_x + m), _mm512_maskz_loadu_pd(live, block_hits.r_y + m),
@@ -271,8 +278,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           k.omega_j = {gather(vj, wx), gather(vj, wy), gather(vj, wz)};
           Vec3T<Double8> shear;
           if constexpr (Law::k_has_history) {
-            const __m256i vh = _mm256_load_si256(reinterpret_cast<const __m256i*>(lane_h));
-            const __mmask8 kept = _mm256_cmpge_epi32_mask(vh, _mm256_setzero_si256());
+            // Handles below k_touching_without_history point into the pool (3 doubles each).
+            const __mmask8 kept = _mm256_cmplt_epu32_mask(
+                handles, _mm256_set1_epi32(static_cast<int>(ContactTable::k_touching_without_history)));
+            const __m256i vh = _mm256_mullo_epi32(handles, _mm256_set1_epi32(3));
             const double* base_u = reinterpret_cast<const double*>(pool.data());
             const __m512d zero = _mm512_setzero_pd();
             shear = {_mm512_mask_i32gather_pd(zero, kept, vh, base_u, 8),
@@ -289,7 +298,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           for (std::size_t l = 0; l < lanes; ++l) {
             const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
                                   {out[6][l], out[7][l], out[8][l]}};
-            store(lane_c[l], pair_i[lane_c[l]], pair_j[lane_c[l]], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+            const std::size_t c = block + block_hits.slot[m + l];
+            store(c, pair_i[c], pair_j[c], Vec3{out[9][l], out[10][l], out[11][l]}, r);
           }
         }
         continue;
@@ -323,38 +333,41 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         store(c, i, j, shear, res);
       }
     }
+    stream_below(own.end);
     if (slab) {
       slab->touched_begin = touched_begin;
       slab->touched_end = std::max(touched_begin, touched_end);
     }
 #pragma omp barrier
-    // Reduce and hand over in blocks of slots, so that the integration sweep finds the block's
-    // forces still in L1 instead of streaming the force columns from memory a second time.
-    constexpr std::size_t k_reduce_block = 512;
-    for (std::size_t block = own.begin; block < own.end; block += k_reduce_block) {
-      const IndexRange part{block, std::min(block + k_reduce_block, own.end)};
-      if constexpr (Mode == ForceAccumulation::gather) {
-        gather_pair_results(p, table, part);
-      } else {
-        for (ForceSlab& s : slabs.slabs) {
-          const std::size_t begin = std::max(part.begin, s.touched_begin);
-          const std::size_t end = std::min(part.end, s.touched_end);
-          for (std::size_t i = begin; i < end; ++i) {
-            const std::size_t k = i - s.base;
-            p.force_x[i] += s.force_x[k];
-            p.force_z[i] += s.force_z[k];
-            p.torque_y[i] += s.torque_y[k];
-            s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
-            if constexpr (Dim == 3) {
-              p.force_y[i] += s.force_y[k];
-              p.torque_x[i] += s.torque_x[k];
-              p.torque_z[i] += s.torque_z[k];
-              s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+    // The rest: in slab mode the particles other chunks name too, in gather mode all of them.
+    const IndexRange* rests = streaming ? table.deferred[t].data() : &own;
+    const std::size_t rest_count = streaming ? table.deferred[t].size() : 1;
+    for (const IndexRange* rest = rests; rest != rests + rest_count; ++rest) {
+      for (std::size_t block = rest->begin; block < rest->end; block += k_reduce_block) {
+        const IndexRange part{block, std::min(block + k_reduce_block, rest->end)};
+        if constexpr (Mode == ForceAccumulation::gather) {
+          gather_pair_results(p, table, part);
+        } else {
+          for (ForceSlab& s : slabs.slabs) {
+            const std::size_t begin = std::max(part.begin, s.touched_begin);
+            const std::size_t end = std::min(part.end, s.touched_end);
+            for (std::size_t i = begin; i < end; ++i) {
+              const std::size_t k = i - s.base;
+              p.force_x[i] += s.force_x[k];
+              p.force_z[i] += s.force_z[k];
+              p.torque_y[i] += s.torque_y[k];
+              s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
+              if constexpr (Dim == 3) {
+                p.force_y[i] += s.force_y[k];
+                p.torque_x[i] += s.torque_x[k];
+                p.torque_z[i] += s.torque_z[k];
+                s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+              }
             }
           }
         }
+        after_reduce(t, part);
       }
-      after_reduce(t, part);
     }
   }
 }

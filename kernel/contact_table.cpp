@@ -24,6 +24,61 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
 
 }  // namespace
 
+void plan_ownership(ContactTable& table) {
+  const std::size_t n = table.row_start.size() - 1, pairs = table.size();
+  const std::size_t threads = table.chunks();
+  table.own_start.assign(threads + 1, n);
+  table.own_start[0] = 0;
+  for (std::size_t t = 1; t < threads; ++t)
+    table.own_start[t] = table.chunk_start[t] < pairs ? table.pair_i[table.chunk_start[t]] : n;
+  // shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
+  // (a row split with the previous chunk) and the partners that reach past its own range (the
+  // next particles, and across the periodic wrap the last ones) can be.
+  std::vector<std::uint8_t>& named = table.shared;
+  named.assign(n, 0);
+  for (std::size_t t = 0; t < threads; ++t) {
+    const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
+    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
+      const std::size_t i = table.pair_i[c], j = table.pair_j[c];
+      if (i < lo || i >= hi) named[i] = 1;
+      if (j < lo || j >= hi) named[j] = 1;
+    }
+  }
+  // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
+  // in setup than it saves in cache misses.
+  constexpr std::size_t k_shortest_run = 64;
+  table.streamed.assign(threads, {});
+  std::vector<IndexRange> rest;  // every particle not streamed, in slot order
+  for (std::size_t t = 0; t < threads; ++t) {
+    const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
+    for (std::size_t p = lo; p < hi;) {
+      std::size_t q = p;
+      while (q < hi && named[q] == named[p]) ++q;
+      if (!named[p] && q - p >= k_shortest_run)
+        table.streamed[t].push_back({p, q});
+      else if (!rest.empty() && rest.back().end == p)
+        rest.back().end = q;
+      else
+        rest.push_back({p, q});
+      p = q;
+    }
+  }
+  // After the barrier every pair is done, so the rest is cut into equal shares whoever owns it.
+  std::size_t total = 0;
+  for (const IndexRange& r : rest) total += r.end - r.begin;
+  table.deferred.assign(threads, {});
+  std::size_t counted = 0;  // particles of `rest` before run r
+  for (const IndexRange& r : rest) {
+    const std::size_t length = r.end - r.begin;
+    for (std::size_t t = 0; t < threads; ++t) {  // thread t takes the rest's [total t/T, total (t+1)/T)
+      const std::size_t lo = std::max(counted, total * t / threads);
+      const std::size_t hi = std::min(counted + length, total * (t + 1) / threads);
+      if (lo < hi) table.deferred[t].push_back({r.begin + (lo - counted), r.begin + (hi - counted)});
+    }
+    counted += length;
+  }
+}
+
 void partition_chunks(ContactTable& table, int threads, double contact_weight) {
   std::vector<std::size_t> start = balanced_boundaries(table, threads, contact_weight);
   std::vector<std::vector<Vec3>> pools(threads);
@@ -40,6 +95,7 @@ void partition_chunks(ContactTable& table, int threads, double contact_weight) {
   table.chunk_start = std::move(start);
   table.pools = std::move(pools);
   table.free_handles.assign(threads, {});
+  plan_ownership(table);
 }
 
 void build_gather_index(ContactTable& table, std::size_t particles) {
@@ -90,6 +146,7 @@ std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex
     pool.push_back(sign * h.shear);
     table.history[found[k]] = static_cast<std::uint32_t>(pool.size() - 1);
   }
+  plan_ownership(table);
   return lost;
 }
 

@@ -21,6 +21,7 @@
 #include "soa/particle_columns.hpp"
 #include "kernel/models/contact_kinematics.hpp"
 #include "soa/vec3.hpp"
+#include "kernel/thread_range.hpp"
 
 namespace dem {
 
@@ -35,6 +36,18 @@ struct ContactTable {
   std::vector<std::vector<Vec3>> pools;       // u_t of touching pairs, one pool per chunk
   double uniform_diameter = 0.0;              // > 0: every particle has this diameter (set at build)
   std::vector<std::vector<std::uint32_t>> free_handles;  // per chunk: pool entries free for reuse
+
+  // Who integrates which particle (slab accumulation, contact_forces.hpp). Thread t owns the
+  // particles [own_start[t], own_start[t+1]): the rows of its chunk. A particle's pairs all lie in
+  // rows at or below it (pair_i < pair_j), so once thread t's pair loop has passed row p, every
+  // particle below p that no other chunk's pair names is final: `streamed[t]` lists those runs,
+  // which thread t reduces and integrates during its pair loop, while they are still in cache.
+  // shared[p] = 1: pairs of more than one chunk name particle p; the other threads add into their
+  // slabs, and it is reduced and integrated after the barrier, with the runs too short to stream:
+  // `deferred[t]` is thread t's equal share of those. Set by plan_ownership() at every partition.
+  std::vector<std::size_t> own_start;
+  std::vector<std::vector<IndexRange>> streamed, deferred;
+  std::vector<std::uint8_t> shared;
 
   // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in
   // ascending pair order (the transpose of the rows), and every pair's last contact result.
@@ -66,8 +79,8 @@ struct ContactTable {
     for (const auto& f : free_handles) pool_bytes += f.capacity() * sizeof(std::uint32_t);
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
            (history.capacity() + row_start.capacity()) * sizeof(std::uint32_t) +
-           chunk_start.capacity() * sizeof(std::size_t) + pool_bytes +
-           (col_start.capacity() + col_pairs.capacity()) * sizeof(std::uint32_t) +
+           (chunk_start.capacity() + own_start.capacity()) * sizeof(std::size_t) + pool_bytes +
+           (col_start.capacity() + col_pairs.capacity()) * sizeof(std::uint32_t) + shared.capacity() +
            pair_result.capacity() * sizeof(ContactResult);
   }
 };
@@ -98,6 +111,9 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
 // law), and moves every touching pair's history into the pool of its new chunk. Contacts crowd the
 // dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
+
+// Fills own_start, streamed and deferred for the current chunks (see ContactTable).
+void plan_ownership(ContactTable& table);
 
 // Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.
 void build_gather_index(ContactTable& table, std::size_t particles);

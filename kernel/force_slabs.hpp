@@ -1,11 +1,12 @@
 // Per-thread force and torque buffers for the scatter force loop.
 //
-// Thread 0 adds straight into the particle columns; thread t >= 1 adds into slab t-1 and records
-// the slot range it touched. Pairs are sorted by pair_i and pair_j > pair_i, so thread t never
-// touches a slot below the pair_i of its first pair: its slab covers only [base, N), which for
-// two threads is half the particles. After one barrier, every thread sums the slabs, in slab order, into
-// its own cache-line-aligned range of particles and zeroes what it read. No atomics; for a fixed
-// thread count the sum order, and so the result, is fixed.
+// Thread 0 adds straight into the particle columns, and so does every other thread for the
+// particles only its own chunk of pairs names (ContactTable::shared). Thread t >= 1 adds its share
+// of a shared particle into slab t-1 and records the slot range it touched. Pairs are sorted by
+// pair_i and pair_j > pair_i, so thread t never touches a slot below the pair_i of its first pair:
+// its slab covers only [base, N). After the barrier, the shared particles are cut into equal
+// shares; each thread sums the slabs, in slab order, into its share and zeroes what it read. No
+// atomics; for a fixed thread count the sum order, and so the result, is fixed.
 #pragma once
 
 #include <cstddef>

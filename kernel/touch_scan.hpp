@@ -62,16 +62,27 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     const __m512d v_half_lx = _mm512_set1_pd(0.5 * lx), v_half_ly = _mm512_set1_pd(0.5 * ly);
     const __m512d v_neg_half_lx = _mm512_set1_pd(-0.5 * lx), v_neg_half_ly = _mm512_set1_pd(-0.5 * ly);
     const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    // Locals, so that the pointers stay in registers across the stores below.
+    const double* __restrict px = in.pos_x;
+    const double* __restrict py = in.pos_y;
+    const double* __restrict pz = in.pos_z;
+    const ParticleIndex* __restrict pair_i = in.pair_i;
+    const ParticleIndex* __restrict pair_j = in.pair_j;
+    std::uint32_t* __restrict history = in.history;
+    const bool uniform = uniform_diameter > 0.0;
+    const __m512d v_uniform_reach_sq = _mm512_set1_pd(uniform_diameter * uniform_diameter);
     // Every pair goes through the vector code, the last group with idle lanes, so a pair's numbers
     // never depend on where a block or a thread's chunk begins (the scalar loop below is for
     // machines without AVX-512 and for 2D).
     for (; c < end; c += 8) {
       const __mmask8 live = static_cast<__mmask8>(end - c >= 8 ? 0xffu : (1u << (end - c)) - 1u);
-      const __m256i vi = _mm256_maskz_loadu_epi32(live, in.pair_i + c);  // idle lanes: particle 0
-      const __m256i vj = _mm256_maskz_loadu_epi32(live, in.pair_j + c);
-      __m512d dx = _mm512_sub_pd(gather8(vi, in.pos_x), gather8(vj, in.pos_x));
-      __m512d dy = _mm512_sub_pd(gather8(vi, in.pos_y), gather8(vj, in.pos_y));
-      const __m512d dz = _mm512_sub_pd(gather8(vi, in.pos_z), gather8(vj, in.pos_z));
+      // Idle lanes test the group's first pair again (never another thread's particles, which it
+      // may be integrating meanwhile), and their result is masked off.
+      const __m256i vi = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_i[c])), live, pair_i + c);
+      const __m256i vj = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_j[c])), live, pair_j + c);
+      __m512d dx = _mm512_sub_pd(gather8(vi, px), gather8(vj, px));
+      __m512d dy = _mm512_sub_pd(gather8(vi, py), gather8(vj, py));
+      const __m512d dz = _mm512_sub_pd(gather8(vi, pz), gather8(vj, pz));
       // Minimum image exactly as PeriodicBox::min_image: one conditional shift per axis.
       dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, v_half_lx, _CMP_GT_OQ), dx, v_lx);
       dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, v_neg_half_lx, _CMP_LT_OQ), dx, v_lx);
@@ -79,25 +90,29 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       dy = _mm512_mask_add_pd(dy, _mm512_cmp_pd_mask(dy, v_neg_half_ly, _CMP_LT_OQ), dy, v_ly);
       // Same operation order as dot(): x*x + y*y + z*z, left to right.
       const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
-      const __m512d reach =
-          uniform_diameter > 0.0
-              ? _mm512_set1_pd(uniform_diameter)
-              : _mm512_add_pd(gather8(vi, in.radius), gather8(vj, in.radius));
-      const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, _mm512_mul_pd(reach, reach), _CMP_LT_OQ);
+      __m512d reach_sq = v_uniform_reach_sq;
+      if (!uniform) {
+        const __m512d reach = _mm512_add_pd(gather8(vi, in.radius), gather8(vj, in.radius));
+        reach_sq = _mm512_mul_pd(reach, reach);
+      }
+      const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, reach_sq, _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
-      _mm256_mask_compressstoreu_epi32(out.slot + count, hit, slot);
-      _mm512_mask_compressstoreu_pd(out.r_x + count, hit, dx);
-      _mm512_mask_compressstoreu_pd(out.r_y + count, hit, dy);
-      _mm512_mask_compressstoreu_pd(out.r_z + count, hit, dz);
-      _mm512_mask_compressstoreu_pd(out.dist_sq + count, hit, d2);
+      // Compress in registers, then store all eight lanes: a compress straight to memory is
+      // microcoded and was a fifth of the scan. Lanes past the hits are overwritten later or
+      // never read (the block has room for eight past its last pair).
+      _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.slot + count), _mm256_maskz_compress_epi32(hit, slot));
+      _mm512_storeu_pd(out.r_x + count, _mm512_maskz_compress_pd(hit, dx));
+      _mm512_storeu_pd(out.r_y + count, _mm512_maskz_compress_pd(hit, dy));
+      _mm512_storeu_pd(out.r_z + count, _mm512_maskz_compress_pd(hit, dz));
+      _mm512_storeu_pd(out.dist_sq + count, _mm512_maskz_compress_pd(hit, d2));
       count += static_cast<std::size_t>(__builtin_popcount(hit));
       if constexpr (ResetHistory) {
-        const __m256i old = _mm256_maskz_loadu_epi32(live, in.history + c);
+        const __m256i old = _mm256_maskz_loadu_epi32(live, history + c);
         // Handles below k_touching_without_history (0xfffffffe) point into the pool.
         const __mmask8 pooled = _mm256_mask_cmplt_epu32_mask(live, old, _mm256_set1_epi32(-2));
         if (const unsigned ended = pooled & ~hit & 0xffu; ended != 0)
-          for (unsigned b = ended; b != 0; b &= b - 1) in.free_handles->push_back(in.history[c + __builtin_ctz(b)]);
-        _mm256_mask_storeu_epi32(in.history + c, live, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
+          for (unsigned b = ended; b != 0; b &= b - 1) in.free_handles->push_back(history[c + __builtin_ctz(b)]);
+        _mm256_mask_storeu_epi32(history + c, live, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
       }
     }
     out.count = count;

@@ -3,7 +3,8 @@
 // height z per unit area, itself measured from the packing-fraction profile of the same run. Both
 // sides are formed block by block, so the comparison's error is the standard error of their
 // difference over blocks. (The flow is a few layers deep on 6 d x 6 d and close to steady after
-// 10 t_0; what acceleration remains shows in sigma_xz and is bounded by the check.)
+// 20 t_0; what acceleration remains shows in sigma_xz and is bounded by the check: at half this
+// length one realisation still accelerated by more than 4 standard errors.)
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -39,7 +40,7 @@ TEST_CASE("on a short chute run the stress carries the weight above: sigma_zz = 
   const ChuteConfig config = parse_chute_config(
       "", "test",
       {"scene.length_x=6", "scene.length_y=6", "scene.flowing=400", "scene.loose_packing_fraction=0.35",
-       "run.tilt=" + std::to_string(tilt), "run.steps=200000", "run.average_steps=100000", "output.checkpoint_every=0",
+       "run.tilt=" + std::to_string(tilt), "run.steps=400000", "run.average_steps=200000", "output.checkpoint_every=0",
        "output.directory=\"" + dir.path().string() + "\""});
   auto run = ChuteRun<3>::start(config);
   const std::atomic<bool> no_stop{false};

@@ -196,3 +196,42 @@ TEST_CASE("a resume whose stored contacts do not touch is refused") {
   CHECK_THROWS_WITH_AS(Simulation<3>(p, original.box(), original.settings(), point),
                        doctest::Contains("not touching pairs"), std::invalid_argument);
 }
+
+TEST_CASE("a slab-mode trajectory follows the gather-mode one to rounding, at any thread count") {
+  // Slab mode integrates most particles inside the pair loop, as soon as their rows are done; a
+  // particle integrated before its last contact (or read after it moved) would be off by about
+  // dt^2 F / m within one step, some 1e-6 d here. The two modes differ only in summation order,
+  // which the dense packing amplifies, but only from 1e-16 and by a few per step.
+  auto packing = [](ForceAccumulation accumulation) {
+    SimulationSettings s;
+    s.accumulation = accumulation;
+    s.contact = contact_preset("3d-hertz");
+    s.body_force = BodyForce::chute(24.0);
+    s.dt = 1e-4;
+    return Simulation<3>(jittered_lattice<3>(24, 12, 12, 0.97, 0.05, true, 11, false),
+                         PeriodicBox(24 * 0.97, 12 * 0.97), s);
+  };
+  Simulation<3> slabs = packing(ForceAccumulation::slabs);
+  Simulation<3> gather = packing(ForceAccumulation::gather);
+  auto largest_difference = [&] {
+    // Slots are compared by id: a particle within rounding of a cell face may sort either way.
+    const auto& a = slabs.particles();
+    const auto& b = gather.particles();
+    std::vector<std::size_t> slot_in_b(b.size());
+    for (std::size_t s = 0; s < b.size(); ++s) slot_in_b[b.id[s].value] = s;
+    double largest = 0.0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      const std::size_t k = slot_in_b[a.id[i].value];
+      largest = std::max({largest, std::abs(a.pos_x[i] - b.pos_x[k]), std::abs(a.pos_y[i] - b.pos_y[k]),
+                          std::abs(a.pos_z[i] - b.pos_z[k])});
+    }
+    return largest;
+  };
+  slabs.run(200);
+  gather.run(200);
+  CHECK(slabs.neighbors().builds() > 2);
+  CHECK(slabs.neighbors().reorders() >= 1);
+  const double largest = largest_difference();
+  MESSAGE("largest position difference after 200 steps: " << largest);
+  CHECK(largest < 1e-12);
+}
