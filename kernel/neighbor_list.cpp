@@ -162,34 +162,29 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
         int count = 0;
         std::size_t candidates = 0;
         near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
-        for (int dz = -1; dz <= 1; ++dz) {
-          const int z = c.z + dz;
-          if (z < 0 || z >= grid_.nz()) continue;
+        // z innermost: in column order a column's cells z-1, z, z+1 follow each other in slot
+        // order, and such neighbours merge into one longer range as they are found (fewer, fuller
+        // vector passes; no sort).
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int x = c.x + dx;
+          const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
           for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
             const int y = c.y + dy;
             const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int x = c.x + dx;
+            for (int dz = -1; dz <= 1; ++dz) {
+              const int z = c.z + dz;
+              if (z < 0 || z >= grid_.nz()) continue;
               const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
               if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
-              const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
-              near[count++] = {start[q], start[q + 1], shift_x, shift_y};
               candidates += start[q + 1] - start[q];
+              SlotRange& last = near[count - 1];
+              if (count > 1 && last.end == start[q] && last.shift_x == shift_x && last.shift_y == shift_y)
+                last.end = start[q + 1];
+              else
+                near[count++] = {start[q], start[q + 1], shift_x, shift_y};
             }
           }
         }
-        // Neighbour cells that follow each other in slot order (a column's z-1, z, z+1 in column
-        // order) merge into one longer range: fewer, fuller vector passes.
-        std::sort(near + 1, near + count, [](const SlotRange& a, const SlotRange& b) { return a.begin < b.begin; });
-        int merged = 1;
-        for (int k = 1; k < count; ++k) {
-          SlotRange& last = near[merged - 1];
-          if (merged > 1 && last.end == near[k].begin && last.shift_x == near[k].shift_x && last.shift_y == near[k].shift_y)
-            last.end = near[k].end;
-          else
-            near[merged++] = near[k];
-        }
-        count = merged;
         candidates += start[r + 1] - start[r];
         const std::uint32_t own_count = start[r + 1] - start[r];
         if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
