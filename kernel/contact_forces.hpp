@@ -155,12 +155,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, history, &free_handles, box.length_x, box.length_y};
     std::size_t touched_begin = n, touched_end = 0;
     const IndexRange chunk = chunk_of(t);
-    // Two passes per block of pairs. Pass 1 (touch_scan.hpp) finds the touching pairs (about 1 in
-    // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
-    // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
-    // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
-    // Reduce-and-integrate in blocks of slots, so that the integration sweep finds the block's
-    // forces still in L1.
+    // Integrate (and, after the barrier, reduce) in blocks of slots, so that the integration
+    // sweep finds the block's forces still in L1.
     constexpr std::size_t k_reduce_block = 512;
     // Streaming (slab mode): this thread's particles that no other chunk names have their whole
     // force in the columns once the pair loop has passed their rows; they are integrated then, in
@@ -185,6 +181,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         }
       }
     };
+    // Two passes per block of pairs. Pass 1 (touch_scan.hpp) finds the touching pairs (about 1 in
+    // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
+    // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
+    // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
     TouchingBlock block_hits;
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
       stream_below(pair_i[block]);

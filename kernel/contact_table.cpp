@@ -34,14 +34,14 @@ void plan_ownership(ContactTable& table) {
   // shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
   // (a row split with the previous chunk) and the partners that reach past its own range (the
   // next particles, and across the periodic wrap the last ones) can be.
-  std::vector<std::uint8_t>& named = table.shared;
-  named.assign(n, 0);
+  std::vector<std::uint8_t>& shared = table.shared;
+  shared.assign(n, 0);
   for (std::size_t t = 0; t < threads; ++t) {
     const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
     for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
       const std::size_t i = table.pair_i[c], j = table.pair_j[c];
-      if (i < lo || i >= hi) named[i] = 1;
-      if (j < lo || j >= hi) named[j] = 1;
+      if (i < lo || i >= hi) shared[i] = 1;
+      if (j < lo || j >= hi) shared[j] = 1;
     }
   }
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
@@ -53,8 +53,8 @@ void plan_ownership(ContactTable& table) {
     const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
     for (std::size_t p = lo; p < hi;) {
       std::size_t q = p;
-      while (q < hi && named[q] == named[p]) ++q;
-      if (!named[p] && q - p >= k_shortest_run)
+      while (q < hi && shared[q] == shared[p]) ++q;
+      if (!shared[p] && q - p >= k_shortest_run)
         table.streamed[t].push_back({p, q});
       else if (!rest.empty() && rest.back().end == p)
         rest.back().end = q;

@@ -41,7 +41,7 @@ struct ContactTable {
   // particles [own_start[t], own_start[t+1]): the rows of its chunk. A particle's pairs all lie in
   // rows at or below it (pair_i < pair_j), so once thread t's pair loop has passed row p, every
   // particle below p that no other chunk's pair names is final: `streamed[t]` lists those runs,
-  // which thread t reduces and integrates during its pair loop, while they are still in cache.
+  // which thread t integrates during its pair loop, while they are still in cache.
   // shared[p] = 1: pairs of more than one chunk name particle p; the other threads add into their
   // slabs, and it is reduced and integrated after the barrier, with the runs too short to stream:
   // `deferred[t]` is thread t's equal share of those. Set by plan_ownership() at every partition.
@@ -112,7 +112,7 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
 // dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
 
-// Fills own_start, streamed and deferred for the current chunks (see ContactTable).
+// Fills own_start, shared, streamed and deferred for the current chunks (see ContactTable).
 void plan_ownership(ContactTable& table);
 
 // Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.
