@@ -252,9 +252,9 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         for (std::size_t m = 0; m < block_hits.count; m += 8) {
           const std::size_t lanes = std::min<std::size_t>(8, block_hits.count - m);
           const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-          // Slots, pairs and handles of the group as vectors straight from memory (gathers, not
-          // eight scalar stores read back as one vector: that read cannot be forwarded from the
-          // store buffer and stalled every group). Idle lanes repeat lane 0.
+          // Slots, pairs and handles of the group as vectors straight from memory (gathers), not
+          // eight scalar stores read back as one vector, which the store buffer cannot forward
+          // (+1 % measured). Idle lanes repeat lane 0.
           const __m256i slots = _mm256_mask_blend_epi32(
               live, _mm256_set1_epi32(static_cast<int>(block_hits.slot[m])),
               _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block_hits.slot + m)));

@@ -97,9 +97,9 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       }
       const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, reach_sq, _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
-      // Compress in registers, then store all eight lanes: a compress straight to memory is
-      // microcoded and was a fifth of the scan. Lanes past the hits are overwritten later or
-      // never read (the block has room for eight past its last pair).
+      // Compress in registers, then store all eight lanes (a compress straight to memory is
+      // microcoded on many x86 cores; here the two measured the same). Lanes past the hits are
+      // overwritten later or never read (the block has room for eight past its last pair).
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.slot + count), _mm256_maskz_compress_epi32(hit, slot));
       _mm512_storeu_pd(out.r_x + count, _mm512_maskz_compress_pd(hit, dx));
       _mm512_storeu_pd(out.r_y + count, _mm512_maskz_compress_pd(hit, dy));
