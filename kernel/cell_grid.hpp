@@ -64,6 +64,7 @@ class CellGrid {
   // True when slots are already in cell order (right after a Morton reorder).
   bool slots_in_cell_order() const { return in_cell_order_; }
 
+  CellOrder order() const { return order_; }
   int nx() const { return nx_; }
   int ny() const { return ny_; }
   int nz() const { return nz_; }

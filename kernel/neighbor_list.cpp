@@ -155,33 +155,84 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
         double shift_x, shift_y;
       };
       SlotRange near[27];
+      // Column order: the 3 x 3 columns around the current one, in the (dx, dy) order of the
+      // general loop below, found once per column instead of once per cell (the wrap costs
+      // integer divisions). A neighbour column before this one holds only j < i.
+      struct NeighbourColumn {
+        std::uint32_t first_rank;
+        double shift_x, shift_y;
+        enum Kind : std::uint8_t { earlier, own, later } kind;
+      };
+      NeighbourColumn columns[9];
+      int column_count = 0;
+      std::uint32_t current_column = cells;  // none yet
+      const bool column_order = grid_.order() == CellOrder::columns;
+      const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
       std::size_t used = 0;
       for (std::uint32_t r = first_cell[t]; r < first_cell[t + 1]; ++r) {
         if (start[r] == start[r + 1]) continue;
-        const CellCoord c = grid_.coord_of_rank(r);
         int count = 0;
         std::size_t candidates = 0;
         near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
-        // z innermost: in column order a column's cells z-1, z, z+1 follow each other in slot
-        // order, and such neighbours merge into one longer range as they are found (fewer, fuller
-        // vector passes; no sort).
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int x = c.x + dx;
-          const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
-          for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-            const int y = c.y + dy;
-            const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
-            for (int dz = -1; dz <= 1; ++dz) {
-              const int z = c.z + dz;
-              if (z < 0 || z >= grid_.nz()) continue;
-              const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
-              if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
-              candidates += start[q + 1] - start[q];
-              SlotRange& last = near[count - 1];
-              if (count > 1 && last.end == start[q] && last.shift_x == shift_x && last.shift_y == shift_y)
-                last.end = start[q + 1];
-              else
-                near[count++] = {start[q], start[q + 1], shift_x, shift_y};
+        // Adds the slots [b, e) with the given image shift; a range that continues the last one
+        // (not the own cell) merges with it: fewer, fuller vector passes.
+        auto add_range = [&](std::uint32_t b, std::uint32_t e, double shift_x, double shift_y) {
+          candidates += e - b;
+          SlotRange& last = near[count - 1];
+          if (count > 1 && last.end == b && last.shift_x == shift_x && last.shift_y == shift_y)
+            last.end = e;
+          else
+            near[count++] = {b, e, shift_x, shift_y};
+        };
+        if (column_order) {
+          const std::uint32_t column = r / nz, z = r - column * nz;
+          if (column != current_column) {
+            current_column = column;
+            column_count = 0;
+            const int cx = static_cast<int>(column) / grid_.ny(), cy = static_cast<int>(column) % grid_.ny();
+            for (int dx = -1; dx <= 1; ++dx) {
+              const int x = cx + dx;
+              const int wrapped_x = x < 0 ? x + grid_.nx() : (x >= grid_.nx() ? x - grid_.nx() : x);
+              const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
+              for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+                const int y = cy + dy;
+                const int wrapped_y = y < 0 ? y + grid_.ny() : (y >= grid_.ny() ? y - grid_.ny() : y);
+                const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
+                const std::uint32_t other = static_cast<std::uint32_t>(wrapped_x * grid_.ny() + wrapped_y);
+                columns[column_count++] = {other * nz, shift_x, shift_y,
+                                           other < column    ? NeighbourColumn::earlier
+                                           : other == column ? NeighbourColumn::own
+                                                             : NeighbourColumn::later};
+              }
+            }
+          }
+          // Cells z-1..z+1 of a later column are one slot range; of the own column only z+1 is later.
+          for (int k = 0; k < column_count; ++k) {
+            const NeighbourColumn& nc = columns[k];
+            if (nc.kind == NeighbourColumn::earlier) continue;
+            const std::uint32_t z_lo = nc.kind == NeighbourColumn::own ? z + 1 : (z == 0 ? 0 : z - 1);
+            const std::uint32_t z_hi = std::min(z + 1, nz - 1);
+            if (z_lo > z_hi) continue;
+            const std::uint32_t b = start[nc.first_rank + z_lo], e = start[nc.first_rank + z_hi + 1];
+            if (b != e) add_range(b, e, nc.shift_x, nc.shift_y);
+          }
+        } else {
+          const CellCoord c = grid_.coord_of_rank(r);
+          // z innermost: in column order a column's cells z-1, z, z+1 follow each other in slot
+          // order, and such neighbours merge into one longer range as they are found.
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int x = c.x + dx;
+            const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
+            for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+              const int y = c.y + dy;
+              const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
+              for (int dz = -1; dz <= 1; ++dz) {
+                const int z = c.z + dz;
+                if (z < 0 || z >= grid_.nz()) continue;
+                const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
+                if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
+                add_range(start[q], start[q + 1], shift_x, shift_y);
+              }
             }
           }
         }
