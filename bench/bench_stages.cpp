@@ -85,7 +85,8 @@ void BM_Reorder(benchmark::State& state) {
   CellGrid<3> grid;
   grid.build(sim.particles(), sim.box(), 1.1);
   std::vector<ParticleIndex> shuffle(grid.cell_particles().rbegin(), grid.cell_particles().rend());
-  for (auto _ : state) sim.particles().apply_permutation(shuffle);
+  Column<double> scratch;  // as the neighbour list lends it
+  for (auto _ : state) sim.particles().apply_permutation(shuffle, scratch);
   set_counters(state, sim, static_cast<double>(sim.particles().size()));
 }
 

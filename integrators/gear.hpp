@@ -69,10 +69,10 @@ inline constexpr double k_gear3_stability_bound = 1.4142135623730951;
 // A checkpoint of a Gear run must store these (and carry them through a reorder, as the
 // Simulation does).
 struct GearColumns {
-  std::vector<double> acc_x, acc_y, acc_z;
-  std::vector<double> jerk_x, jerk_y, jerk_z;
-  std::vector<double> ang_acc_x, ang_acc_y, ang_acc_z;
-  std::vector<double> ang_jerk_x, ang_jerk_y, ang_jerk_z;
+  Column<double> acc_x, acc_y, acc_z;
+  Column<double> jerk_x, jerk_y, jerk_z;
+  Column<double> ang_acc_x, ang_acc_y, ang_acc_z;
+  Column<double> ang_jerk_x, ang_jerk_y, ang_jerk_z;
 
   std::size_t size() const { return acc_x.size(); }
   bool empty() const { return acc_x.empty(); }
@@ -93,7 +93,7 @@ struct GearColumns {
   template <int Dim>
   void start_from(const ParticleColumns<Dim>& p) {
     const std::size_t n = p.size();
-    for_each_column([&](std::vector<double>& column) { column.assign(n, 0.0); });
+    for_each_column([&](Column<double>& column) { column.assign(n, 0.0); });
     for (std::size_t i = 0; i < n; ++i) {
       acc_x[i] = p.force_x[i] * p.inv_mass[i];
       acc_y[i] = p.force_y[i] * p.inv_mass[i];
@@ -106,8 +106,8 @@ struct GearColumns {
 
   // Follows a reorder of the particle columns: the entry of old slot o moves to new_slot[o].
   void scatter(const std::vector<ParticleIndex>& new_slot) {
-    for_each_column([&](std::vector<double>& column) {
-      std::vector<double> moved(column.size());
+    for_each_column([&](Column<double>& column) {
+      Column<double> moved(column.size());
 #pragma omp parallel for schedule(static) if (column.size() >= k_parallel_sweep_min)
       for (std::size_t o = 0; o < column.size(); ++o) moved[new_slot[o]] = column[o];
       column.swap(moved);
@@ -116,7 +116,7 @@ struct GearColumns {
 
   std::size_t bytes() const {
     std::size_t total = 0;
-    for_each_column([&](const std::vector<double>& column) { total += column.capacity() * sizeof(double); });
+    for_each_column([&](const Column<double>& column) { total += column.capacity() * sizeof(double); });
     return total;
   }
 };

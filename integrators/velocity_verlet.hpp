@@ -27,9 +27,9 @@
 namespace dem {
 
 struct DisplacementReference {
-  const std::vector<double>& x;
-  const std::vector<double>& y;
-  const std::vector<double>& z;
+  const Column<double>& x;
+  const Column<double>& y;
+  const Column<double>& z;
 };
 
 template <int Dim>

@@ -63,6 +63,13 @@ class CellGrid {
   }
   // True when slots are already in cell order (right after a Morton reorder).
   bool slots_in_cell_order() const { return in_cell_order_; }
+  // The columns were just permuted by cell_particles(): the same particles sit in the same cells,
+  // now in cell order, so cell_start() stands and only the slot list goes (what a rebuild would
+  // find, without the pass).
+  void adopt_cell_order() {
+    in_cell_order_ = true;
+    std::vector<ParticleIndex>().swap(cell_particles_);
+  }
 
   CellOrder order() const { return order_; }
   int nx() const { return nx_; }

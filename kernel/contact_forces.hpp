@@ -35,7 +35,7 @@
 namespace dem {
 
 template <int Dim>
-inline Vec3 load_vec(const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z,
+inline Vec3 load_vec(const Column<double>& x, const Column<double>& y, const Column<double>& z,
                      std::size_t i) {
   if constexpr (Dim == 3) return {x[i], y[i], z[i]};
   return {x[i], 0.0, z[i]};
@@ -43,7 +43,7 @@ inline Vec3 load_vec(const std::vector<double>& x, const std::vector<double>& y,
 
 // Spin vector: 3D all axes, 2D only about y.
 template <int Dim>
-inline Vec3 load_spin(const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z,
+inline Vec3 load_spin(const Column<double>& x, const Column<double>& y, const Column<double>& z,
                       std::size_t i) {
   if constexpr (Dim == 3) return {x[i], y[i], z[i]};
   return {0.0, y[i], 0.0};

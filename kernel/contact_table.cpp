@@ -7,17 +7,35 @@
 namespace dem {
 namespace {
 
-// Chunk boundaries of equal cost, at multiples of 8 pairs.
+// Chunk boundaries of equal cost, at multiples of 8 pairs: where one serial sweep accumulating
+// the cost pair by pair first reaches t/T of the total. The block sums are taken in parallel;
+// costs are small integers, exact in any order, so the boundaries are those of the serial sweep,
+// which then only runs through the blocks that hold a boundary.
 std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int threads, double contact_weight) {
   const std::size_t pairs = table.size();
   std::vector<std::size_t> start(static_cast<std::size_t>(threads) + 1, pairs);
   start[0] = 0;
-  const double total = static_cast<double>(pairs) + contact_weight * static_cast<double>(table.touching_count());
+  if (threads == 1) return start;
+  auto cost_of = [&](std::size_t c) { return 1.0 + (table.touching(c) ? contact_weight : 0.0); };
+  constexpr std::size_t k_block = 4096;
+  const std::size_t blocks = (pairs + k_block - 1) / k_block;
+  std::vector<double> block_cost(blocks, 0.0);
+#pragma omp parallel for schedule(static)
+  for (std::size_t b = 0; b < blocks; ++b)
+    for (std::size_t c = b * k_block; c < std::min(pairs, (b + 1) * k_block); ++c) block_cost[b] += cost_of(c);
+  double total = 0.0;
+  for (double c : block_cost) total += c;
   double cost = 0.0;
   int next = 1;
-  for (std::size_t c = 0; c < pairs && next < threads; ++c) {
-    cost += 1.0 + (table.touching(c) ? contact_weight : 0.0);
-    if (cost >= total * next / threads && c % 8 == 7) start[next++] = c + 1;
+  for (std::size_t b = 0; b < blocks && next < threads; ++b) {
+    if (cost + block_cost[b] < total * next / threads) {  // no boundary in this block
+      cost += block_cost[b];
+      continue;
+    }
+    for (std::size_t c = b * k_block; c < std::min(pairs, (b + 1) * k_block) && next < threads; ++c) {
+      cost += cost_of(c);
+      if (cost >= total * next / threads && c % 8 == 7) start[next++] = c + 1;
+    }
   }
   return start;
 }
@@ -34,16 +52,22 @@ void plan_ownership(ContactTable& table) {
   // shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
   // (a row split with the previous chunk) and the partners that reach past its own range (the
   // next particles, and across the periodic wrap the last ones) can be.
+  // Each chunk lists the particles it names outside its own range (a band at its end and the
+  // periodic wrap: a few per cent of the particles), in parallel; the marks are set after.
   std::vector<std::uint8_t>& shared = table.shared;
   shared.assign(n, 0);
+  std::vector<std::vector<ParticleIndex>> outside(threads);
+#pragma omp parallel for schedule(static, 1) num_threads(static_cast<int>(threads))
   for (std::size_t t = 0; t < threads; ++t) {
     const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
     for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
-      const std::size_t i = table.pair_i[c], j = table.pair_j[c];
-      if (i < lo || i >= hi) shared[i] = 1;
-      if (j < lo || j >= hi) shared[j] = 1;
+      const ParticleIndex i = table.pair_i[c], j = table.pair_j[c];
+      if (i < lo || i >= hi) outside[t].push_back(i);
+      if (j < lo || j >= hi) outside[t].push_back(j);
     }
   }
+  for (const auto& list : outside)
+    for (ParticleIndex q : list) shared[q] = 1;
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
   // in setup than it saves in cache misses.
   constexpr std::size_t k_shortest_run = 64;
@@ -127,24 +151,30 @@ std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex
     lost += found[k] == none;
   }
   // Mark the touching pairs first (they weigh in the cost balance), then fill the pools.
+#pragma omp parallel for schedule(static)
   for (std::size_t k = 0; k < carried.size(); ++k)
     if (found[k] != none) table.history[found[k]] = 0;
   table.chunk_start = balanced_boundaries(table, threads, 7.0);
   table.pools.assign(threads, {});
   table.free_handles.assign(threads, {});
-  // Room for the carried contacts plus a fifth more, so the pools rarely grow before the next
-  // build (growth doubles a vector's capacity, and memory).
-  std::vector<std::size_t> per_chunk(threads, 0);
-  for (std::size_t k = 0; k < carried.size(); ++k)
-    if (found[k] != none) ++per_chunk[table.chunk_of(found[k])];
-  for (int t = 0; t < threads; ++t) table.pools[t].reserve(per_chunk[t] + per_chunk[t] / 5 + 64);
-  for (std::size_t k = 0; k < carried.size(); ++k) {
-    if (found[k] == none) continue;
-    const CarriedHistory& h = carried[k];
-    const double sign = slot_of_id[h.first.value] < slot_of_id[h.second.value] ? 1.0 : -1.0;  // u_t flips with order
-    std::vector<Vec3>& pool = table.pools[table.chunk_of(found[k])];
-    pool.push_back(sign * h.shear);
-    table.history[found[k]] = static_cast<std::uint32_t>(pool.size() - 1);
+  // Thread t fills chunk t's pool, in carried order (the same pools as one serial pass).
+#pragma omp parallel for schedule(static, 1) num_threads(threads)
+  for (int t = 0; t < threads; ++t) {
+    const std::size_t lo = table.chunk_start[t], hi = table.chunk_start[t + 1];
+    auto mine = [&](std::size_t k) { return found[k] != none && found[k] >= lo && found[k] < hi; };
+    std::size_t count = 0;
+    for (std::size_t k = 0; k < carried.size(); ++k) count += mine(k);
+    // Room for a fifth more, so the pool rarely grows before the next build (growth doubles a
+    // vector's capacity, and memory).
+    std::vector<Vec3>& pool = table.pools[t];
+    pool.reserve(count + count / 5 + 64);
+    for (std::size_t k = 0; k < carried.size(); ++k) {
+      if (!mine(k)) continue;
+      const CarriedHistory& h = carried[k];
+      const double sign = slot_of_id[h.first.value] < slot_of_id[h.second.value] ? 1.0 : -1.0;  // u_t flips with order
+      pool.push_back(sign * h.shear);
+      table.history[found[k]] = static_cast<std::uint32_t>(pool.size() - 1);
+    }
   }
   plan_ownership(table);
   return lost;

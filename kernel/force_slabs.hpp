@@ -15,7 +15,7 @@
 namespace dem {
 
 struct ForceSlab {
-  std::vector<double> force_x, force_y, force_z, torque_x, torque_y, torque_z;  // slot i at i - base
+  Column<double> force_x, force_y, force_z, torque_x, torque_y, torque_z;  // slot i at i - base
   std::size_t base = 0;
   std::size_t touched_begin = 0, touched_end = 0;  // slots written since the last reduction
 

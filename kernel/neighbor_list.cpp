@@ -20,6 +20,7 @@ NeighborList<Dim>::NeighborList(NeighborSettings settings) : settings_(settings)
 template <int Dim>
 void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table,
                                      const std::vector<CarriedHistory>& carried, bool force_reorder) {
+  const std::size_t n = p.size();
   wrap_into_box(p, box);
   const bool reorder =
       force_reorder || (settings_.reorder_every > 0 && builds_ % settings_.reorder_every == 0);
@@ -33,8 +34,8 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   const double cutoff = 2.0 * max_radius + settings_.skin;
   uses_grid_ = grid_.build(p, box, cutoff);
   if (reorder && uses_grid_ && !grid_.slots_in_cell_order()) {
-    p.apply_permutation(grid_.cell_particles());
-    grid_.build(p, box, cutoff);
+    p.apply_permutation(grid_.cell_particles(), reorder_scratch_);
+    grid_.adopt_cell_order();
     ++reorders_;
   }
   if (reorder || slot_of_id_.size() < p.size()) {
@@ -45,9 +46,15 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   }
   find_pairs(p, box, table);
   lost_history_ += restore_history(table, slot_of_id_, carried, max_threads());
-  ref_x_ = p.pos_x;
-  ref_y_ = p.pos_y;
-  ref_z_ = p.pos_z;
+  ref_x_.resize(n);
+  ref_y_.resize(n);
+  ref_z_.resize(n);
+#pragma omp parallel for schedule(static)
+  for (std::size_t i = 0; i < n; ++i) {
+    ref_x_[i] = p.pos_x[i];
+    ref_y_[i] = p.pos_y[i];
+    ref_z_[i] = p.pos_z[i];
+  }
   ++builds_;
 }
 
@@ -312,7 +319,8 @@ template <int Dim>
 std::size_t NeighborList<Dim>::bytes() const {
   std::size_t scratch = 0;
   for (const auto& v : thread_pairs_) scratch += v.capacity() * sizeof(ParticleIndex);
-  return grid_.bytes() + (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity()) * sizeof(double) +
+  return grid_.bytes() +
+         (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity() + reorder_scratch_.capacity()) * sizeof(double) +
          slot_of_id_.capacity() * sizeof(ParticleIndex) + scratch;
 }
 

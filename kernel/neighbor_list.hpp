@@ -46,9 +46,9 @@ class NeighborList {
 
   const NeighborSettings& settings() const { return settings_; }
   // Positions at the last build, to measure displacements against.
-  const std::vector<double>& ref_x() const { return ref_x_; }
-  const std::vector<double>& ref_y() const { return ref_y_; }
-  const std::vector<double>& ref_z() const { return ref_z_; }
+  const Column<double>& ref_x() const { return ref_x_; }
+  const Column<double>& ref_y() const { return ref_y_; }
+  const Column<double>& ref_z() const { return ref_z_; }
   const std::vector<ParticleIndex>& slot_of_id() const { return slot_of_id_; }
   std::size_t builds() const { return builds_; }
   // Builds that permuted the slots (a due reorder is skipped when the slots are already in order).
@@ -59,7 +59,6 @@ class NeighborList {
   std::size_t bytes() const;
 
  private:
-  void reorder_along_curve(ParticleColumns<Dim>& p, const PeriodicBox& box);
   void find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
   template <class EmitRange>
   void emit_rows(std::size_t n, const std::vector<IndexRange>& ranges, ContactTable& table, EmitRange&& emit);
@@ -67,8 +66,9 @@ class NeighborList {
   NeighborSettings settings_;
   CellGrid<Dim> grid_;
   bool uses_grid_ = false;
-  std::vector<double> ref_x_, ref_y_, ref_z_;
+  Column<double> ref_x_, ref_y_, ref_z_;
   std::vector<ParticleIndex> slot_of_id_;
+  Column<double> reorder_scratch_;  // one double column, lent to every reorder
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread
   std::size_t builds_ = 0, reorders_ = 0, lost_history_ = 0;
 };

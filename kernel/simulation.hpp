@@ -367,7 +367,7 @@ void Simulation<Dim>::check_finite(bool before_build) const {
     all_finite = all_finite && sum - sum == 0.0;
   }
   if (all_finite) return;
-  const std::pair<const char*, const std::vector<double>*> columns[] = {
+  const std::pair<const char*, const Column<double>*> columns[] = {
       {"pos_x", &p.pos_x},     {"pos_y", &p.pos_y},     {"pos_z", &p.pos_z},     {"vel_x", &p.vel_x},
       {"vel_y", &p.vel_y},     {"vel_z", &p.vel_z},     {"omega_x", &p.omega_x}, {"omega_y", &p.omega_y},
       {"omega_z", &p.omega_z}};

@@ -16,8 +16,10 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <vector>
 
+#include "column.hpp"
 #include "particle_id.hpp"
 
 namespace dem {
@@ -27,12 +29,12 @@ struct ParticleColumns {
   static_assert(Dim == 2 || Dim == 3, "particles are 2D disks or 3D spheres");
   static constexpr int k_dim = Dim;
 
-  std::vector<double> pos_x, pos_y, pos_z;
-  std::vector<double> vel_x, vel_y, vel_z;
-  std::vector<double> omega_x, omega_y, omega_z;
-  std::vector<double> force_x, force_y, force_z;
-  std::vector<double> torque_x, torque_y, torque_z;
-  std::vector<double> radius, mass, inv_mass, inv_inertia;
+  Column<double> pos_x, pos_y, pos_z;
+  Column<double> vel_x, vel_y, vel_z;
+  Column<double> omega_x, omega_y, omega_z;
+  Column<double> force_x, force_y, force_z;
+  Column<double> torque_x, torque_y, torque_z;
+  Column<double> radius, mass, inv_mass, inv_inertia;
   std::vector<ParticleId> id;
   std::vector<std::int32_t> image_x, image_y;  // periodic crossings: unwrapped = pos + image * L
   std::vector<std::uint8_t> frozen;
@@ -85,15 +87,27 @@ struct ParticleColumns {
     const_cast<ParticleColumns*>(this)->for_each_column([&](const auto& column) { f(column); });
   }
 
-  // Moves every column so that new slot s holds what old slot new_to_old[s] held (each column's
-  // gather split across threads; one column of scratch at a time).
-  void apply_permutation(const std::vector<ParticleIndex>& new_to_old) {
+  // Moves every column so that new slot s holds what old slot new_to_old[s] held. A double column
+  // is gathered (in parallel) into `scratch`, which then trades buffers with it: no copy and no
+  // allocation per column; scratch keeps an old column's buffer for the next one and the next call.
+  // The narrow columns (ids, images, flags) take a fresh buffer each.
+  void apply_permutation(const std::vector<ParticleIndex>& new_to_old, Column<double>& scratch) {
     const std::size_t n = new_to_old.size();
+    scratch.resize(n);
     for_each_column([&](auto& column) {
-      auto moved = column;
+      using Storage = std::decay_t<decltype(column)>;
+      if constexpr (std::is_same_v<Storage, Column<double>>) {
+        double* __restrict to = scratch.data();
+        const double* __restrict from = column.data();
 #pragma omp parallel for schedule(static)
-      for (std::size_t s = 0; s < n; ++s) moved[s] = column[new_to_old[s]];
-      column.swap(moved);
+        for (std::size_t s = 0; s < n; ++s) to[s] = from[new_to_old[s]];
+        column.swap(scratch);
+      } else {
+        Storage moved(n);
+#pragma omp parallel for schedule(static)
+        for (std::size_t s = 0; s < n; ++s) moved[s] = column[new_to_old[s]];
+        column.swap(moved);
+      }
     });
   }
 

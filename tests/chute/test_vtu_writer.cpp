@@ -244,7 +244,7 @@ void check_file(const std::filesystem::path& path, const ParticleColumns<3>& p, 
   std::vector<ParticleIndex> order(n);
   for (std::size_t i = 0; i < n; ++i) order[i] = static_cast<ParticleIndex>(i);
   std::sort(order.begin(), order.end(), [&](ParticleIndex a, ParticleIndex b) { return p.id[a] < p.id[b]; });
-  auto expect_vectors = [&](const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z) {
+  auto expect_vectors = [&](const Column<double>& x, const Column<double>& y, const Column<double>& z) {
     std::vector<double> out;
     for (const ParticleIndex i : order) out.insert(out.end(), {x[i], y[i], z[i]});
     return out;

@@ -199,7 +199,7 @@ TEST_CASE("write_lammps_dump writes every column sorted by id, exactly, and repl
     CHECK(id == want_id);
     const ParticleIndex i = want_id == 1 ? 1 : (want_id == 2 ? 0 : 2);
     CHECK(type == (p.frozen[i] ? 2 : 1));
-    const std::vector<double>* columns[] = {&p.pos_x,   &p.pos_y,   &p.pos_z,   &p.vel_x,    &p.vel_y,
+    const Column<double>* columns[] = {&p.pos_x,   &p.pos_y,   &p.pos_z,   &p.vel_x,    &p.vel_y,
                                             &p.vel_z,   &p.omega_x, &p.omega_y, &p.omega_z,  &p.force_x,
                                             &p.force_y, &p.force_z, &p.torque_x, &p.torque_y, &p.torque_z};
     for (const auto* column : columns) {

@@ -132,7 +132,7 @@ void write_vtu(const std::filesystem::path& path, const ParticleColumns<Dim>& p,
   std::iota(order.begin(), order.end(), ParticleIndex{0});
   std::sort(order.begin(), order.end(), [&](ParticleIndex a, ParticleIndex b) { return p.id[a] < p.id[b]; });
 
-  auto vectors = [&](const std::vector<double>& x, const std::vector<double>& y, const std::vector<double>& z) {
+  auto vectors = [&](const Column<double>& x, const Column<double>& y, const Column<double>& z) {
     std::vector<double> out;
     out.reserve(3 * n);
     for (const ParticleIndex i : order) {
