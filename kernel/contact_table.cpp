@@ -21,8 +21,12 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
   const std::size_t blocks = (pairs + k_block - 1) / k_block;
   std::vector<double> block_cost(blocks, 0.0);
 #pragma omp parallel for schedule(static)
-  for (std::size_t b = 0; b < blocks; ++b)
-    for (std::size_t c = b * k_block; c < std::min(pairs, (b + 1) * k_block); ++c) block_cost[b] += cost_of(c);
+  for (std::size_t b = 0; b < blocks; ++b) {
+    const std::size_t first = b * k_block, end = std::min(pairs, first + k_block);
+    std::size_t touching = 0;  // an integer count vectorises; a chain of double adds does not
+    for (std::size_t c = first; c < end; ++c) touching += table.history[c] != ContactTable::k_not_touching;
+    block_cost[b] = static_cast<double>(end - first) + contact_weight * static_cast<double>(touching);
+  }
   double total = 0.0;
   for (double c : block_cost) total += c;
   double cost = 0.0;

@@ -97,11 +97,17 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
   const std::size_t chunks = table.chunks();
   std::vector<std::vector<CarriedHistory>> pieces(chunks);
 #pragma omp parallel for schedule(dynamic, 1)
-  for (std::size_t t = 0; t < chunks; ++t)
+  for (std::size_t t = 0; t < chunks; ++t) {
+    pieces[t].reserve(table.pools[t].size());  // live entries and free ones: room for every contact
     for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
       if (table.history[c] < ContactTable::k_touching_without_history)
         pieces[t].push_back({p.id[table.pair_i[c]], p.id[table.pair_j[c]], table.pools[t][table.history[c]]});
+  }
+  if (chunks == 1) return std::move(pieces[0]);
+  std::size_t total = 0;
+  for (const auto& piece : pieces) total += piece.size();
   std::vector<CarriedHistory> carried;
+  carried.reserve(total);
   for (auto& piece : pieces) carried.insert(carried.end(), piece.begin(), piece.end());
   return carried;
 }
