@@ -185,6 +185,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
     // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
     // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
+    const double uniform_radius = 0.5 * table.uniform_diameter;  // exact: the diameter is 2 R
     TouchingBlock block_hits;
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
       stream_below(pair_i[block]);
@@ -269,8 +270,12 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
                    _mm512_maskz_loadu_pd(live, block_hits.r_z + m)};
           // Idle lanes repeat lane 0's distance, so they compute finite numbers that are dropped.
           k.dist_sq = _mm512_mask_loadu_pd(_mm512_set1_pd(block_hits.dist_sq[m]), live, block_hits.dist_sq + m);
-          k.radius_i = gather(vi, radius);
-          k.radius_j = gather(vj, radius);
+          if (uniform_radius > 0.0) {  // monodisperse: two gathers fewer (the same doubles)
+            k.radius_i = k.radius_j = Double8(_mm512_set1_pd(uniform_radius));
+          } else {
+            k.radius_i = gather(vi, radius);
+            k.radius_j = gather(vj, radius);
+          }
           k.inv_mass_i = gather(vi, inv_mass);
           k.inv_mass_j = gather(vj, inv_mass);
           k.v12 = {gather(vi, vx) - gather(vj, vx), gather(vi, vy) - gather(vj, vy), gather(vi, vz) - gather(vj, vz)};
