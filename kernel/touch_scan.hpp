@@ -80,9 +80,26 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       // may be integrating meanwhile), and their result is masked off.
       const __m256i vi = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_i[c])), live, pair_i + c);
       const __m256i vj = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_j[c])), live, pair_j + c);
-      __m512d dx = _mm512_sub_pd(gather8(vi, px), gather8(vj, px));
-      __m512d dy = _mm512_sub_pd(gather8(vi, py), gather8(vj, py));
-      const __m512d dz = _mm512_sub_pd(gather8(vi, pz), gather8(vj, pz));
+      // Rows are in slot order and short (3 to 4 pairs on a dense chute), so the group's i
+      // usually lie within 8 consecutive slots: then one load of those slots and an in-register
+      // permute give x_i, y_i, z_i (the same doubles) instead of three gathers.
+      __m512d xi, yi, zi;
+      const std::uint32_t i_first = pair_i[c];
+      const std::uint32_t span = pair_i[c + static_cast<std::size_t>(__builtin_popcount(live)) - 1] - i_first;
+      if (span < 8) {
+        const __mmask8 window = static_cast<__mmask8>((2u << span) - 1u);
+        const __m512i lane_of = _mm512_cvtepu32_epi64(_mm256_sub_epi32(vi, _mm256_set1_epi32(static_cast<int>(i_first))));
+        xi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, px + i_first));
+        yi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, py + i_first));
+        zi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, pz + i_first));
+      } else {
+        xi = gather8(vi, px);
+        yi = gather8(vi, py);
+        zi = gather8(vi, pz);
+      }
+      __m512d dx = _mm512_sub_pd(xi, gather8(vj, px));
+      __m512d dy = _mm512_sub_pd(yi, gather8(vj, py));
+      const __m512d dz = _mm512_sub_pd(zi, gather8(vj, pz));
       // Minimum image exactly as PeriodicBox::min_image: one conditional shift per axis.
       dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, v_half_lx, _CMP_GT_OQ), dx, v_lx);
       dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, v_neg_half_lx, _CMP_LT_OQ), dx, v_lx);
