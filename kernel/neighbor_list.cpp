@@ -34,7 +34,9 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   const double cutoff = 2.0 * max_radius + settings_.skin;
   uses_grid_ = grid_.build(p, box, cutoff);
   if (reorder && uses_grid_ && !grid_.slots_in_cell_order()) {
-    p.apply_permutation(grid_.cell_particles(), reorder_scratch_);
+    // The reference positions are rewritten at the end of this build: their buffer is free to
+    // lend as the permutation's scratch (no column of memory kept for it).
+    p.apply_permutation(grid_.cell_particles(), ref_z_);
     grid_.adopt_cell_order();
     ++reorders_;
   }
@@ -319,8 +321,7 @@ template <int Dim>
 std::size_t NeighborList<Dim>::bytes() const {
   std::size_t scratch = 0;
   for (const auto& v : thread_pairs_) scratch += v.capacity() * sizeof(ParticleIndex);
-  return grid_.bytes() +
-         (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity() + reorder_scratch_.capacity()) * sizeof(double) +
+  return grid_.bytes() + (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity()) * sizeof(double) +
          slot_of_id_.capacity() * sizeof(ParticleIndex) + scratch;
 }
 

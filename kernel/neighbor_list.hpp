@@ -68,7 +68,6 @@ class NeighborList {
   bool uses_grid_ = false;
   Column<double> ref_x_, ref_y_, ref_z_;
   std::vector<ParticleIndex> slot_of_id_;
-  Column<double> reorder_scratch_;  // one double column, lent to every reorder
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread
   std::size_t builds_ = 0, reorders_ = 0, lost_history_ = 0;
 };
