@@ -28,6 +28,10 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
   const double layer_cap = 2.0 * static_cast<double>(n) / (static_cast<double>(nx) * ny) + 3.0;
   const int nz = static_cast<int>(std::min(layers_needed, layer_cap));
   const bool reshaped = nx != nx_ || ny != ny_ || nz != nz_;
+  // Strip width: about k_strip_cells cells across a strip (at least 3 rows, at most all of y), so
+  // that three columns' worth of neighbours (x-1..x+1) stay within the L2 cache during the sweep.
+  constexpr int k_strip_cells = 768;
+  strip_ = std::min(ny, std::max(3, k_strip_cells / std::max(nz, 1)));
   nx_ = nx;
   ny_ = ny;
   nz_ = nz;

@@ -1,12 +1,15 @@
 // Cell list over the periodic box, with cells numbered along a space-filling order.
 //
-// Two orders (CellOrder): `morton`, the Z-order curve; and `columns`, x slowest, then y, z fastest,
-// so that each vertical column of cells is consecutive. Chute scenes are thin slabs (tens of cells
-// in z, many in x and y): in column order the three cells (x, y, z-1..z+1) are one contiguous slot
-// range and every neighbour lies within about two y-z planes of slots, while the Z-order curve
-// puts a share of neighbours half the system away. Measured on data.chute (2 threads, atom-steps/s):
-// 32k 47M (morton) vs 53M (columns), 960k 22M vs 27M; so columns is the default.
-//
+// Two orders (CellOrder): `morton`, the Z-order curve; and `columns`: each vertical column of cells
+// consecutive (z fastest), the columns in strips of a few rows of y, x slowest within a strip, the
+// strips one after the other. Chute scenes are thin slabs (tens of cells in z, many in x and y): in
+// column order the three cells (x, y, z-1..z+1) are one contiguous slot range, and a column's
+// neighbours lie within about two strip-widths of columns in slot order, so the force loop's
+// working set is a few strips' columns whatever the box's width; the Z-order curve puts a share of
+// neighbours half the system away. A strip holds k_strip_cells cells across (width times nz), or
+// all of y when the box is narrower: data.chute (18 columns in y) is one strip.
+// Measured on data.chute (2 threads, atom-steps/s): 32k 47M (morton) vs 53M (columns), 960k 22M vs
+// 27M (columns without strips, x slowest then y over the whole width).
 // Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
 // adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles
 // but has at most a bounded number of layers (proportional to N / cells per layer), and every
@@ -17,6 +20,7 @@
 // Built by count, prefix sum and fill (stable in slot order, so the result is deterministic).
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <vector>
 
@@ -50,17 +54,32 @@ class CellGrid {
   }
   // Column order is arithmetic; only the Morton order keeps rank tables.
   std::uint32_t rank_of(const CellCoord& c) const {
-    if (order_ == CellOrder::columns) return static_cast<std::uint32_t>((c.x * ny_ + c.y) * nz_ + c.z);
+    if (order_ == CellOrder::columns) return column_rank(c.x, c.y) * static_cast<std::uint32_t>(nz_) + c.z;
     return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x];
   }
   CellCoord coord_of_rank(std::uint32_t r) const {
     if (order_ == CellOrder::columns) {
-      const int rank = static_cast<int>(r);
-      return {rank / (ny_ * nz_), (rank / nz_) % ny_, rank % nz_};
+      CellCoord c{0, 0, static_cast<int>(r % static_cast<std::uint32_t>(nz_))};
+      column_coord(r / static_cast<std::uint32_t>(nz_), c.x, c.y);
+      return c;
     }
     const int linear = static_cast<int>(cell_of_rank_[r]);
     return {linear % nx_, (linear / nx_) % ny_, linear / (nx_ * ny_)};
   }
+  // Column order: the rank of column (x, y) among all columns: strips of strip_width() rows of y
+  // one after the other, x slowest within a strip, then y (the last strip may be narrower).
+  std::uint32_t column_rank(int x, int y) const {
+    const int strip = y / strip_, first_y = strip * strip_;
+    const int width = std::min(strip_, ny_ - first_y);
+    return static_cast<std::uint32_t>(first_y * nx_ + x * width + (y - first_y));
+  }
+  void column_coord(std::uint32_t column, int& x, int& y) const {
+    const int col = static_cast<int>(column), strip = col / (nx_ * strip_), first_y = strip * strip_;
+    const int width = std::min(strip_, ny_ - first_y), within = col - first_y * nx_;
+    x = within / width;
+    y = first_y + within % width;
+  }
+  int strip_width() const { return strip_; }
   // True when slots are already in cell order (right after a Morton reorder).
   bool slots_in_cell_order() const { return in_cell_order_; }
   // The columns were just permuted by cell_particles(): the same particles sit in the same cells,
@@ -88,6 +107,7 @@ class CellGrid {
 
   CellOrder order_;
   int nx_ = 0, ny_ = 1, nz_ = 0;
+  int strip_ = 1;  // column order: rows of y per strip
   double inv_cell_x_ = 0.0, inv_cell_y_ = 0.0, inv_cell_z_ = 0.0, z_min_ = 0.0;
   std::vector<std::uint32_t> rank_of_cell_;  // linear cell index -> Morton rank
   std::vector<std::uint32_t> cell_of_rank_;  // Morton rank -> linear cell index

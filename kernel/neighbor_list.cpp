@@ -198,7 +198,8 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
           if (column != current_column) {
             current_column = column;
             column_count = 0;
-            const int cx = static_cast<int>(column) / grid_.ny(), cy = static_cast<int>(column) % grid_.ny();
+            int cx = 0, cy = 0;
+            grid_.column_coord(column, cx, cy);
             for (int dx = -1; dx <= 1; ++dx) {
               const int x = cx + dx;
               const int wrapped_x = x < 0 ? x + grid_.nx() : (x >= grid_.nx() ? x - grid_.nx() : x);
@@ -207,7 +208,7 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
                 const int y = cy + dy;
                 const int wrapped_y = y < 0 ? y + grid_.ny() : (y >= grid_.ny() ? y - grid_.ny() : y);
                 const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
-                const std::uint32_t other = static_cast<std::uint32_t>(wrapped_x * grid_.ny() + wrapped_y);
+                const std::uint32_t other = grid_.column_rank(wrapped_x, wrapped_y);
                 columns[column_count++] = {other * nz, shift_x, shift_y,
                                            other < column    ? NeighbourColumn::earlier
                                            : other == column ? NeighbourColumn::own
