@@ -12,6 +12,8 @@
 #include <cstddef>
 #include <vector>
 
+#include "soa/column.hpp"
+
 namespace dem {
 
 struct ForceSlab {
