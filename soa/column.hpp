@@ -15,18 +15,13 @@
 #include <type_traits>
 #include <vector>
 
-#if __has_include(<sys/mman.h>)
-#include <sys/mman.h>
-#endif
-
 namespace dem {
 
 template <class T>
 struct StaggeredAllocator {
   using value_type = T;
   using is_always_equal = std::true_type;
-  static constexpr std::size_t k_line = 64, k_page = 4096, k_huge_page = std::size_t{2} << 20;
-  static constexpr std::size_t k_huge_from = std::size_t{4} << 20;  // bytes
+  static constexpr std::size_t k_line = 64, k_page = 4096;
 
   StaggeredAllocator() = default;
   template <class U>
@@ -34,20 +29,13 @@ struct StaggeredAllocator {
 
   T* allocate(std::size_t n) {
     // Successive buffers step 5 cache lines through lines 1..63 of the page (5 and 63 are
-    // coprime, so 63 buffers in a row all differ); line 0 keeps the base pointer for free().
+    // coprime, so 63 buffers in a row all differ); the 8 bytes before the data keep the
+    // allocation's base for free().
     static std::atomic<unsigned> next{0};
     const std::size_t offset = k_line * (1 + (5u * next.fetch_add(1, std::memory_order_relaxed)) % (k_page / k_line - 1));
-    // A large column goes on 2 MiB pages where the kernel allows it (transparent huge pages in
-    // "madvise" mode, Debian's default): the loops sweep many columns at once, and with 4 KiB
-    // pages the TLB covers only a few MB of them.
-    const bool huge = offset + n * sizeof(T) >= k_huge_from;
-    const std::size_t align = huge ? k_huge_page : k_page;
-    const std::size_t bytes = (offset + n * sizeof(T) + align - 1) / align * align;
-    void* base = std::aligned_alloc(align, bytes);
+    const std::size_t bytes = (offset + n * sizeof(T) + k_page - 1) / k_page * k_page;
+    void* base = std::aligned_alloc(k_page, bytes);
     if (base == nullptr) throw std::bad_alloc();
-#ifdef MADV_HUGEPAGE
-    if (huge) madvise(base, bytes, MADV_HUGEPAGE);  // advice only: nothing changes if refused
-#endif
     char* data = static_cast<char*>(base) + offset;
     reinterpret_cast<void**>(data)[-1] = base;
     return reinterpret_cast<T*>(data);

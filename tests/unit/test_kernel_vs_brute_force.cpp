@@ -70,6 +70,21 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
   }
 }
 
+TEST_CASE("kernel forces equal the brute-force reference on a box wide enough for several strips") {
+  // 6 x 34 x 34 lattice: about 30 cell layers and 29 rows in y, so the column order cuts y into
+  // strips (tests/unit/test_cell_order.cpp), and pairs cross strip boundaries and the y wrap.
+  SimulationSettings s;
+  s.contact = contact_preset("3d-hertz");
+  s.body_force = BodyForce::chute(24.0);
+  s.neighbors.skin = 0.1;
+  Simulation<3> sim(jittered_lattice<3>(6, 34, 34, 0.97, 0.05, true, 11), PeriodicBox(6 * 0.97, 34 * 0.97), s);
+  CHECK(kernel_vs_reference_difference(sim) < 1e-12);
+  sim.run(200);
+  CHECK(sim.neighbors().builds() > 1);
+  CHECK(sim.neighbors().lost_history() == 0);
+  CHECK(kernel_vs_reference_difference(sim) < 1e-12);
+}
+
 TEST_CASE("no touching pair is ever missing from the pair table") {
   for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
   Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::slabs, order);
