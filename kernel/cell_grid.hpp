@@ -10,6 +10,7 @@
 // all of y when the box is narrower: data.chute (18 columns in y) is one strip.
 // Measured on data.chute (2 threads, atom-steps/s): 32k 47M (morton) vs 53M (columns), 960k 22M vs
 // 27M (columns without strips, x slowest then y over the whole width).
+//
 // Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
 // adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles
 // but has at most a bounded number of layers (proportional to N / cells per layer), and every

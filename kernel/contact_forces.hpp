@@ -210,7 +210,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         const std::size_t furthest = last_j < pair_i[block] + n / 8 ? last_j : 0;
         const std::size_t until = std::min<std::size_t>(n, furthest + k_prefetch_ahead);
         for (; prefetched < until; prefetched += 8)
-          for (const double* column : prefetch_columns) _mm_prefetch(reinterpret_cast<const char*>(column + prefetched), _MM_HINT_T1);
+          for (const double* column : prefetch_columns) __builtin_prefetch(column + prefetched, 0, 2);  // to L2
       }
       scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits,
                                         table.uniform_diameter);
