@@ -24,7 +24,7 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
   for (std::size_t b = 0; b < blocks; ++b) {
     const std::size_t first = b * k_block, end = std::min(pairs, first + k_block);
     std::size_t touching = 0;  // an integer count vectorises; a chain of double adds does not
-    for (std::size_t c = first; c < end; ++c) touching += table.history[c] != ContactTable::k_not_touching;
+    for (std::size_t c = first; c < end; ++c) touching += table.touching(c);
     block_cost[b] = static_cast<double>(end - first) + contact_weight * static_cast<double>(touching);
   }
   double total = 0.0;

@@ -164,6 +164,10 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
         double shift_x, shift_y;
       };
       SlotRange near[27];
+      // The image shift of a neighbour cell index just outside [0, cells) along a periodic axis.
+      auto image_shift = [](int index, int cells, double length) {
+        return index < 0 ? -length : (index >= cells ? length : 0.0);
+      };
       // Column order: the 3 x 3 columns around the current one, in the (dx, dy) order of the
       // general loop below, found once per column instead of once per cell (the wrap costs
       // integer divisions). A neighbour column before this one holds only j < i.
@@ -203,11 +207,11 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
             for (int dx = -1; dx <= 1; ++dx) {
               const int x = cx + dx;
               const int wrapped_x = x < 0 ? x + grid_.nx() : (x >= grid_.nx() ? x - grid_.nx() : x);
-              const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
+              const double shift_x = image_shift(x, grid_.nx(), box.length_x);
               for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
                 const int y = cy + dy;
                 const int wrapped_y = y < 0 ? y + grid_.ny() : (y >= grid_.ny() ? y - grid_.ny() : y);
-                const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
+                const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
                 const std::uint32_t other = grid_.column_rank(wrapped_x, wrapped_y);
                 columns[column_count++] = {other * nz, shift_x, shift_y,
                                            other < column    ? NeighbourColumn::earlier
@@ -227,15 +231,14 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
             if (b != e) add_range(b, e, nc.shift_x, nc.shift_y);
           }
         } else {
+          // Morton order: the 27 cells around, each looked up by rank.
           const CellCoord c = grid_.coord_of_rank(r);
-          // z innermost: in column order a column's cells z-1, z, z+1 follow each other in slot
-          // order, and such neighbours merge into one longer range as they are found.
           for (int dx = -1; dx <= 1; ++dx) {
             const int x = c.x + dx;
-            const double shift_x = x < 0 ? -box.length_x : (x >= grid_.nx() ? box.length_x : 0.0);
+            const double shift_x = image_shift(x, grid_.nx(), box.length_x);
             for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
               const int y = c.y + dy;
-              const double shift_y = Dim == 3 ? (y < 0 ? -box.length_y : (y >= grid_.ny() ? box.length_y : 0.0)) : 0.0;
+              const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
               for (int dz = -1; dz <= 1; ++dz) {
                 const int z = c.z + dz;
                 if (z < 0 || z >= grid_.nz()) continue;

@@ -96,17 +96,16 @@ struct ParticleColumns {
     scratch.resize(n);
     for_each_column([&](auto& column) {
       using Storage = std::decay_t<decltype(column)>;
-      if constexpr (std::is_same_v<Storage, Column<double>>) {
-        double* __restrict to = scratch.data();
-        const double* __restrict from = column.data();
+      auto gather_into = [&](Storage& to) {
 #pragma omp parallel for schedule(static)
-        for (std::size_t s = 0; s < n; ++s) to[s] = from[new_to_old[s]];
-        column.swap(scratch);
+        for (std::size_t s = 0; s < n; ++s) to[s] = column[new_to_old[s]];
+        column.swap(to);
+      };
+      if constexpr (std::is_same_v<Storage, Column<double>>) {
+        gather_into(scratch);
       } else {
         Storage moved(n);
-#pragma omp parallel for schedule(static)
-        for (std::size_t s = 0; s < n; ++s) moved[s] = column[new_to_old[s]];
-        column.swap(moved);
+        gather_into(moved);
       }
     });
   }
