@@ -82,9 +82,11 @@ void BM_CellGrid(benchmark::State& state) {
 
 void BM_Reorder(benchmark::State& state) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
-  CellGrid<3> grid;
-  grid.build(sim.particles(), sim.box(), 1.1);
-  std::vector<ParticleIndex> shuffle(grid.cell_particles().rbegin(), grid.cell_particles().rend());
+  // The slots are already in cell order after the setup build, so the grid keeps no slot list to
+  // permute by (an empty permutation emptied every column and timed nothing): reverse the slots.
+  const std::size_t n = sim.particles().size();
+  std::vector<ParticleIndex> shuffle(n);
+  for (std::size_t s = 0; s < n; ++s) shuffle[s] = static_cast<ParticleIndex>(n - 1 - s);
   Column<double> scratch;  // as the neighbour list lends it
   for (auto _ : state) sim.particles().apply_permutation(shuffle, scratch);
   set_counters(state, sim, static_cast<double>(sim.particles().size()));
