@@ -26,9 +26,11 @@ struct LammpsLaw {
 
   double k_n = 0.0, k_t = 0.0, gamma_n = 0.0, gamma_t = 0.0, mu = 0.0;
 
-  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select.
+  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select. Always
+  // inlined, as PaperLaw::evaluate (there: why).
   template <bool UpdateHistory, class R>
-  void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& shear, double dt, ContactResultT<R>& out) const {
+  [[gnu::always_inline]] inline void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& shear, double dt,
+                                              ContactResultT<R>& out) const {
     using std::fabs;
     using std::sqrt;
     const R dist = sqrt(c.dist_sq);
