@@ -150,8 +150,13 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     const ParticleIndex* __restrict pair_i = table.pair_i.data();
     const ParticleIndex* __restrict pair_j = table.pair_j.data();
     std::uint32_t* __restrict history = table.history.data();
-    std::vector<Vec3>& pool = table.pools[t];
-    std::vector<std::uint32_t>& free_handles = table.free_handles[t];
+    // This chunk's pool and free list, moved onto the thread's stack for the loop: the vectors'
+    // headers sit side by side in the table, so growing one in place would write a cache line
+    // the other thread is writing too.
+    std::vector<Vec3> pool;
+    std::vector<std::uint32_t> free_handles;
+    pool.swap(table.pools[t]);
+    free_handles.swap(table.free_handles[t]);
     const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, history, &free_handles, box.length_x, box.length_y};
     std::size_t touched_begin = n, touched_end = 0;
     const IndexRange chunk = chunk_of(t);
@@ -362,6 +367,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       }
     }
     stream_below(own.end);
+    table.pools[t].swap(pool);
+    table.free_handles[t].swap(free_handles);
     if (slab) {
       slab->touched_begin = touched_begin;
       slab->touched_end = std::max(touched_begin, touched_end);

@@ -214,6 +214,12 @@ class Simulation {
   std::size_t bytes() const { return memory().total(); }
 
  private:
+  // One thread's running maximum on a cache line of its own: each thread updates it after every
+  // block it integrates, and two threads writing one line would pass it back and forth.
+  struct alignas(64) ThreadMax {
+    double value = 0.0;
+  };
+
   // Per step: the force stage's parallel region runs the pair loop, then on each thread the
   // reduction of its slots and their integration sweep; between steps only the rebuild decision
   // (and, when due, the rebuild) runs outside it.
@@ -223,13 +229,13 @@ class Simulation {
     const double dt = settings_.dt;
     const bool guarded = guards_on();
     double moved_sq = velocity_verlet_first_half(particles_, dt, reference());
-    std::vector<double> thread_moved_sq(static_cast<std::size_t>(max_threads()), 0.0);
+    std::vector<ThreadMax> thread_moved_sq(static_cast<std::size_t>(max_threads()));
     for (std::uint64_t s = 0; s < steps; ++s) {
       if (neighbors_.due(moved_sq)) {
         if (settings_.guard.check_finite) check_finite(true);  // a NaN position must not reach the cell grid
         rebuild_neighbors();
       }
-      std::fill(thread_moved_sq.begin(), thread_moved_sq.end(), 0.0);
+      for (ThreadMax& m : thread_moved_sq) m.value = 0.0;
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference();
       compute_contact_forces<Dim, Law, true, Mode>(
@@ -237,11 +243,12 @@ class Simulation {
             if (last) {
               velocity_verlet_second_half(particles_, own, dt);
             } else {
-              thread_moved_sq[t] = std::max(thread_moved_sq[t], velocity_verlet_between_steps(
-                                                                     particles_, own, dt, ref, settings_.body_force));
+              double& moved = thread_moved_sq[t].value;
+              moved = std::max(moved, velocity_verlet_between_steps(particles_, own, dt, ref, settings_.body_force));
             }
           });
-      moved_sq = *std::max_element(thread_moved_sq.begin(), thread_moved_sq.end());
+      moved_sq = 0.0;
+      for (const ThreadMax& m : thread_moved_sq) moved_sq = std::max(moved_sq, m.value);
       ++step_;
       if (guarded && step_ % settings_.guard.check_every == 0) check_guards();
     }
@@ -259,13 +266,13 @@ class Simulation {
     const GearFactors factors(dt);
     const bool guarded = guards_on();
     double moved_sq = gear_predict_all(particles_, gear_, dt, reference());
-    std::vector<double> thread_moved_sq(static_cast<std::size_t>(max_threads()), 0.0);
+    std::vector<ThreadMax> thread_moved_sq(static_cast<std::size_t>(max_threads()));
     for (std::uint64_t s = 0; s < steps; ++s) {
       if (neighbors_.due(moved_sq)) {
         if (settings_.guard.check_finite) check_finite(true);  // a NaN position must not reach the cell grid
         rebuild_neighbors();
       }
-      std::fill(thread_moved_sq.begin(), thread_moved_sq.end(), 0.0);
+      for (ThreadMax& m : thread_moved_sq) m.value = 0.0;
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference();
       compute_contact_forces<Dim, Law, true, Mode>(
@@ -273,12 +280,13 @@ class Simulation {
             if (last) {
               gear_sweep<Dim, true, false>(particles_, gear_, own, factors, ref, settings_.body_force);
             } else {
-              thread_moved_sq[t] = std::max(thread_moved_sq[t], gear_sweep<Dim, true, true>(
-                                                                     particles_, gear_, own, factors, ref,
-                                                                     settings_.body_force));
+              double& moved = thread_moved_sq[t].value;
+              moved = std::max(moved, gear_sweep<Dim, true, true>(particles_, gear_, own, factors, ref,
+                                                                   settings_.body_force));
             }
           });
-      moved_sq = *std::max_element(thread_moved_sq.begin(), thread_moved_sq.end());
+      moved_sq = 0.0;
+      for (const ThreadMax& m : thread_moved_sq) moved_sq = std::max(moved_sq, m.value);
       ++step_;
       if (guarded && step_ % settings_.guard.check_every == 0) check_guards();
     }
