@@ -164,9 +164,9 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
         double shift_x, shift_y;
       };
       SlotRange near[27];
-      // The image shift of a neighbour cell index just outside [0, cells) along a periodic axis.
-      auto image_shift = [](int index, int cells, double length) {
-        return index < 0 ? -length : (index >= cells ? length : 0.0);
+      // The image shift of a neighbour cell index just outside [0, count) along a periodic axis.
+      auto image_shift = [](int index, int count, double length) {
+        return index < 0 ? -length : (index >= count ? length : 0.0);
       };
       // Column order: the 3 x 3 columns around the current one, in the (dx, dy) order of the
       // general loop below, found once per column instead of once per cell (the wrap costs

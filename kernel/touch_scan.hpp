@@ -129,7 +129,12 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
         const __mmask8 pooled = _mm256_mask_cmplt_epu32_mask(live, old, _mm256_set1_epi32(-2));
         if (const unsigned ended = pooled & ~hit & 0xffu; ended != 0)
           for (unsigned b = ended; b != 0; b &= b - 1) in.free_handles->push_back(history[c + __builtin_ctz(b)]);
-        _mm256_mask_storeu_epi32(history + c, live, _mm256_mask_blend_epi32(hit, _mm256_set1_epi32(-1), old));
+        // Only the pairs that stopped touching change (to k_not_touching, all ones), and only
+        // then is the line written: a handle line left clean is not written back to memory,
+        // which matters once the table outgrows the caches.
+        const __mmask8 stopped = _mm256_mask_cmpneq_epu32_mask(static_cast<__mmask8>(live & ~hit), old,
+                                                              _mm256_set1_epi32(-1));
+        if (stopped != 0) _mm256_mask_storeu_epi32(history + c, stopped, _mm256_set1_epi32(-1));
       }
     }
     out.count = count;
