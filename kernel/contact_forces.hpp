@@ -105,8 +105,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   auto chunk_of = [&](int t) { return IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}; };
   if constexpr (Mode == ForceAccumulation::slabs) {
     for (int t = 1; t < threads; ++t) {
-      const IndexRange chunk = chunk_of(t);
-      slabs.slabs[t - 1].cover(chunk.begin < chunk.end ? table.pair_i[chunk.begin] : n, n);
+      slabs.slabs[t - 1].cover_slots(table.slab_cover[t]);
     }
   }
 #pragma omp parallel num_threads(threads)
@@ -120,7 +119,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
 #pragma omp barrier
     }
     ForceSlab* slab = t == 0 || Mode == ForceAccumulation::gather ? nullptr : &slabs.slabs[t - 1];
-    const std::size_t base = slab ? slab->base : 0;  // slot i is entry i - base of fx..tz
+    const SlabCover cover = slab ? slab->cover : SlabCover{};  // slot q is entry cover.entry(q) of fx..tz
     double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
     double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
     double* __restrict fz = slab ? slab->force_z.data() : p.force_z.data();
@@ -224,7 +223,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       // particle's force this step); a shared particle goes to the thread's slab.
       auto add_share = [&](std::size_t q, const Vec3& f, const Vec3& tq) {
         const bool to_slab = slab && shared[q];
-        const std::size_t k = to_slab ? q - base : q;
+        const std::size_t k = to_slab ? cover.entry(q) : q;
         double* __restrict ax = to_slab ? fx : column_fx;
         double* __restrict az = to_slab ? fz : column_fz;
         double* __restrict aty = to_slab ? ty : column_ty;
@@ -386,19 +385,20 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           for (ForceSlab& s : slabs.slabs) {
             const std::size_t begin = std::max(part.begin, s.touched_begin);
             const std::size_t end = std::min(part.end, s.touched_end);
-            for (std::size_t i = begin; i < end; ++i) {
-              const std::size_t k = i - s.base;
-              p.force_x[i] += s.force_x[k];
-              p.force_z[i] += s.force_z[k];
-              p.torque_y[i] += s.torque_y[k];
-              s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
-              if constexpr (Dim == 3) {
-                p.force_y[i] += s.force_y[k];
-                p.torque_x[i] += s.torque_x[k];
-                p.torque_z[i] += s.torque_z[k];
-                s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+            s.cover.for_covered(begin, end, [&](std::size_t first, std::size_t last, std::size_t first_entry) {
+              for (std::size_t i = first, k = first_entry; i < last; ++i, ++k) {
+                p.force_x[i] += s.force_x[k];
+                p.force_z[i] += s.force_z[k];
+                p.torque_y[i] += s.torque_y[k];
+                s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
+                if constexpr (Dim == 3) {
+                  p.force_y[i] += s.force_y[k];
+                  p.torque_x[i] += s.torque_x[k];
+                  p.torque_z[i] += s.torque_z[k];
+                  s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
+                }
               }
-            }
+            });
           }
         }
         after_reduce(t, part);

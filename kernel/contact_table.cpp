@@ -72,6 +72,28 @@ void plan_ownership(ContactTable& table) {
   }
   for (const auto& list : outside)
     for (ParticleIndex q : list) shared[q] = 1;
+  // Thread t >= 1 adds only shared particles at or above its first row into its slab, so the slab
+  // leaves out the longest run of unshared slots there (most of the range).
+  table.slab_cover.assign(threads, {});
+  for (std::size_t t = 1; t < threads; ++t) {
+    SlabCover& cover = table.slab_cover[t];
+    cover.begin = table.own_start[t];
+    cover.end = n;
+    cover.gap_begin = cover.gap_end = cover.begin;
+    for (std::size_t p = cover.begin; p < n;) {
+      if (shared[p]) {
+        ++p;
+        continue;
+      }
+      std::size_t q = p;
+      while (q < n && !shared[q]) ++q;
+      if (q - p > cover.gap_end - cover.gap_begin) {
+        cover.gap_begin = p;
+        cover.gap_end = q;
+      }
+      p = q;
+    }
+  }
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
   // in setup than it saves in cache misses.
   constexpr std::size_t k_shortest_run = 64;

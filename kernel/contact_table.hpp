@@ -21,6 +21,7 @@
 #include "soa/particle_columns.hpp"
 #include "kernel/models/contact_kinematics.hpp"
 #include "soa/vec3.hpp"
+#include "kernel/force_slabs.hpp"
 #include "kernel/thread_range.hpp"
 
 namespace dem {
@@ -48,6 +49,7 @@ struct ContactTable {
   std::vector<std::size_t> own_start;
   std::vector<std::vector<IndexRange>> streamed, deferred;
   std::vector<std::uint8_t> shared;
+  std::vector<SlabCover> slab_cover;  // per thread: what its slab must cover (thread 0: none)
 
   // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in
   // ascending pair order (the transpose of the rows), and every pair's last contact result.
@@ -80,6 +82,7 @@ struct ContactTable {
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
            (history.capacity() + row_start.capacity()) * sizeof(std::uint32_t) +
            (chunk_start.capacity() + own_start.capacity()) * sizeof(std::size_t) + pool_bytes +
+           slab_cover.capacity() * sizeof(SlabCover) +
            (col_start.capacity() + col_pairs.capacity()) * sizeof(std::uint32_t) + shared.capacity() +
            pair_result.capacity() * sizeof(ContactResult);
   }
@@ -118,7 +121,7 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
 // dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
 
-// Fills own_start, shared, streamed and deferred for the current chunks (see ContactTable).
+// Fills own_start, shared, slab_cover, streamed and deferred for the current chunks (see ContactTable).
 void plan_ownership(ContactTable& table);
 
 // Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.
