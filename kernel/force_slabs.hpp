@@ -6,8 +6,8 @@
 // pair_i and pair_j > pair_i, so thread t never touches a slot below the pair_i of its first pair,
 // and the shared slots above it lie in two bands: the chunk's first rows, which earlier chunks
 // reach, and the top slots, which the first chunk reaches across the periodic wrap. The slab holds
-// only those bands (SlabCover: a few per cent of the particles, not the half above the chunk's
-// start). After the barrier, the shared particles are cut into equal shares; each thread sums the
+// only those bands (SlabCover: 3 B per particle on data.chute at 2 threads, against 24 B for the
+// whole range above the chunk's start; more in wide boxes, whose wrap band spans the last strip). After the barrier, the shared particles are cut into equal shares; each thread sums the
 // slabs, in slab order, into its share and zeroes what it read. No atomics; for a fixed thread
 // count the sum order, and so the result, is fixed.
 #pragma once
