@@ -12,6 +12,7 @@
 #include <fstream>
 #include <tuple>
 
+#include "kernel/contact_probe.hpp"
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/chute_run.hpp"
 #include "tools/chute/chute_scenes.hpp"
@@ -34,14 +35,44 @@ std::size_t resident_bytes() {
 // the whole pile oscillating. So the pile is settled the way static packings are prepared: free
 // fall and impact, then a background viscous damping (rate 10 / t_0, applied here between steps;
 // the contact law is untouched), and then it is watched with the plain law alone.
+//
+// Rate 10 / t_0 overdamps the slowest modes, which are not elastic: a sphere held by only two
+// contacts rolls without slip about the axis through them (neither spring nor dashpot of the
+// paper's law resists a roll), a pendulum restored by gravity alone with omega_0 of a few 0.1 /
+// t_0, so it relaxes at omega_0^2 / 10 only. Measured (linear law, seed 1): after the rate-10
+// phase three such spheres still crept at up to 2.5e-4 sqrt(g d); released, one swung with a
+// period of 16 t_0 at 6.6e-3 sqrt(g d), undamped (omega along the axis through its contact points
+// to 1e-6, both contacts at 0.39 of the Coulomb limit), and another rolled 0.046 d onto a third
+// contact, whose impact shook the whole pile. So a second phase damps at 0.5 / t_0 (near critical
+// for those pendulums) until the pile is at rest, and the watch checks that it starts from rest:
+// a sphere still moving then is a failed preparation, not a failure of static friction.
 struct PileWatch {
+  double start_speed = 0.0;  // largest speed of any particle when the watch starts, sqrt(g d)
+  std::uint64_t start_fastest_id = 0;
+  std::uint64_t settle_steps = 0;  // steps of the second (rate 0.5) damping phase
+  std::size_t few_contacts = 0;    // mobile spheres with fewer than 3 touching contacts at the start
   double worst_speed = 0.0;  // largest speed of any particle at any watched step block, sqrt(g d)
   double creep = 0.0;        // largest displacement of any particle over the watch, d
   std::uint64_t fastest_id = 0;
   double fastest_z = 0.0, top = 0.0;
 };
 
-PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_steps) {
+double largest_speed(const ParticleColumns<3>& p, std::uint64_t* id = nullptr) {
+  double worst = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
+    if (v > worst) {
+      worst = v;
+      if (id) *id = p.id[i].value;
+    }
+  }
+  return worst;
+}
+
+// to_rest: after the rate-10 phase, damp at 0.5 / t_0 until no particle is faster than
+// 1e-9 sqrt(g d) (checked every 1e4 steps, at most 2e6 steps). Off for the frictionless control,
+// which never comes to rest.
+PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_steps, bool to_rest = true) {
   sets.insert(sets.end(), {"scene.length_x=5", "scene.length_y=5", "scene.flowing=1150",
                            "scene.loose_packing_fraction=0.35", "run.tilt=15"});
   ChuteConfig c = parse_chute_config("", "test", sets);
@@ -51,13 +82,35 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
   s.body_force = BodyForce::chute(15.0);
   Simulation<3> sim(std::move(scene.particles), scene.box, s);
   sim.run(300000);
-  const double keep = 1.0 - 10.0 * s.dt;  // background damping at rate 10 / t_0
-  for (int step = 0; step < 1000000; ++step) {
-    auto& p = sim.particles();
-    for (auto* column : {&p.vel_x, &p.vel_y, &p.vel_z, &p.omega_x, &p.omega_y, &p.omega_z})
-      for (double& v : *column) v *= keep;
-    sim.run(1);
+  auto damp = [&](double rate, std::uint64_t steps) {  // background damping at `rate` / t_0
+    const double keep = 1.0 - rate * s.dt;
+    for (std::uint64_t step = 0; step < steps; ++step) {
+      auto& p = sim.particles();
+      for (auto* column : {&p.vel_x, &p.vel_y, &p.vel_z, &p.omega_x, &p.omega_y, &p.omega_z})
+        for (double& v : *column) v *= keep;
+      sim.run(1);
+    }
+  };
+  damp(10.0, 1000000);
+  PileWatch w;
+  if (to_rest)
+    while (w.settle_steps < 2000000 && largest_speed(sim.particles()) >= 1e-9) {
+      damp(0.5, 10000);
+      w.settle_steps += 10000;
+    }
+  w.start_speed = largest_speed(sim.particles(), &w.start_fastest_id);
+  {
+    std::vector<int> touching(sim.particles().size(), 0);
+    visit_contact_law(s.contact, [&](const auto& law) {
+      for_each_contact<3>(sim.particles(), sim.box(), sim.contacts(), law,
+                          [&](std::size_t i, std::size_t j, const auto&, const auto&) { ++touching[i], ++touching[j]; });
+    });
+    for (std::size_t i = 0; i < touching.size(); ++i)
+      w.few_contacts += !sim.particles().frozen[i] && touching[i] < 3;
   }
+  MESSAGE("settled (" << w.settle_steps << " steps at rate 0.5): largest speed " << w.start_speed
+                      << " sqrt(g d) (particle id " << w.start_fastest_id << "); " << w.few_contacts
+                      << " mobile spheres with fewer than 3 contacts");
   auto positions_by_id = [&] {
     const auto& p = sim.particles();
     std::vector<std::array<double, 3>> out(p.size());
@@ -67,13 +120,16 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
     return out;
   };
   const auto before = positions_by_id();
-  PileWatch w;
   for (std::uint64_t done = 0; done < watch_steps; done += 1000) {
     sim.run(1000);
     const auto& p = sim.particles();
     for (std::size_t i = 0; i < p.size(); ++i) {
       const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
-      if (v > w.worst_speed) w = {v, w.creep, p.id[i].value, p.pos_z[i], w.top};
+      if (v > w.worst_speed) {
+        w.worst_speed = v;
+        w.fastest_id = p.id[i].value;
+        w.fastest_z = p.pos_z[i];
+      }
     }
   }
   const auto after = positions_by_id();
@@ -93,31 +149,33 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
 // the angle of repose; Table I's linear law as it is (no tangential dashpot), and with one.
 TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after settling") {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\""}, 1000000);
+  CHECK(w.start_speed < 1e-8);  // the watch starts from rest (else the preparation failed)
   CHECK(w.worst_speed < 1e-6);
   CHECK(w.creep < 1e-6);
 }
 
 TEST_CASE("the same pile with a tangential dashpot (tau_s = tau_n) stays static too") {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.tau_s=1.25e-4"}, 1000000);
+  CHECK(w.start_speed < 1e-8);
   CHECK(w.worst_speed < 1e-6);
   CHECK(w.creep < 1e-6);
 }
 
-// An open failure, kept visible (may_fail reports it without failing `ctest -L physics`). The same
-// pile with the Hertz law: every particle but one is static, but one sphere in a pocket of the
-// frozen base rocks with a period of about 25 t_0 at 6.9e-4 sqrt(g d), undamped over 1e6 steps.
-// Likely (not yet proven): an unloaded sphere rolls in its pocket; a roll loads neither spring nor
-// dashpot (the paper's law has no rolling resistance), and Hertz dashpots vanish at small overlaps.
-TEST_CASE("the pile with the Hertz law stays static for a million steps after settling" * doctest::may_fail()) {
+// The same pile with the Hertz law. Before the second damping phase one sphere in a pocket of
+// the frozen base (id 866) kept rocking at 6.9e-4 sqrt(g d): the same undamped roll on two
+// contacts; settled to rest first, it stays at rest (2.2e-9 sqrt(g d) at 1 thread).
+TEST_CASE("the pile with the Hertz law stays static for a million steps after settling") {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-hertz\"", "contact.tau_s=1.25e-4"}, 1000000);
+  CHECK(w.start_speed < 1e-8);
   CHECK(w.worst_speed < 1e-6);
   CHECK(w.creep < 1e-6);
 }
 
 // The control: the same preparation without friction cannot hold the slope, so the checks above
-// can fail.
+// can fail. (Without the second damping phase: a frictionless pile never comes to rest, so that
+// phase would only run to its cap.)
 TEST_CASE("without friction the same pile does not stay at rest") {
-  const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.mu=0"}, 100000);
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\"", "contact.mu=0"}, 100000, false);
   CHECK(w.worst_speed > 1e-3);
   CHECK(w.creep > 1e-3);
 }
