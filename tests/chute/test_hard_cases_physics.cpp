@@ -73,8 +73,9 @@ double largest_speed(const ParticleColumns<3>& p, std::uint64_t* id = nullptr) {
 // 1e-9 sqrt(g d) (checked every 1e4 steps, at most 2e6 steps). Off for the frictionless control,
 // which never comes to rest.
 PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_steps, bool to_rest = true) {
-  sets.insert(sets.end(), {"scene.length_x=5", "scene.length_y=5", "scene.flowing=1150",
-                           "scene.loose_packing_fraction=0.35", "run.tilt=15"});
+  // Defaults first, so that a case's own settings (another preparation) override them.
+  sets.insert(sets.begin(), {"scene.length_x=5", "scene.length_y=5", "scene.flowing=1150",
+                             "scene.loose_packing_fraction=0.35", "run.tilt=15"});
   ChuteConfig c = parse_chute_config("", "test", sets);
   ChuteScene<3> scene = make_chute_scene<3>(c.scene);
   SimulationSettings s;
@@ -150,6 +151,16 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
 TEST_CASE("a 40-layer pile at 15 degrees stays static for a million steps after settling") {
   const PileWatch w = settle_and_watch({"contact.preset=\"3d-linear\""}, 1000000);
   CHECK(w.start_speed < 1e-8);  // the watch starts from rest (else the preparation failed)
+  CHECK(w.worst_speed < 1e-6);
+  CHECK(w.creep < 1e-6);
+}
+
+// A second preparation of the same pile (a denser random start, so another packing), so that the
+// check does not rest on one realisation.
+TEST_CASE("a second preparation of the Table I pile stays static too") {
+  const PileWatch w =
+      settle_and_watch({"contact.preset=\"3d-linear\"", "scene.loose_packing_fraction=0.34"}, 1000000);
+  CHECK(w.start_speed < 1e-8);
   CHECK(w.worst_speed < 1e-6);
   CHECK(w.creep < 1e-6);
 }
