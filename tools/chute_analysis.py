@@ -546,3 +546,69 @@ def analyse_run(run: Run, region: BulkRegion = BulkRegion()) -> RunAnalysis:
         notes.append(f"Bagnold fit: {', '.join(bagnold.at_bounds)} at a bound")
     return RunAnalysis(run, region, (lo, hi), bulk, phi, anomaly, yy, gap, gap_err, gap_bulk, gap_fit, bagnold,
                        slices, notes)
+
+
+# ---------------------------------------------------------------------------------------------
+# Triangular order of a 2D packing (the paper: below theta_r a 2D pile compacts to a
+# polycrystalline triangular lattice, phi near 0.9)
+
+@dataclass
+class Disks:
+    """Disk centres of a LAMMPS data file written by `chute export` (2D: x along the slope, the
+    file's y the height), with their types and diameters."""
+    x: np.ndarray
+    height: np.ndarray
+    kind: np.ndarray
+    diameter: np.ndarray
+    length_x: float
+
+
+def read_lammps_disks(path: str | Path) -> Disks:
+    """The Atoms section (atom_style sphere: id type diameter density x y z ...) of a data file."""
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    length_x = None
+    start = None
+    for k, line in enumerate(lines):
+        if line.strip().endswith("xlo xhi"):
+            lo, hi = line.split()[:2]
+            length_x = float(hi) - float(lo)
+        if line.startswith("Atoms"):
+            start = k + 1
+            break
+    if length_x is None or start is None:
+        raise ValueError(f"{path}: no 'xlo xhi' line or no Atoms section")
+    rows = []
+    for k in range(start, len(lines)):
+        fields = lines[k].split()
+        if not fields:
+            if rows:
+                break
+            continue
+        if len(fields) < 7:
+            raise ValueError(f"{path}:{k + 1}: an atom line needs 7 fields (id type diameter density x y z)")
+        rows.append([float(v) for v in fields[1:6]])
+    if not rows:
+        raise ValueError(f"{path}: the Atoms section is empty")
+    a = np.array(rows)
+    return Disks(a[:, 3], a[:, 4], a[:, 0].astype(int), a[:, 1], length_x)
+
+
+def hexatic_order(x: np.ndarray, z: np.ndarray, length_x: float, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
+    """psi_6 per disk, the mean of exp(6 i theta) over its neighbours closer than `cutoff`
+    (periodic in x), and the neighbour counts. |psi_6| = 1 on a triangular lattice, 0 on a square
+    one. Brute force in blocks of rows: O(N^2), fine for the paper's 10 000 disks."""
+    n = len(x)
+    psi = np.zeros(n, complex)
+    count = np.zeros(n, int)
+    for first in range(0, n, 1000):
+        rows = slice(first, min(n, first + 1000))
+        dx = x[None, :] - x[rows, None]
+        dx -= length_x * np.round(dx / length_x)
+        dz = z[None, :] - z[rows, None]
+        near = (dx * dx + dz * dz < cutoff * cutoff)
+        near[np.arange(rows.stop - rows.start), np.arange(rows.start, rows.stop)] = False
+        bonds = np.where(near, np.exp(6j * np.arctan2(dz, dx)), 0.0)
+        count[rows] = near.sum(axis=1)
+        psi[rows] = bonds.sum(axis=1) / np.maximum(count[rows], 1)
+    return psi, count

@@ -13,7 +13,9 @@ status is 1 if any failed. Runs in about a second. Checked:
   - the profiles.csv reader on a file in the driver's format, and its errors on a malformed one;
   - the bulk selection (the driver's margins and its thin-pile fallback) and the surface height;
   - the flow-state brackets of the angle of repose and the largest stable tilt;
-  - a synthetic steady run directory analysed end to end, and the derived-number tables.
+  - a synthetic steady run directory analysed end to end, and the derived-number tables;
+  - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
+    reader, and its error naming the line of a short atom line.
 Units d = m = g = 1, angles in degrees.
 """
 
@@ -330,6 +332,47 @@ def test_synthetic_run_end_to_end():
         cells = dict(zip(header.split(","), row.split(",")))
         assert close(float(cells["anomaly"]), 2 * t * t, 1e-5) and cells["flow_state"] == "steady", cells
         assert "| 3D | 24: steady | (?, 24] | (24, ?] |" in (out / "derived.md").read_text()
+
+
+# ---------------------------------------------------------------------------------------------
+# Triangular order (psi_6) and the data-file reader behind tools/bond_order.py
+
+def test_hexatic_order_triangular_and_square():
+    # Triangular lattice, spacing 1, 20 x 10 rows, periodic in x: every disk has 6 neighbours
+    # (the top and bottom rows fewer) and |psi_6| = 1 exactly up to rounding.
+    xs, zs = [], []
+    for row in range(10):
+        for k in range(20):
+            xs.append(k + 0.5 * (row % 2))
+            zs.append(row * math.sqrt(3.0) / 2.0)
+    psi, count = ca.hexatic_order(np.array(xs), np.array(zs), 20.0, 1.1)
+    inner = (np.array(zs) > 0.1) & (np.array(zs) < 9 * math.sqrt(3.0) / 2.0 - 0.1)
+    assert np.all(count[inner] == 6), count[inner]
+    assert np.allclose(np.abs(psi), 1.0, atol=1e-12)
+    # Square lattice: four bonds at right angles cancel.
+    x, z = np.meshgrid(np.arange(20.0), np.arange(10.0))
+    psi, count = ca.hexatic_order(x.ravel(), z.ravel(), 20.0, 1.1)
+    inner = (z.ravel() > 0) & (z.ravel() < 9)
+    assert np.all(count[inner] == 4)
+    assert np.allclose(psi[inner], 0.0, atol=1e-12), np.abs(psi[inner]).max()
+
+
+def test_lammps_disks_reader():
+    with tempfile.TemporaryDirectory() as d:
+        good = Path(d) / "data.scene"
+        good.write_text("title\n\n2 atoms\n2 atom types\n\n0 40 xlo xhi\n-3 20 ylo yhi\n-0.5 0.5 zlo zhi\n\n"
+                        "Atoms # sphere\n\n1 2 2 0.2 1 0 0 0 0 0\n2 1 1 1.9 3.5 2.5 0 0 0 0\n\nVelocities\n\n1 0 0 0\n")
+        disks = ca.read_lammps_disks(good)
+        assert disks.length_x == 40.0 and list(disks.kind) == [2, 1]
+        assert disks.x[1] == 3.5 and disks.height[1] == 2.5 and disks.diameter[0] == 2.0
+        bad = Path(d) / "bad.scene"
+        bad.write_text("0 40 xlo xhi\nAtoms # sphere\n\n1 2 2 0.2 1\n")
+        try:
+            ca.read_lammps_disks(bad)
+        except ValueError as e:
+            assert "bad.scene:4" in str(e), e
+        else:
+            raise AssertionError("a short atom line was accepted")
 
 
 def main() -> int:
