@@ -37,6 +37,16 @@ def close(a, b, tol):
     return abs(a - b) <= tol
 
 
+def refused(call, why: str, naming: str = "") -> None:
+    """call() must raise ValueError, whose message contains `naming`; `why` says what was wrong."""
+    try:
+        call()
+    except ValueError as e:
+        assert naming in str(e), e
+    else:
+        raise AssertionError(why)
+
+
 # ---------------------------------------------------------------------------------------------
 # Mohr-Coulomb gap angle
 
@@ -160,12 +170,7 @@ def test_phi_tilt_3d_carries_theta_r_error():
     shaky = ca.fit_phi_tilt(tilts, phi, err, 3, ca.Measured(19.0, 0.5))
     expected = math.hypot(exact["phi_max"].error, 0.004 * 0.5)
     assert close(shaky["phi_max"].error, expected, 1e-9), (shaky["phi_max"], expected)
-    try:
-        ca.fit_phi_tilt(tilts, phi, err, 3)
-    except ValueError:
-        pass
-    else:
-        raise AssertionError("a 3D fit without theta_r must be refused")
+    refused(lambda: ca.fit_phi_tilt(tilts, phi, err, 3), "a 3D fit without theta_r must be refused")
 
 
 def test_gap_profile_fit():
@@ -236,12 +241,7 @@ def test_read_profiles():
         assert len(p.comments) == 3 and "tilt 24" in p.comments[0]
         text = path.read_text().splitlines()
         path.write_text("\n".join(text[:-1] + [text[-1] + ",7"]) + "\n")
-        try:
-            ca.read_profiles(path)
-        except ValueError as e:
-            assert "profiles.csv:7" in str(e), e
-        else:
-            raise AssertionError("a row longer than the header must be refused")
+        refused(lambda: ca.read_profiles(path), "a row longer than the header must be refused", "profiles.csv:7")
 
 
 def test_bulk_selection_and_surface():
@@ -367,12 +367,7 @@ def test_lammps_disks_reader():
         assert disks.x[1] == 3.5 and disks.height[1] == 2.5 and disks.diameter[0] == 2.0
         bad = Path(d) / "bad.scene"
         bad.write_text("0 40 xlo xhi\nAtoms # sphere\n\n1 2 2 0.2 1\n")
-        try:
-            ca.read_lammps_disks(bad)
-        except ValueError as e:
-            assert "bad.scene:4" in str(e), e
-        else:
-            raise AssertionError("a short atom line was accepted")
+        refused(lambda: ca.read_lammps_disks(bad), "a short atom line was accepted", "bad.scene:4")
 
 
 def main() -> int:
