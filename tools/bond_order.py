@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Triangular order of 2D chute states: psi_6 of the mobile disks in the bulk (4 d above the base
-top to 6 d below the surface), for each LAMMPS data file given (`chute export <run>/checkpoint.bin
+"""Triangular order of 2D chute states: psi_6 of the mobile disks in the bulk (the driver's rule,
+chute_analysis.BulkRegion: 4 d above the base top to 6 d below the surface), for each LAMMPS data file given (`chute export <run>/checkpoint.bin
 --to <dir>` writes one). Prints the bulk area fraction beside it, so order and density can be told
 apart.
 
@@ -32,15 +32,19 @@ def main(argv=None) -> int:
             return 1
         mobile = d.kind == 1
         x, z, diameter = d.x[mobile], d.height[mobile], d.diameter[mobile]
-        psi, count = ca.hexatic_order(x, z, d.length_x, args.cutoff * float(np.median(diameter)))
+        typical = float(np.median(diameter))
+        psi, count = ca.hexatic_order(x, z, d.length_x, args.cutoff * typical)
         base_top = float(np.max(d.height[~mobile] + 0.5 * d.diameter[~mobile])) if (~mobile).any() else float(z.min())
-        surface = float(np.sort(z)[-max(1, int(d.length_x / np.median(diameter))):].mean())
-        bulk = (z > base_top + 4.0) & (z < surface - 6.0)
+        # Surface: the mean height of the top row's worth of disks.
+        surface = float(np.sort(z)[-max(1, int(d.length_x / typical)):].mean())
+        region = ca.BulkRegion()
+        lo, hi = region.bounds(base_top, surface)
+        bulk = region.mask(z, base_top, surface)
         if not bulk.any():
             print(f"bond_order: {path}: no bulk (pile too thin)", file=sys.stderr)
             return 1
         # Area fraction of the bulk band: disks whose centres lie in it, over its area.
-        area = float(np.sum(math.pi / 4.0 * diameter[bulk] ** 2)) / (d.length_x * (surface - 6.0 - base_top - 4.0))
+        area = float(np.sum(math.pi / 4.0 * diameter[bulk] ** 2)) / (d.length_x * (hi - lo))
         a = np.abs(psi[bulk])
         print(f"| {Path(path).parent.name} | {int(bulk.sum())} | {area:.3f} | {a.mean():.3f} | "
               f"{abs(psi[bulk].mean()):.3f} | {(count[bulk] == 6).mean():.2f} | {(a > 0.8).mean():.2f} |")
