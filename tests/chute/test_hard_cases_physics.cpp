@@ -57,16 +57,18 @@ struct PileWatch {
   double fastest_z = 0.0, top = 0.0;
 };
 
-double largest_speed(const ParticleColumns<3>& p, std::uint64_t* id = nullptr) {
-  double worst = 0.0;
+// The fastest particle now: its speed (sqrt(g d)) and slot (the first of equal speeds).
+struct Fastest {
+  double speed = 0.0;
+  std::size_t slot = 0;
+};
+Fastest fastest(const ParticleColumns<3>& p) {
+  Fastest f;
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
-    if (v > worst) {
-      worst = v;
-      if (id) *id = p.id[i].value;
-    }
+    if (v > f.speed) f = {v, i};
   }
-  return worst;
+  return f;
 }
 
 // to_rest: after the rate-10 phase, damp at 0.5 / t_0 until no particle is faster than
@@ -95,11 +97,13 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
   damp(10.0, 1000000);
   PileWatch w;
   if (to_rest)
-    while (w.settle_steps < 2000000 && largest_speed(sim.particles()) >= 1e-9) {
+    while (w.settle_steps < 2000000 && fastest(sim.particles()).speed >= 1e-9) {
       damp(0.5, 10000);
       w.settle_steps += 10000;
     }
-  w.start_speed = largest_speed(sim.particles(), &w.start_fastest_id);
+  const Fastest at_start = fastest(sim.particles());
+  w.start_speed = at_start.speed;
+  w.start_fastest_id = sim.particles().id[at_start.slot].value;
   {
     std::vector<int> touching(sim.particles().size(), 0);
     visit_contact_law(s.contact, [&](const auto& law) {
@@ -124,13 +128,10 @@ PileWatch settle_and_watch(std::vector<std::string> sets, std::uint64_t watch_st
   for (std::uint64_t done = 0; done < watch_steps; done += 1000) {
     sim.run(1000);
     const auto& p = sim.particles();
-    for (std::size_t i = 0; i < p.size(); ++i) {
-      const double v = std::sqrt(p.vel_x[i] * p.vel_x[i] + p.vel_y[i] * p.vel_y[i] + p.vel_z[i] * p.vel_z[i]);
-      if (v > w.worst_speed) {
-        w.worst_speed = v;
-        w.fastest_id = p.id[i].value;
-        w.fastest_z = p.pos_z[i];
-      }
+    if (const Fastest f = fastest(p); f.speed > w.worst_speed) {
+      w.worst_speed = f.speed;
+      w.fastest_id = p.id[f.slot].value;
+      w.fastest_z = p.pos_z[f.slot];
     }
   }
   const auto after = positions_by_id();
