@@ -23,7 +23,9 @@ themselves, so the correlation between slices and between columns is unknown. A 
 is therefore the mean of its slices' errors, the bound for fully correlated slices (independent
 slices would give a sqrt(n) smaller one). Neighbouring phi slices are anti-correlated (layers
 shift), and the driver's block error of bulk phi is smaller still, so bulk phi over the driver's
-slices is the driver's summary value and error. Derived slice values (ratios, the gap angle)
+slices is the driver's summary value and error; so are the normal stress anomaly and
+sigma_yy/sigma_zz there, which the driver forms from the bulk's sums block by block (a ratio of
+sums, where the profiles would give a mean of slice ratios). Derived slice values (ratios, the gap angle)
 propagate the column errors to first order as if independent. Fits weight each point by its error (x errors folded in as an effective
 variance), take parameter errors from the covariance, and scale them by sqrt(chi^2/dof) when that
 exceeds 1, so that scatter beyond the quoted errors widens the result rather than being ignored.
@@ -525,6 +527,13 @@ def analyse_run(run: Run, region: BulkRegion = BulkRegion()) -> RunAnalysis:
     yy = NOT_MEASURED
     if run.dimension == 3:
         yy = bulk_mean(*ratio(p["sigma_yy"], p.error("sigma_yy"), p["sigma_zz"], p.error("sigma_zz")), bulk)
+    if region == BulkRegion():
+        # Likewise the stress ratios: the driver forms them from the bulk's sums block by block,
+        # so their errors are the blocks' own, not the bound for fully correlated slices.
+        if math.isfinite(run.number("bulk_normal_stress_anomaly")):
+            anomaly = Measured(run.number("bulk_normal_stress_anomaly"), run.number("bulk_normal_stress_anomaly_error"))
+        if run.dimension == 3 and math.isfinite(run.number("bulk_sigma_yy_over_sigma_zz")):
+            yy = Measured(run.number("bulk_sigma_yy_over_sigma_zz"), run.number("bulk_sigma_yy_over_sigma_zz_error"))
     gap, gap_err = gap_angle(p, run.tilt)
     gap_bulk = bulk_mean(gap, gap_err, bulk)
     in_range = (p.z >= lo) & (p.z <= surface)

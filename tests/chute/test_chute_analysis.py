@@ -294,7 +294,10 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
     (directory / "config.toml").write_text(f"[scene]\ndimension = 3\n\n[run]\ntilt = {theta}\n")
     summary = {"flow_state": "steady", "verdict": "steady flow", "steps": 1000, "steady_at_step": 500,
                "base_top": base_top, "surface_height": surface - 0.25, "bulk_packing_fraction": 0.58,
-               "bulk_packing_fraction_error": 0.001}
+               "bulk_packing_fraction_error": 0.001,
+               # The driver's ratios of bulk sums, a little off the profiles' mean of slice ratios.
+               "bulk_normal_stress_anomaly": 2 * t * t + 0.001, "bulk_normal_stress_anomaly_error": 0.002,
+               "bulk_sigma_yy_over_sigma_zz": 0.901, "bulk_sigma_yy_over_sigma_zz_error": 0.003}
     (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "summary": summary}))
 
 
@@ -318,19 +321,21 @@ def test_synthetic_run_end_to_end():
         t = math.tan(math.radians(24.0))
         assert a.bulk_bounds == (6.0, 23.75), a.bulk_bounds
         assert a.phi == ca.Measured(0.58, 0.001)  # the driver's value, for the driver's bulk
-        assert close(a.anomaly.value, 2 * t * t, 1e-9), a.anomaly
-        assert close(a.yy_ratio.value, 0.9, 1e-9), a.yy_ratio
+        assert a.anomaly == ca.Measured(2 * t * t + 0.001, 0.002), a.anomaly  # and its block errors
+        assert a.yy_ratio == ca.Measured(0.901, 0.003), a.yy_ratio
         assert close(a.gap_bulk_mean.value, 0.0, 1e-7), a.gap_bulk_mean
         assert a.bagnold is not None and close(a.bagnold["a"].value, 0.07, 1e-6), a.bagnold
         other = ca.analyse_run(runs[1], ca.BulkRegion(2.0, 2.0))
         assert other.phi.value == 0.58 and other.phi.error == 0.01  # own bulk: the mean slice error
+        assert close(other.anomaly.value, 2 * t * t, 1e-9), other.anomaly  # from the profiles
+        assert close(other.yy_ratio.value, 0.9, 1e-9), other.yy_ratio
         out = root / "tables"
         out.mkdir()
         study.write_tables([a], {3: (None, "no theta_r")}, {3: ([(24.0, "steady")], ca.Bracket(math.nan, 24.0),
                                                                ca.Bracket(24.0, math.nan))}, [], out)
         header, row = (out / "derived.csv").read_text().splitlines()[:2]
         cells = dict(zip(header.split(","), row.split(",")))
-        assert close(float(cells["anomaly"]), 2 * t * t, 1e-5) and cells["flow_state"] == "steady", cells
+        assert close(float(cells["anomaly"]), 2 * t * t + 0.001, 1e-5) and cells["flow_state"] == "steady", cells
         assert "| 3D | 24: steady | (?, 24] | (24, ?] |" in (out / "derived.md").read_text()
 
 
