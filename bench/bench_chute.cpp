@@ -2,7 +2,8 @@
 // spheres, steady flow at 26 degrees) with the parameters of its in.hooke, Hooke and Hertz, as
 // is and replicated in x and y (2 x 4: 256 000; 5 x 6: 960 000 spheres). The data file is found
 // beside the repository (../shared/reference/lammps-chute/data.chute) or at $DEM_CHUTE_DATA.
-// Counters: atom-steps/s (items/s), pairs per atom, bytes per particle.
+// Counters: atom-steps/s (items/s), pairs per atom, bytes per particle. The *_gather variants run
+// the same steps in gather mode (ForceAccumulation::gather: the same bits for any thread count).
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -24,7 +25,7 @@ std::string chute_data_path() {
       .string();
 }
 
-void BM_ChuteStep(benchmark::State& state, ForceShape shape) {
+void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation accumulation) {
   static const LammpsData data = read_lammps_data(chute_data_path(), 2);
   const int copies = static_cast<int>(state.range(0));
   const int copies_x = copies == 1 ? 1 : (copies == 8 ? 2 : 5), copies_y = copies == 1 ? 1 : (copies == 8 ? 4 : 6);
@@ -33,6 +34,7 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape) {
   s.contact = contact_preset(shape == ForceShape::linear ? "lammps-chute-hooke" : "lammps-chute-hertz");
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
+  s.accumulation = accumulation;
   Simulation<3> sim(replicate_xy(data.particles, data.box, copies_x, copies_y, box), box, s);
   sim.run(50);
   const std::uint64_t steps_per_iteration = 10;
@@ -46,6 +48,12 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape) {
 
 }  // namespace
 
-BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear)->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz)->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear, dem::ForceAccumulation::slabs)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz, dem::ForceAccumulation::slabs)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke_gather, dem::ForceShape::linear, dem::ForceAccumulation::gather)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz_gather, dem::ForceShape::hertz, dem::ForceAccumulation::gather)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();
