@@ -516,7 +516,8 @@ def write_tables(analyses, fits, brackets, notes, out: Path):
             w.writerow(cells)
     md = ["# Derived numbers (tools/study.py figures)", "",
           "Units d, m, g; angles in degrees. Errors: see tools/chute_analysis.py (bulk means: the mean slice "
-          "error, an upper bound; bulk phi: the driver's block error; fits: covariance, scaled by "
+          "error, an upper bound; bulk phi, (sxx-szz)/szz and syy/szz over the default bulk: the driver's "
+          "block errors; fits: covariance, scaled by "
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += [f"## {dim}D runs", "",
