@@ -150,6 +150,11 @@ class Run:
         value = self.summary.get(key)
         return float(value) if isinstance(value, (int, float)) else math.nan
 
+    def measured(self, key: str, fallback: Measured) -> Measured:
+        """A summary number with its error (key + "_error"); fallback when the summary lacks it."""
+        value = self.number(key)
+        return Measured(value, self.number(f"{key}_error")) if math.isfinite(value) else fallback
+
     @property
     def base_top(self) -> float:
         return self.number("base_top")
@@ -519,21 +524,18 @@ def analyse_run(run: Run, region: BulkRegion = BulkRegion()) -> RunAnalysis:
     bulk = region.mask(p.z, base, surface)
     notes = []
     phi = bulk_mean(p["phi"], p.error("phi"), bulk)
-    if region == BulkRegion() and math.isfinite(run.number("bulk_packing_fraction")):
-        # The same slices as the driver's summary, whose error comes from the blocks themselves:
-        # neighbouring phi slices are anti-correlated (layers shift), so the bound overstates it.
-        phi = Measured(run.number("bulk_packing_fraction"), run.number("bulk_packing_fraction_error"))
     anomaly = bulk_mean(*normal_stress_anomaly(p), bulk)
     yy = NOT_MEASURED
     if run.dimension == 3:
         yy = bulk_mean(*ratio(p["sigma_yy"], p.error("sigma_yy"), p["sigma_zz"], p.error("sigma_zz")), bulk)
     if region == BulkRegion():
-        # Likewise the stress ratios: the driver forms them from the bulk's sums block by block,
-        # so their errors are the blocks' own, not the bound for fully correlated slices.
-        if math.isfinite(run.number("bulk_normal_stress_anomaly")):
-            anomaly = Measured(run.number("bulk_normal_stress_anomaly"), run.number("bulk_normal_stress_anomaly_error"))
-        if run.dimension == 3 and math.isfinite(run.number("bulk_sigma_yy_over_sigma_zz")):
-            yy = Measured(run.number("bulk_sigma_yy_over_sigma_zz"), run.number("bulk_sigma_yy_over_sigma_zz_error"))
+        # The same slices as the driver's summary, whose errors come from the blocks themselves:
+        # neighbouring phi slices are anti-correlated (layers shift), and the driver forms the
+        # stress ratios from the bulk's sums block by block, so the bound overstates all three.
+        phi = run.measured("bulk_packing_fraction", phi)
+        anomaly = run.measured("bulk_normal_stress_anomaly", anomaly)
+        if run.dimension == 3:
+            yy = run.measured("bulk_sigma_yy_over_sigma_zz", yy)
     gap, gap_err = gap_angle(p, run.tilt)
     gap_bulk = bulk_mean(gap, gap_err, bulk)
     in_range = (p.z >= lo) & (p.z <= surface)
