@@ -44,6 +44,11 @@ def run_once(binary, flags, out_path):
         return json.load(f)
 
 
+def iterations(run):
+    """The repetition rows of a run (not its aggregates)."""
+    return [row for row in run["benchmarks"] if row.get("run_type", "iteration") == "iteration"]
+
+
 def merge_rounds(rounds):
     """Merges single-repetition runs into one run of len(rounds) repetitions, with medians.
 
@@ -53,12 +58,12 @@ def merge_rounds(rounds):
     """
     if not rounds:
         raise Failure("no rounds to merge")
-    names = [row["name"] for row in rounds[0]["benchmarks"] if row.get("run_type", "iteration") == "iteration"]
+    names = [row["name"] for row in iterations(rounds[0])]
     merged = {"context": rounds[0]["context"], "benchmarks": []}
     for name in names:
         rows = []
         for k, run in enumerate(rounds):
-            found = [r for r in run["benchmarks"] if r["name"] == name and r.get("run_type", "iteration") == "iteration"]
+            found = [r for r in iterations(run) if r["name"] == name]
             if len(found) != 1:
                 raise Failure(f"round {k} has {len(found)} results for {name}, expected 1")
             row = copy.deepcopy(found[0])
@@ -88,12 +93,13 @@ def main(argv):
     parser.add_argument("--threshold", type=float, default=0.05, help="median slowdown that counts (default 0.05)")
     parser.add_argument("--alpha", type=float, default=0.05, help="U test significance (default 0.05)")
     # Everything after "--" goes to both binaries.
-    flags = argv[argv.index("--") + 1:] if "--" in argv else []
-    args = parser.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
-    args.flags = flags
+    split = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    flags = argv[split + 1:]
+    binaries = {"base": args.base, "new": args.new}
     if args.rounds < 2:
         parser.error("--rounds must be at least 2 (the U test needs two samples a side)")
-    for binary in (args.base, args.new):
+    for binary in binaries.values():
         if not os.access(binary, os.X_OK):
             parser.error(f"{binary}: not an executable benchmark binary")
     out_dir = os.path.dirname(os.path.abspath(args.out_prefix))
@@ -104,8 +110,7 @@ def main(argv):
             for k in range(args.rounds):
                 order = ("base", "new") if k % 2 == 0 else ("new", "base")
                 for side in order:
-                    binary = args.base if side == "base" else args.new
-                    runs[side].append(run_once(binary, args.flags, os.path.join(scratch, f"{side}-{k}.json")))
+                    runs[side].append(run_once(binaries[side], flags, os.path.join(scratch, f"{side}-{k}.json")))
                 print(f"round {k + 1}/{args.rounds} done", file=sys.stderr)
         paths = {}
         for side, rounds in runs.items():
