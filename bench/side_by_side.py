@@ -24,11 +24,16 @@ and checks that both simulated the same thing:
 Also printed, not checked: a per-atom metric max_i |df_i| / max(|f_lammps_i|, mean_j |f_lammps_j|)
 (the floor keeps nearly force-free atoms from dominating), and the rotational kinetic energies.
 
+Our rebuild test runs in the mean flow's frame by default (--frame flow, kernel/flow_profile.hpp):
+with the same skin it keeps the same contacts at every step as LAMMPS's lab-frame test, and
+rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
+
 Throughput counts every atom, frozen or not, as LAMMPS does: atoms * steps / loop seconds, where
 the loop time excludes setup (LAMMPS's "Loop time"; our "Loop time" likewise).
 
 Usage:  python3 bench/side_by_side.py [--data FILE] [--steps 1000] [--laws hooke,hertz]
-            [--np 2] [--threads 2] [--repeat 1] [--foreign-max 0.1] [--newton off] [--keep DIR]
+            [--np 2] [--threads 2] [--repeat 1] [--foreign-max 0.1] [--newton off] [--frame flow]
+            [--keep DIR]
 Exit status: 0 all checks pass, 1 a physics check failed, 2 usage, 3 a program failed.
 """
 
@@ -215,7 +220,8 @@ def lammps_cmd(args, input_name):
 def ours_cmd(args, law, steps, extra=()):
     return [args.dem, "--data", args.data, "--law", law, "--steps", str(steps), "--kn", repr(args.kn),
             "--gamma-n", repr(args.gamma_n), "--mu", repr(args.mu), "--dt", repr(args.dt), "--angle",
-            repr(args.angle), "--skin", repr(args.skin), "--frozen-type", "2", "--thermo", "100", *extra]
+            repr(args.angle), "--skin", repr(args.skin), "--frozen-type", "2", "--thermo", "100",
+            *(["--flow-frame"] if args.frame == "flow" else []), *extra]
 
 
 def write_input(args, workdir, name, law, steps, dump_pattern=None):
@@ -359,6 +365,9 @@ def main():
     parser.add_argument("--dt", type=float, default=1e-4)
     parser.add_argument("--angle", type=float, default=26.0)
     parser.add_argument("--skin", type=float, default=0.1)
+    parser.add_argument("--frame", choices=["flow", "lab"], default="flow",
+                        help="our rebuild test: in the mean flow's frame (default) or LAMMPS's lab-frame test; "
+                             "the same contacts at every step either way")
     args = parser.parse_args()
     args.data = os.path.abspath(args.data)
     laws = [l for l in args.laws.split(",") if l]
@@ -374,7 +383,7 @@ def main():
 
     workdir = args.keep or tempfile.mkdtemp(prefix="side_by_side.")
     os.makedirs(workdir, exist_ok=True)
-    print(f"data {args.data}\nwork directory {workdir}")
+    print(f"data {args.data}\nwork directory {workdir}\nour rebuild test: {args.frame} frame, skin {args.skin}")
     try:
         results = [side_by_side(args, law, workdir) for law in laws]
         ok = report(args, results)

@@ -168,9 +168,9 @@ inline void gear_correct_spin(double& w, double& a, double& b, double evaluated,
 // on inv_mass, so that it vectorises.
 // Per particle (3D, both stages): reads F, T, 1/m, 1/I, m, x_ref and the state (9 + 12 columns),
 // 264 B; writes the state and F, T, 216 B. Prediction alone writes only x, v and w.
-template <int Dim, bool Correct, bool Predict>
-double gear_sweep(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, const GearFactors& g,
-                  const DisplacementReference& ref, const BodyForce& body) {
+template <int Dim, bool Correct, bool Predict, bool InFlowFrame>
+double gear_sweep_in(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, const GearFactors& g,
+                     const DisplacementReference& ref, const BodyForce& body) {
   constexpr bool k_reset = Correct && Predict;
   double* __restrict x = p.pos_x.data();
   double* __restrict y = p.pos_y.data();
@@ -205,6 +205,7 @@ double gear_sweep(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, con
   const double* __restrict rx = ref.x.data();
   const double* __restrict ry = ref.y.data();
   const double* __restrict rz = ref.z.data();
+  const FlowFrame flow = ref.flow;
   const double gx = body.g_x, gy = body.g_y, gz = body.g_z;
   double max_disp_sq = 0.0;
 #pragma omp simd reduction(max : max_disp_sq)
@@ -223,15 +224,13 @@ double gear_sweep(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, con
       gear_predict(x[i], vx[i], ax[i], bx[i], g);
       gear_predict(z[i], vz[i], az[i], bz[i], g);
       gear_predict_spin(wy[i], aly[i], bly[i], g);
-      const double dx = x[i] - rx[i], dz = z[i] - rz[i];
-      double disp_sq = dx * dx + dz * dz;
       if constexpr (Dim == 3) {
         gear_predict(y[i], vy[i], ay[i], by[i], g);
         gear_predict_spin(wx[i], alx[i], blx[i], g);
         gear_predict_spin(wz[i], alz[i], blz[i], g);
-        const double dy = y[i] - ry[i];
-        disp_sq += dy * dy;
       }
+      const double disp_sq = Dim == 3 ? displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i])
+                                      : displacement_sq<Dim, InFlowFrame>(flow, x[i], 0.0, z[i], rx[i], 0.0, rz[i]);
       max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     }
     if constexpr (k_reset) {
@@ -245,6 +244,13 @@ double gear_sweep(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, con
     }
   }
   return max_disp_sq;
+}
+
+template <int Dim, bool Correct, bool Predict>
+double gear_sweep(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, const GearFactors& g,
+                  const DisplacementReference& ref, const BodyForce& body) {
+  if (Predict && ref.flow.active()) return gear_sweep_in<Dim, Correct, Predict, true>(p, q, range, g, ref, body);
+  return gear_sweep_in<Dim, Correct, Predict, false>(p, q, range, g, ref, body);
 }
 
 // Prediction of all particles (the first step of a run); the forces are reset by the force call.

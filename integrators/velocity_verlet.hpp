@@ -20,17 +20,32 @@
 #include <vector>
 
 #include "integrators/body_force.hpp"
+#include "kernel/flow_profile.hpp"
 #include "kernel/periodic_box.hpp"
 #include "kernel/thread_range.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
 
+// Positions at the last neighbour build, and the flow frame the displacement is measured in
+// (inactive: the lab frame).
 struct DisplacementReference {
   const Column<double>& x;
   const Column<double>& y;
   const Column<double>& z;
+  FlowFrame flow{};
 };
+
+// Squared displacement of a particle at (x, y, z) from its reference (rx, ry, rz), in the flow
+// frame if InFlowFrame (kernel/flow_profile.hpp); x*x + z*z first, then y*y.
+template <int Dim, bool InFlowFrame>
+inline double displacement_sq(const FlowFrame& flow, double x, double y, double z, double rx, double ry, double rz) {
+  double dx = x - rx, dy = Dim == 3 ? y - ry : 0.0;
+  const double dz = z - rz;
+  if constexpr (InFlowFrame) flow.remove_carry(rz, dx, dy);
+  const double xz = dx * dx + dz * dz;
+  return Dim == 3 ? xz + dy * dy : xz;
+}
 
 template <int Dim>
 inline void half_kick(ParticleColumns<Dim>& p, std::size_t i, double half_dt) {
@@ -46,7 +61,7 @@ inline void half_kick(ParticleColumns<Dim>& p, std::size_t i, double half_dt) {
   }
 }
 
-// Drift; returns the squared displacement from the last neighbour build. Positions are wrapped
+// Drift; returns the squared displacement from the last neighbour build (in ref's frame). Positions are wrapped
 // back into the box only at neighbour builds (as LAMMPS does): between builds a particle is at
 // most skin/2 outside, which the minimum-image convention of the pair loop absorbs, and the
 // displacement needs no periodic correction.
@@ -54,14 +69,11 @@ template <int Dim>
 inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const DisplacementReference& ref) {
   p.pos_x[i] += dt * p.vel_x[i];
   p.pos_z[i] += dt * p.vel_z[i];
-  const double dx = p.pos_x[i] - ref.x[i], dz = p.pos_z[i] - ref.z[i];
-  double disp_sq = dx * dx + dz * dz;
-  if constexpr (Dim == 3) {
-    p.pos_y[i] += dt * p.vel_y[i];
-    const double dy = p.pos_y[i] - ref.y[i];
-    disp_sq += dy * dy;
-  }
-  return disp_sq;
+  if constexpr (Dim == 3) p.pos_y[i] += dt * p.vel_y[i];
+  const double y = Dim == 3 ? p.pos_y[i] : 0.0, ry = Dim == 3 ? ref.y[i] : 0.0;
+  if (ref.flow.active())
+    return displacement_sq<Dim, true>(ref.flow, p.pos_x[i], y, p.pos_z[i], ref.x[i], ry, ref.z[i]);
+  return displacement_sq<Dim, false>(ref.flow, p.pos_x[i], y, p.pos_z[i], ref.x[i], ry, ref.z[i]);
 }
 
 // Brings every particle back into [0, L) in x (and y), counting crossings in the image columns.
@@ -101,9 +113,9 @@ double velocity_verlet_first_half(ParticleColumns<Dim>& p, double dt, const Disp
 // Second half of one step, first half of the next, forces reset, on slots [range). Written over
 // restrict column pointers with the frozen test as a select on inv_mass, so that it vectorises; the arithmetic
 // per particle is that of half_kick and drift.
-template <int Dim>
-double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, double dt,
-                                     const DisplacementReference& ref, const BodyForce& body) {
+template <int Dim, bool InFlowFrame>
+double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange range, double dt,
+                                        const DisplacementReference& ref, const BodyForce& body) {
   const double half_dt = 0.5 * dt;
   double* __restrict x = p.pos_x.data();
   double* __restrict y = p.pos_y.data();
@@ -126,6 +138,7 @@ double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, 
   const double* __restrict rx = ref.x.data();
   const double* __restrict ry = ref.y.data();
   const double* __restrict rz = ref.z.data();
+  const FlowFrame flow = ref.flow;
   const double gx = body.g_x, gy = body.g_y, gz = body.g_z;
   double max_disp_sq = 0.0;
 #pragma omp simd reduction(max : max_disp_sq)
@@ -139,8 +152,6 @@ double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, 
     wy[i] += b * ty[i];
     x[i] += dt * vx[i];
     z[i] += dt * vz[i];
-    const double dx = x[i] - rx[i], dz = z[i] - rz[i];
-    double disp_sq = dx * dx + dz * dz;
     if constexpr (Dim == 3) {
       vy[i] += a * fy[i];
       wx[i] += b * tx[i];
@@ -149,9 +160,9 @@ double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, 
       wx[i] += b * tx[i];
       wz[i] += b * tz[i];
       y[i] += dt * vy[i];
-      const double dy = y[i] - ry[i];
-      disp_sq += dy * dy;
     }
+    const double disp_sq = Dim == 3 ? displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i])
+                                    : displacement_sq<Dim, InFlowFrame>(flow, x[i], 0.0, z[i], rx[i], 0.0, rz[i]);
     max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0 (a byte test would not vectorise)
     fx[i] = m * gx;
@@ -162,6 +173,13 @@ double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, 
     tz[i] = 0.0;
   }
   return max_disp_sq;
+}
+
+template <int Dim>
+double velocity_verlet_between_steps(ParticleColumns<Dim>& p, IndexRange range, double dt,
+                                     const DisplacementReference& ref, const BodyForce& body) {
+  if (ref.flow.active()) return velocity_verlet_between_steps_in<Dim, true>(p, range, dt, ref, body);
+  return velocity_verlet_between_steps_in<Dim, false>(p, range, dt, ref, body);
 }
 
 template <int Dim>

@@ -15,6 +15,8 @@ NeighborList<Dim>::NeighborList(NeighborSettings settings) : settings_(settings)
   if (!(settings_.skin > 0.0)) throw std::invalid_argument("neighbor skin must be > 0, got " + std::to_string(settings_.skin));
   if (settings_.reorder_every < 0)
     throw std::invalid_argument("reorder_every must be >= 0, got " + std::to_string(settings_.reorder_every));
+  if (!(settings_.flow_bin_width > 0.0))
+    throw std::invalid_argument("flow_bin_width must be > 0, got " + std::to_string(settings_.flow_bin_width));
 }
 
 template <int Dim>
@@ -57,6 +59,8 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
     ref_y_[i] = p.pos_y[i];
     ref_z_[i] = p.pos_z[i];
   }
+  reach_max_ = 2.0 * max_radius;
+  if (settings_.flow_frame) flow_.measure(p, settings_.flow_bin_width * 2.0 * max_radius);
   ++builds_;
 }
 
@@ -325,7 +329,7 @@ template <int Dim>
 std::size_t NeighborList<Dim>::bytes() const {
   std::size_t scratch = 0;
   for (const auto& v : thread_pairs_) scratch += v.capacity() * sizeof(ParticleIndex);
-  return grid_.bytes() + (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity()) * sizeof(double) +
+  return grid_.bytes() + flow_.bytes() + (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity()) * sizeof(double) +
          slot_of_id_.capacity() * sizeof(ParticleIndex) + scratch;
 }
 

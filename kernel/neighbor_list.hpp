@@ -4,13 +4,17 @@
 //
 // Guarantee: a pair absent from the table was at least R_i + R_j + skin apart at the last build;
 // the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair
-// cannot touch. Pairs of two frozen particles are never listed.
+// cannot touch. With flow_frame the displacement is measured from the mean flow carried since the
+// build, and the test widened by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs
+// of two frozen particles are never listed.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <vector>
 
 #include "kernel/cell_grid.hpp"
+#include "kernel/flow_profile.hpp"
 #include "kernel/contact_table.hpp"
 #include "kernel/periodic_box.hpp"
 #include "kernel/thread_range.hpp"
@@ -21,6 +25,12 @@ struct NeighborSettings {
   double skin = 0.1;          // in units of d; LAMMPS's chute benchmark uses 0.1
   int reorder_every = 1;      // reorder slots along the cell order every this many rebuilds; 0 = never
   CellOrder cell_order = CellOrder::columns;
+  // Measure displacements in the frame of the mean flow u(z) (measured at each build): the same
+  // pairs stay valid for as long as relative motion allows, not absolute motion. On data.chute
+  // (surface at 15 d/tau over a base at rest) builds are several times rarer. Same physics; the
+  // trajectory differs from the lab-frame test's by rounding only (other build steps).
+  bool flow_frame = false;
+  double flow_bin_width = 2.0;  // height bins of the flow profile, in d
 };
 
 template <int Dim>
@@ -40,9 +50,22 @@ class NeighborList {
   // Restores the build count of a checkpointed run (it decides when the next reorder is due).
   void restore_builds(std::size_t builds) { builds_ = builds; }
 
-  // True when some particle moved more than skin/2 since the last build (max_displacement_sq is
-  // the largest squared displacement, as the integrator measures it).
-  bool due(double max_displacement_sq) const { return max_displacement_sq > 0.25 * settings_.skin * settings_.skin; }
+  // True when the table may miss a contact after this step: in the lab frame, when some particle
+  // moved more than skin/2 since the last build; in the flow frame, when (1 + t G)(a + 2 E) is
+  // above a + skin (kernel/flow_profile.hpp). max_displacement_sq: the largest squared
+  // displacement E^2, as the integrator measures it in displacement_frame(); elapsed: t, the time
+  // since the build.
+  bool due(double max_displacement_sq, double elapsed) const {
+    if (!settings_.flow_frame) return max_displacement_sq > 0.25 * settings_.skin * settings_.skin;
+    const double carried = elapsed * flow_.shear_bound();
+    const double reach = (1.0 + carried) * (reach_max_ + 2.0 * std::sqrt(max_displacement_sq));
+    return reach > (reach_max_ + settings_.skin) * (1.0 - 1e-10);  // margin: rounding of u and of E
+  }
+  // The frame the integrator measures displacements in, at `elapsed` after the build.
+  FlowFrame displacement_frame(double elapsed) const {
+    return settings_.flow_frame ? flow_.frame(elapsed) : FlowFrame{};
+  }
+  const FlowProfile& flow_profile() const { return flow_; }
 
   const NeighborSettings& settings() const { return settings_; }
   // Positions at the last build, to measure displacements against.
@@ -67,6 +90,8 @@ class NeighborList {
   CellGrid<Dim> grid_;
   bool uses_grid_ = false;
   Column<double> ref_x_, ref_y_, ref_z_;
+  FlowProfile flow_;
+  double reach_max_ = 0.0;  // the largest R_i + R_j
   std::vector<ParticleIndex> slot_of_id_;
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread
   std::size_t builds_ = 0, reorders_ = 0, lost_history_ = 0;

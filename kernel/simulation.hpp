@@ -1,7 +1,8 @@
 // The time step, as a short list of named stages:
 //   1. first half-kick and drift (velocity Verlet) or prediction (Gear), measuring displacement
 //      since the last build
-//   2. rebuild the pair table if some particle moved more than skin/2 (reorder along the cell order when due)
+//   2. rebuild the pair table if some particle moved more than skin/2 (in the lab or the flow's
+//      frame: kernel/neighbor_list.hpp), reordering along the cell order when due
 //   3. contact and body forces
 //   4. second half-kick (velocity Verlet) or correction (Gear)
 //   5. every guard.check_every steps, the guards (non-finite state, overlap above a limit)
@@ -151,6 +152,7 @@ class Simulation {
 
   // Rebuilds the pair table now (reordering if due), keeping contact history.
   void rebuild_neighbors() {
+    drifts_since_build_ = 0;
     if (gear_.empty()) {
       neighbors_.rebuild(particles_, box_, contacts_);
       if (settings_.accumulation == ForceAccumulation::gather) build_gather_index(contacts_, particles_.size());
@@ -228,16 +230,17 @@ class Simulation {
     if (steps == 0) return;
     const double dt = settings_.dt;
     const bool guarded = guards_on();
-    double moved_sq = velocity_verlet_first_half(particles_, dt, reference());
+    double moved_sq = velocity_verlet_first_half(particles_, dt, reference(dt));
+    ++drifts_since_build_;
     std::vector<ThreadMax> thread_moved_sq(static_cast<std::size_t>(max_threads()));
     for (std::uint64_t s = 0; s < steps; ++s) {
-      if (neighbors_.due(moved_sq)) {
+      if (neighbors_.due(moved_sq, static_cast<double>(drifts_since_build_) * dt)) {
         if (settings_.guard.check_finite) check_finite(true);  // a NaN position must not reach the cell grid
         rebuild_neighbors();
       }
       for (ThreadMax& m : thread_moved_sq) m.value = 0.0;
       const bool last = s + 1 == steps;
-      const DisplacementReference ref = reference();
+      const DisplacementReference ref = reference(dt);
       compute_contact_forces<Dim, Law, true, Mode>(
           particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
             if (last) {
@@ -249,6 +252,7 @@ class Simulation {
           });
       moved_sq = 0.0;
       for (const ThreadMax& m : thread_moved_sq) moved_sq = std::max(moved_sq, m.value);
+      if (!last) ++drifts_since_build_;
       ++step_;
       if (guarded && step_ % settings_.guard.check_every == 0) check_guards();
     }
@@ -265,16 +269,17 @@ class Simulation {
     const double dt = settings_.dt;
     const GearFactors factors(dt);
     const bool guarded = guards_on();
-    double moved_sq = gear_predict_all(particles_, gear_, dt, reference());
+    double moved_sq = gear_predict_all(particles_, gear_, dt, reference(dt));
+    ++drifts_since_build_;
     std::vector<ThreadMax> thread_moved_sq(static_cast<std::size_t>(max_threads()));
     for (std::uint64_t s = 0; s < steps; ++s) {
-      if (neighbors_.due(moved_sq)) {
+      if (neighbors_.due(moved_sq, static_cast<double>(drifts_since_build_) * dt)) {
         if (settings_.guard.check_finite) check_finite(true);  // a NaN position must not reach the cell grid
         rebuild_neighbors();
       }
       for (ThreadMax& m : thread_moved_sq) m.value = 0.0;
       const bool last = s + 1 == steps;
-      const DisplacementReference ref = reference();
+      const DisplacementReference ref = reference(dt);
       compute_contact_forces<Dim, Law, true, Mode>(
           particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
             if (last) {
@@ -287,6 +292,7 @@ class Simulation {
           });
       moved_sq = 0.0;
       for (const ThreadMax& m : thread_moved_sq) moved_sq = std::max(moved_sq, m.value);
+      if (!last) ++drifts_since_build_;
       ++step_;
       if (guarded && step_ % settings_.guard.check_every == 0) check_guards();
     }
@@ -299,6 +305,7 @@ class Simulation {
 
   // A rebuild with the given history that carries Gear's columns through a reorder by ids.
   void rebuild_carrying(const std::vector<CarriedHistory>& carried, bool force_reorder) {
+    drifts_since_build_ = 0;
     if (gear_.empty()) {
       neighbors_.rebuild_with(particles_, box_, contacts_, carried, force_reorder);
     } else {
@@ -318,7 +325,11 @@ class Simulation {
   void check_finite(bool before_build) const;
   void check_overlap(double limit) const;
 
-  DisplacementReference reference() const { return {neighbors_.ref_x(), neighbors_.ref_y(), neighbors_.ref_z()}; }
+  // The build's positions, and the frame of the displacement made by the next drift.
+  DisplacementReference reference(double dt) const {
+    return {neighbors_.ref_x(), neighbors_.ref_y(), neighbors_.ref_z(),
+            neighbors_.displacement_frame(static_cast<double>(drifts_since_build_ + 1) * dt)};
+  }
 
   void validate() const {
     settings_.contact.validate();
@@ -359,6 +370,7 @@ class Simulation {
   GearColumns gear_;
   std::uint64_t step_ = 0;
   std::uint64_t last_good_check_ = 0;  // steps done at the last passed check
+  std::uint64_t drifts_since_build_ = 0;  // drifts (position updates) since the last neighbour build
 };
 
 template <int Dim>

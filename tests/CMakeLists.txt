@@ -15,6 +15,7 @@ endfunction()
 
 dem_add_suite(test_contact_law unit unit/test_head_on_collision.cpp)
 dem_add_suite(test_kernel_vs_brute_force unit unit/test_kernel_vs_brute_force.cpp)
+dem_add_suite(test_flow_frame unit unit/test_flow_frame.cpp)
 dem_add_suite(test_energy_conservation unit unit/test_energy_conservation.cpp)
 dem_add_suite(test_friction unit unit/test_friction.cpp)
 dem_add_suite(test_momentum unit unit/test_momentum.cpp)

@@ -47,6 +47,7 @@ struct Options {
   double dt = 1e-4;
   double angle = 26.0;
   double skin = 0.1;
+  bool flow_frame = false;
   int reorder_every = dem::NeighborSettings{}.reorder_every;
   int frozen_type = 2;
   std::uint64_t thermo = 100;
@@ -80,12 +81,13 @@ int run(const Options& o) {
   s.body_force = dem::BodyForce::chute(o.angle);
   s.dt = o.dt;
   s.neighbors.skin = o.skin;
+  s.neighbors.flow_frame = o.flow_frame;
   s.neighbors.reorder_every = o.reorder_every;
 
-  std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %g x %g, %s, dt %g, angle %g, skin %g, "
+  std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %g x %g, %s, dt %g, angle %g, skin %g%s, "
               "%d threads\n",
               o.data.c_str(), atoms, data.frozen, data.box.length_x, data.box.length_y, s.contact.describe().c_str(),
-              o.dt, o.angle, o.skin, dem::max_threads());
+              o.dt, o.angle, o.skin, o.flow_frame ? " (flow frame)" : "", dem::max_threads());
 
   const auto t_setup = std::chrono::steady_clock::now();
   dem::Simulation<3> sim(std::move(data.particles), data.box, s);
@@ -138,6 +140,8 @@ int main(int argc, char** argv) {
   app.add_option("--dt", o.dt, "time step");
   app.add_option("--angle", o.angle, "chute angle in degrees");
   app.add_option("--skin", o.skin, "neighbour skin");
+  app.add_flag("--flow-frame", o.flow_frame,
+               "rebuild test in the frame of the mean flow u(z) (same physics, rarer neighbour builds)");
   app.add_option("--reorder-every", o.reorder_every, "reorder slots along the cell order every this many neighbour builds (0: never)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");

@@ -1,0 +1,171 @@
+// The mean horizontal flow velocity u(z) as a function of height, measured at a neighbour build,
+// so that the rebuild test can follow each particle in the flow's frame (neighbor_list.hpp).
+//
+// Why: in a chute the surface moves at ~15 d/tau over a base at rest, so the lab-frame test
+// (some particle moved skin/2) rebuilds every ~33 steps on data.chute although neighbours move
+// together; what breaks a pair list is relative motion. With e_i = x_i - x_i,ref - t u(z_i,ref)
+// the particle's displacement from the flow carried for the time t since the build, and E the
+// largest |e_i|, a pair absent from the list (at least a + skin apart at the build, a = R_i + R_j)
+// cannot touch while
+//     (1 + t G) (a_max + 2 E) <= a_max + skin,
+// G bounding |u(z) - u(z')| / |z - z'|. Proof: a touching pair has |r_ij(t)| < a, so its
+// build-time separation carried by the flow, r_ij,ref + t (u(z_i) - u(z_j)), is shorter than
+// a + 2 E; the carried part is horizontal, so |z_ij,ref| < a + 2 E and the carried part is at most
+// t G (a + 2 E); hence |r_ij,ref| < (1 + t G)(a + 2 E) <= a + skin: it was listed. With u = 0
+// (G = 0) this is the lab-frame test 2 E <= skin.
+//
+// u is piecewise linear between knots a bin width apart from the lowest particle up, fitted to
+// the particles' velocities by least squares, constant beyond the first and last
+// knot. Any u gives a correct test; a good one only makes rebuilds rarer.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <vector>
+
+#include "soa/particle_columns.hpp"
+
+namespace dem {
+
+// What the integration sweep needs per step: the profile's knots and the time since the build.
+// Default: no flow frame (the lab frame).
+struct FlowFrame {
+  const double* u_x = nullptr;  // knot values, and the slope to the next knot (per bin)
+  const double* u_y = nullptr;
+  const double* slope_x = nullptr;
+  const double* slope_y = nullptr;
+  double z0 = 0.0, inv_width = 0.0, last_bin = 0.0;
+  double elapsed = 0.0;  // time since the build
+  bool active() const { return u_x != nullptr; }
+
+  // Displacement since the build minus the flow's carry, (dx, dy) in place; z is not carried.
+  void remove_carry(double z_ref, double& dx, double& dy) const {
+    const double t = std::min(std::max((z_ref - z0) * inv_width, 0.0), last_bin);  // in knot spacings
+    const int k = static_cast<int>(t);  // the knot below (the last one's slope is zero)
+    const double f = t - k;
+    dx -= elapsed * (u_x[k] + f * slope_x[k]);
+    dy -= elapsed * (u_y[k] + f * slope_y[k]);
+  }
+};
+
+class FlowProfile {
+ public:
+  // Bins of `width` in z from the lowest particle up (at most k_max_bins: particles above
+  // are left out of the fit, as are those of bins holding fewer than k_min_count particles).
+  static constexpr std::size_t k_max_bins = 256;
+  static constexpr std::size_t k_min_count = 8;
+
+  template <int Dim>
+  void measure(const ParticleColumns<Dim>& p, double width);
+
+  // G: the largest |u(z) - u(z')| / |z - z'| (0 before any measurement).
+  double shear_bound() const { return shear_bound_; }
+  std::size_t knots() const { return u_x_.size(); }
+  // u at height z (for tests and diagnostics; the sweep uses frame()).
+  void velocity_at(double z, double& ux, double& uy) const {
+    ux = uy = 0.0;
+    if (knots() == 0) return;
+    frame(1.0).remove_carry(z, ux, uy);
+    ux = -ux;
+    uy = -uy;
+  }
+  FlowFrame frame(double elapsed) const {
+    if (knots() == 0) return {};
+    return {u_x_.data(), u_y_.data(), slope_x_.data(), slope_y_.data(), z0_, inv_width_,
+            static_cast<double>(knots() - 1), elapsed};
+  }
+  std::size_t bytes() const { return 4 * u_x_.capacity() * sizeof(double); }
+
+ private:
+  double z0_ = 0.0, inv_width_ = 0.0, shear_bound_ = 0.0;
+  // One entry per knot; slope_[k] = u_[k + 1] - u_[k] (per bin), zero for the last knot.
+  std::vector<double> u_x_, u_y_, slope_x_, slope_y_;
+};
+
+template <int Dim>
+void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
+  u_x_.clear();
+  u_y_.clear();
+  slope_x_.clear();
+  slope_y_.clear();
+  shear_bound_ = 0.0;
+  double z_min = INFINITY, z_max = -INFINITY;
+  bool any_mobile = false;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    z_min = std::min(z_min, p.pos_z[i]);
+    z_max = std::max(z_max, p.pos_z[i]);
+    any_mobile = any_mobile || !p.frozen[i];
+  }
+  if (!any_mobile || !(z_min <= z_max) || !(width > 0.0)) return;  // nothing moves: the lab frame
+  z0_ = z_min;
+  inv_width_ = 1.0 / width;
+  const std::size_t knots = std::min(k_max_bins + 1, static_cast<std::size_t>((z_max - z_min) * inv_width_) + 2);
+  const std::size_t bins = knots - 1;
+  // Least-squares fit of the continuous piecewise-linear u to the particles' velocities, the
+  // frozen ones' (zero) included, so that u vanishes at a base at rest and a base particle's
+  // displacement in the flow frame stays small (hat functions on the knots: a tridiagonal
+  // system), serial in slot order so that the numbers
+  // do not depend on the thread count. Particles in bins with fewer than k_min_count particles, or
+  // above the last bin, are left out; a small penalty on knot-to-knot differences makes u linear
+  // across bins left empty and constant beyond the data.
+  auto locate = [&](double z, std::size_t& bin, double& f) {
+    const double t = (z - z0_) * inv_width_;
+    if (!(t < static_cast<double>(bins))) return false;
+    bin = static_cast<std::size_t>(t);
+    f = t - static_cast<double>(bin);
+    return true;
+  };
+  std::vector<std::size_t> count(bins, 0);
+  std::size_t b = 0;
+  double f = 0.0;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (locate(p.pos_z[i], b, f)) ++count[b];
+  std::vector<double> diag(knots, 0.0), upper(knots, 0.0), rhs_x(knots, 0.0), rhs_y(knots, 0.0);
+  std::size_t fitted = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    if (!locate(p.pos_z[i], b, f) || count[b] < k_min_count) continue;
+    const double g = 1.0 - f, vy = Dim == 3 ? p.vel_y[i] : 0.0;
+    diag[b] += g * g;
+    diag[b + 1] += f * f;
+    upper[b] += g * f;
+    rhs_x[b] += g * p.vel_x[i];
+    rhs_x[b + 1] += f * p.vel_x[i];
+    rhs_y[b] += g * vy;
+    rhs_y[b + 1] += f * vy;
+    ++fitted;
+  }
+  if (fitted == 0) return;
+  const double penalty = 1e-6 * static_cast<double>(fitted) / static_cast<double>(bins);
+  for (std::size_t k = 0; k < bins; ++k) {
+    diag[k] += penalty;
+    diag[k + 1] += penalty;
+    upper[k] -= penalty;
+  }
+  // Thomas algorithm (the matrix is symmetric positive definite: no pivoting needed).
+  for (std::size_t k = 1; k < knots; ++k) {
+    const double m = upper[k - 1] / diag[k - 1];
+    diag[k] -= m * upper[k - 1];
+    rhs_x[k] -= m * rhs_x[k - 1];
+    rhs_y[k] -= m * rhs_y[k - 1];
+  }
+  u_x_.assign(knots, 0.0);
+  u_y_.assign(knots, 0.0);
+  for (std::size_t k = knots; k-- > 0;) {
+    const double above_x = k + 1 < knots ? upper[k] * u_x_[k + 1] : 0.0;
+    const double above_y = k + 1 < knots ? upper[k] * u_y_[k + 1] : 0.0;
+    u_x_[k] = (rhs_x[k] - above_x) / diag[k];
+    u_y_[k] = (rhs_y[k] - above_y) / diag[k];
+  }
+  slope_x_.assign(knots, 0.0);
+  slope_y_.assign(knots, 0.0);
+  for (std::size_t k = 0; k + 1 < knots; ++k) {
+    slope_x_[k] = u_x_[k + 1] - u_x_[k];
+    slope_y_[k] = u_y_[k + 1] - u_y_[k];
+    // (u_[k] + f slope_[k] rounds off the exact line by ~1e-16 |u|; the rebuild test's margin
+    // covers that.)
+    shear_bound_ = std::max(shear_bound_, std::hypot(slope_x_[k], slope_y_[k]) * inv_width_);
+  }
+}
+
+}  // namespace dem
