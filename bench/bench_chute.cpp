@@ -3,7 +3,9 @@
 // is and replicated in x and y (2 x 4: 256 000; 5 x 6: 960 000 spheres). The data file is found
 // beside the repository (../shared/reference/lammps-chute/data.chute) or at $DEM_CHUTE_DATA.
 // Counters: atom-steps/s (items/s), pairs per atom, bytes per particle. The *_gather variants run
-// the same steps in gather mode (ForceAccumulation::gather: the same bits for any thread count).
+// the same steps in gather mode (ForceAccumulation::gather: the same bits for any thread count);
+// the *_flow variants with the rebuild test in the mean flow's frame (NeighborSettings::flow_frame),
+// the chute driver's default.
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>
@@ -25,7 +27,7 @@ std::string chute_data_path() {
       .string();
 }
 
-void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation accumulation) {
+void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation accumulation, bool flow_frame = false) {
   static const LammpsData data = read_lammps_data(chute_data_path(), 2);
   const int copies = static_cast<int>(state.range(0));
   const int copies_x = copies == 1 ? 1 : (copies == 8 ? 2 : 5), copies_y = copies == 1 ? 1 : (copies == 8 ? 4 : 6);
@@ -35,15 +37,20 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation a
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
   s.accumulation = accumulation;
+  s.neighbors.flow_frame = flow_frame;
   Simulation<3> sim(replicate_xy(data.particles, data.box, copies_x, copies_y, box), box, s);
   sim.run(50);
   const std::uint64_t steps_per_iteration = 10;
+  const std::size_t builds_before = sim.neighbors().builds();
   for (auto _ : state) sim.run(steps_per_iteration);
+  const std::size_t builds = sim.neighbors().builds() - builds_before;
   const double n = static_cast<double>(sim.particles().size());
   state.counters["atoms"] = n;
   state.counters["items/s"] = benchmark::Counter(n * steps_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["pairs_per_atom"] = static_cast<double>(sim.contacts().size()) / n;
   state.counters["bytes/particle"] = static_cast<double>(sim.bytes()) / n;
+  state.counters["steps/build"] =
+      builds > 0 ? static_cast<double>(state.iterations() * steps_per_iteration) / static_cast<double>(builds) : 0.0;
 }
 
 }  // namespace
@@ -51,6 +58,10 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation a
 BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear, dem::ForceAccumulation::slabs)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz, dem::ForceAccumulation::slabs)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke_flow, dem::ForceShape::linear, dem::ForceAccumulation::slabs, true)
+    ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz_flow, dem::ForceShape::hertz, dem::ForceAccumulation::slabs, true)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_ChuteStep, hooke_gather, dem::ForceShape::linear, dem::ForceAccumulation::gather)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -61,10 +61,12 @@ inline void half_kick(ParticleColumns<Dim>& p, std::size_t i, double half_dt) {
   }
 }
 
-// Drift; returns the squared displacement from the last neighbour build (in ref's frame). Positions are wrapped
-// back into the box only at neighbour builds (as LAMMPS does): between builds a particle is at
-// most skin/2 outside, which the minimum-image convention of the pair loop absorbs, and the
-// displacement needs no periodic correction.
+// Drift; returns the squared displacement from the last neighbour build (in ref's frame).
+// Positions are wrapped back into the box only at neighbour builds (as LAMMPS does): between
+// builds a particle is a fraction of d outside (skin/2 in the lab frame; in the flow frame the
+// flow's carry too, about 0.3 d on data.chute), which the minimum-image convention of the pair
+// loop absorbs (it holds for separations up to 1.5 box lengths), and the displacement needs no
+// periodic correction.
 template <int Dim>
 inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const DisplacementReference& ref) {
   p.pos_x[i] += dt * p.vel_x[i];

@@ -236,6 +236,7 @@ void read_run(TableReader& t, RunConfig& r) {
   t.read("average_steps", r.average_steps, 0, k_max_count);
   t.read("max_speed", r.max_speed, 0.0, 1e6, true);
   t.read("threads", r.threads, 0, 4096);
+  t.read("flow_frame", r.flow_frame);
   // The averaging starts at a sample after step run.steps - average_steps, and no sample is taken
   // at step 0: a fixed run must develop for at least one step before it averages.
   if (r.mode == RunMode::fixed && r.average_steps > 0 && r.average_steps >= r.steps)
@@ -383,7 +384,8 @@ std::string to_toml(const ChuteConfig& c) {
     << exact(r.tilt_degrees) << "\ndt = " << exact(r.dt) << "\nintegrator = \"" << name_of(r.integrator, k_integrators)
     << "\"\nallow_large_dt = " << (r.allow_unstable_dt ? "true" : "false") << "\nmode = \"" << name_of(r.mode, k_modes)
     << "\"\nsteps = " << r.steps << "\nmax_steps = " << r.max_steps << "\nwindow_steps = " << r.window_steps
-    << "\naverage_steps = " << r.average_steps << "\nmax_speed = " << exact(r.max_speed) << "\nthreads = " << r.threads << "\n\n[measure]\nslice_width = "
+    << "\naverage_steps = " << r.average_steps << "\nmax_speed = " << exact(r.max_speed) << "\nthreads = " << r.threads
+    << "\nflow_frame = " << (r.flow_frame ? "true" : "false") << "\n\n[measure]\nslice_width = "
     << exact(m.slice_width) << "\nsample_every = " << m.sample_every << "\nblocks = " << m.blocks
     << "\noverlap_guard = " << exact(m.overlap_guard) << "\n\n[output]\ndirectory = " << quoted(o.directory)
     << "\ncheckpoint_every = " << o.checkpoint_every << "\nsnapshot_every = " << o.snapshot_every

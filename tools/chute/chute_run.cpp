@@ -40,6 +40,7 @@ SimulationSettings settings_for(const ChuteConfig& c) {
   s.dt = c.run.dt;
   s.allow_unstable_dt = c.run.allow_unstable_dt;
   s.integrator = c.run.integrator == IntegratorKind::gear3 ? Integrator::gear3 : Integrator::velocity_verlet;
+  s.neighbors.flow_frame = c.run.flow_frame;
   // The kernel's own guard checks every sample interval, inside the run, so that a bad state is
   // caught within sample_every steps of where it began.
   s.guard.check_finite = true;
