@@ -15,8 +15,8 @@
 // (G = 0) this is the lab-frame test 2 E <= skin.
 //
 // u is piecewise linear between knots a bin width apart from the lowest particle up, fitted to
-// the particles' velocities by least squares, constant beyond the first and last
-// knot. Any u gives a correct test; a good one only makes rebuilds rarer.
+// the particles' velocities by least squares, constant beyond the first and last knot. Any u
+// gives a correct test; a good one only makes rebuilds rarer.
 #pragma once
 
 #include <algorithm>
@@ -41,7 +41,11 @@ struct FlowFrame {
 
   // Displacement since the build minus the flow's carry, (dx, dy) in place; z is not carried.
   void remove_carry(double z_ref, double& dx, double& dy) const {
-    const double t = std::min(std::max((z_ref - z0) * inv_width, 0.0), last_bin);  // in knot spacings
+    // In knot spacings, clamped so that a NaN height (caught later by the guards) gives knot 0,
+    // not an index out of the table.
+    double t = (z_ref - z0) * inv_width;
+    t = t > 0.0 ? t : 0.0;
+    t = t < last_bin ? t : last_bin;
     const int k = static_cast<int>(t);  // the knot below (the last one's slope is zero)
     const double f = t - k;
     dx -= elapsed * (u_x[k] + f * slope_x[k]);
@@ -100,15 +104,18 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
   if (!any_mobile || !(z_min <= z_max) || !(width > 0.0)) return;  // nothing moves: the lab frame
   z0_ = z_min;
   inv_width_ = 1.0 / width;
-  const std::size_t knots = std::min(k_max_bins + 1, static_cast<std::size_t>((z_max - z_min) * inv_width_) + 2);
+  // Counted in double first: a sphere thrown far up must not overflow the conversion.
+  const double span_bins = std::floor((z_max - z_min) * inv_width_);
+  const std::size_t knots =
+      span_bins < static_cast<double>(k_max_bins) ? static_cast<std::size_t>(span_bins) + 2 : k_max_bins + 1;
   const std::size_t bins = knots - 1;
   // Least-squares fit of the continuous piecewise-linear u to the particles' velocities, the
   // frozen ones' (zero) included, so that u vanishes at a base at rest and a base particle's
   // displacement in the flow frame stays small (hat functions on the knots: a tridiagonal
-  // system), serial in slot order so that the numbers
-  // do not depend on the thread count. Particles in bins with fewer than k_min_count particles, or
-  // above the last bin, are left out; a small penalty on knot-to-knot differences makes u linear
-  // across bins left empty and constant beyond the data.
+  // system), serial in slot order so that the numbers do not depend on the thread count.
+  // Particles in bins with fewer than k_min_count particles, or above the last bin, are left out;
+  // a small penalty on knot-to-knot differences makes u linear across bins left empty and
+  // constant beyond the data.
   auto locate = [&](double z, std::size_t& bin, double& f) {
     const double t = (z - z0_) * inv_width_;
     if (!(t < static_cast<double>(bins))) return false;

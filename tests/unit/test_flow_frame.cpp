@@ -121,6 +121,22 @@ TEST_CASE("the shear bound holds between any two heights, also for a ragged prof
   CHECK(std::fabs(ux) < 2.0);  // the top knot's value, not the thrown sphere's
 }
 
+TEST_CASE("a sphere at an absurd height or a NaN height leaves the profile bounded and finite") {
+  ParticleColumns<3> p = jittered_lattice<3>(4, 4, 10, 1.0, 0.2, true, 8);
+  p.pos_z[p.size() - 1] = 1e300;
+  FlowProfile flow;
+  flow.measure(p, 2.0);
+  CHECK(flow.knots() == FlowProfile::k_max_bins + 1);
+  CHECK(std::isfinite(flow.shear_bound()));
+  double ux = 0.0, uy = 0.0;
+  flow.velocity_at(std::nan(""), ux, uy);  // a NaN height reads knot 0, not past the table
+  CHECK(std::isfinite(ux));
+  double u0x = 0.0, u0y = 0.0;
+  flow.velocity_at(-1e9, u0x, u0y);
+  CHECK(ux == u0x);
+  CHECK(uy == u0y);
+}
+
 TEST_CASE("no mobile particle: no flow frame, the lab-frame test") {
   ParticleColumns<3> p = jittered_lattice<3>(3, 3, 1, 1.0, 0.1, true, 9);  // one layer, all frozen
   FlowProfile flow;
