@@ -4,8 +4,7 @@
 // beside the repository (../shared/reference/lammps-chute/data.chute) or at $DEM_CHUTE_DATA.
 // Counters: atom-steps/s (items/s), pairs per atom, bytes per particle. The *_gather variants run
 // the same steps in gather mode (ForceAccumulation::gather: the same bits for any thread count);
-// the *_flow variants with the rebuild test in the mean flow's frame (NeighborSettings::flow_frame),
-// the chute driver's default.
+// the *_flow variants with the rebuild test in the mean flow's frame (NeighborSettings::flow_frame).
 #include <benchmark/benchmark.h>
 
 #include <cstdlib>

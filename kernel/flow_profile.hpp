@@ -65,6 +65,23 @@ class FlowProfile {
 
   // G: the largest |u(z) - u(z')| / |z - z'| (0 before any measurement).
   double shear_bound() const { return shear_bound_; }
+  // At the measurement: the largest speed |v_i|, and the largest |v_i - u(z_i)| (z not carried).
+  double largest_speed() const { return largest_speed_; }
+  double largest_residual_speed() const { return largest_residual_speed_; }
+  // Whether the flow frame would keep a list longer than the lab frame, extrapolating the
+  // measured speeds ballistically: the lab test lasts skin / (2 |v|max); the flow-frame test
+  // until (1 + t G)(reach + 2 t |v - u|max) = reach + skin. A nearly still or a disordered scene
+  // (large G from noise, little mean flow) keeps the lab frame; the margin pays for the sweep's
+  // profile lookups.
+  bool outlasts_lab_frame(double reach, double skin, double margin = 1.25) const {
+    if (knots() == 0) return false;
+    const double g = shear_bound_, w = largest_residual_speed_;
+    const double b = g * reach + 2.0 * w;
+    const double t_flow = g * w > 0.0 ? (std::sqrt(b * b + 8.0 * g * w * skin) - b) / (4.0 * g * w)
+                                      : (b > 0.0 ? skin / b : INFINITY);
+    const double t_lab = largest_speed_ > 0.0 ? skin / (2.0 * largest_speed_) : INFINITY;
+    return t_flow > margin * t_lab;
+  }
   std::size_t knots() const { return u_x_.size(); }
   // u at height z (for tests and diagnostics; the sweep uses frame()).
   void velocity_at(double z, double& ux, double& uy) const {
@@ -83,6 +100,7 @@ class FlowProfile {
 
  private:
   double z0_ = 0.0, inv_width_ = 0.0, shear_bound_ = 0.0;
+  double largest_speed_ = 0.0, largest_residual_speed_ = 0.0;
   // One entry per knot; slope_[k] = u_[k + 1] - u_[k] (per bin), zero for the last knot.
   std::vector<double> u_x_, u_y_, slope_x_, slope_y_;
 };
@@ -93,7 +111,7 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
   u_y_.clear();
   slope_x_.clear();
   slope_y_.clear();
-  shear_bound_ = 0.0;
+  shear_bound_ = largest_speed_ = largest_residual_speed_ = 0.0;
   double z_min = INFINITY, z_max = -INFINITY;
   bool any_mobile = false;
   for (std::size_t i = 0; i < p.size(); ++i) {
@@ -172,6 +190,14 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     // (u_[k] + f slope_[k] rounds off the exact line by ~1e-16 |u|; the rebuild test's margin
     // covers that.)
     shear_bound_ = std::max(shear_bound_, std::hypot(slope_x_[k], slope_y_[k]) * inv_width_);
+  }
+  const FlowFrame unit = frame(1.0);  // removes u itself from a velocity
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
+    double rx = p.vel_x[i], ry = vy;
+    unit.remove_carry(p.pos_z[i], rx, ry);
+    largest_speed_ = std::max(largest_speed_, std::sqrt(p.vel_x[i] * p.vel_x[i] + vy * vy + p.vel_z[i] * p.vel_z[i]));
+    largest_residual_speed_ = std::max(largest_residual_speed_, std::sqrt(rx * rx + ry * ry + p.vel_z[i] * p.vel_z[i]));
   }
 }
 

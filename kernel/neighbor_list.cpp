@@ -61,6 +61,7 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   }
   reach_max_ = 2.0 * max_radius;
   if (settings_.flow_frame) flow_.measure(p, settings_.flow_bin_width * 2.0 * max_radius);
+  in_flow_frame_ = settings_.flow_frame && flow_.outlasts_lab_frame(reach_max_, settings_.skin);
   ++builds_;
 }
 

@@ -4,8 +4,9 @@
 //
 // Guarantee: a pair absent from the table was at least R_i + R_j + skin apart at the last build;
 // the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair
-// cannot touch. With flow_frame the displacement is measured from the mean flow carried since the
-// build, and the test widened by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs
+// cannot touch. With flow_frame, for each interval between builds where it should last longer,
+// the displacement is measured from the mean flow carried since the build, and the test widened
+// by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs
 // of two frozen particles are never listed.
 #pragma once
 
@@ -56,15 +57,19 @@ class NeighborList {
   // displacement E^2, as the integrator measures it in displacement_frame(); elapsed: t, the time
   // since the build.
   bool due(double max_displacement_sq, double elapsed) const {
-    if (!settings_.flow_frame) return max_displacement_sq > 0.25 * settings_.skin * settings_.skin;
+    if (!in_flow_frame_) return max_displacement_sq > 0.25 * settings_.skin * settings_.skin;
     const double carried = elapsed * flow_.shear_bound();
     const double reach = (1.0 + carried) * (reach_max_ + 2.0 * std::sqrt(max_displacement_sq));
     return reach > (reach_max_ + settings_.skin) * (1.0 - 1e-10);  // margin: rounding of u and of E
   }
   // The frame the integrator measures displacements in, at `elapsed` after the build.
   FlowFrame displacement_frame(double elapsed) const {
-    return settings_.flow_frame ? flow_.frame(elapsed) : FlowFrame{};
+    return in_flow_frame_ ? flow_.frame(elapsed) : FlowFrame{};
   }
+  // Whether the interval since the last build is measured in the flow frame: flow_frame set and,
+  // judged from the velocities at the build, the flow frame outlasting the lab frame
+  // (FlowProfile::outlasts_lab_frame).
+  bool in_flow_frame() const { return in_flow_frame_; }
   const FlowProfile& flow_profile() const { return flow_; }
 
   const NeighborSettings& settings() const { return settings_; }
@@ -91,6 +96,7 @@ class NeighborList {
   bool uses_grid_ = false;
   Column<double> ref_x_, ref_y_, ref_z_;
   FlowProfile flow_;
+  bool in_flow_frame_ = false;
   double reach_max_ = 0.0;  // the largest R_i + R_j
   std::vector<ParticleIndex> slot_of_id_;
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread

@@ -137,6 +137,18 @@ TEST_CASE("a sphere at an absurd height or a NaN height leaves the profile bound
   CHECK(uy == u0y);
 }
 
+TEST_CASE("the flow frame is chosen for a sheared packing, not for one without mean flow") {
+  CHECK(sheared_packing(true).neighbors().in_flow_frame());
+  CHECK_FALSE(sheared_packing(false).neighbors().in_flow_frame());  // not asked for
+  SimulationSettings s;
+  s.contact = contact_preset("3d-hertz");
+  s.neighbors.flow_frame = true;
+  // Random velocities in [-1, 1], no mean flow: the profile is noise, its bound G spurious.
+  Simulation<3> still(jittered_lattice<3>(8, 6, 8, 0.99, 0.05, true, 7), PeriodicBox(8 * 0.99, 6 * 0.99), s);
+  CHECK_FALSE(still.neighbors().in_flow_frame());
+  CHECK(still.neighbors().flow_profile().largest_residual_speed() > 0.5 * still.neighbors().flow_profile().largest_speed());
+}
+
 TEST_CASE("no mobile particle: no flow frame, the lab-frame test") {
   ParticleColumns<3> p = jittered_lattice<3>(3, 3, 1, 1.0, 0.1, true, 9);  // one layer, all frozen
   FlowProfile flow;
