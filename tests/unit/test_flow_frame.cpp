@@ -9,6 +9,7 @@
 
 #include "kernel/flow_profile.hpp"
 #include "kernel/simulation.hpp"
+#include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
 
@@ -179,4 +180,26 @@ TEST_CASE("under fast shear the flow frame never misses a contact and rebuilds l
     largest = std::max(largest, std::fabs(lab.particles().vel_x[i] - flow.particles().vel_x[j]));
   }
   CHECK(largest < 1e-9);
+}
+
+TEST_CASE("in the flow frame a simulation rebuilt from a sync point continues bitwise equal to the original") {
+  Simulation<3> original = sheared_packing(true);
+  original.run(150);
+  original.sync_point();
+  Simulation<3> resumed(original.particles(), original.box(), original.settings(), original.resume_point());
+  CHECK(resumed.neighbors().in_flow_frame() == original.neighbors().in_flow_frame());
+  CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
+  original.run(250);
+  resumed.run(250);
+  CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
+  CHECK(resumed.neighbors().builds() == original.neighbors().builds());
+  CHECK(original.neighbors().in_flow_frame());
+}
+
+TEST_CASE("in the flow frame reruns give the same state hash") {
+  Simulation<3> a = sheared_packing(true), b = sheared_packing(true);
+  a.run(300);
+  b.run(300);
+  CHECK(state_hash(a.particles(), a.contacts()) == state_hash(b.particles(), b.contacts()));
+  CHECK(a.neighbors().builds() == b.neighbors().builds());
 }
