@@ -37,7 +37,8 @@ struct DisplacementReference {
 };
 
 // Squared displacement of a particle at (x, y, z) from its reference (rx, ry, rz), in the flow
-// frame if InFlowFrame (kernel/flow_profile.hpp); x*x + z*z first, then y*y.
+// frame if InFlowFrame (kernel/flow_profile.hpp); x*x + z*z first, then y*y. In 2D y and ry are
+// not used (the y columns hold zeros; their loads are dead and dropped).
 template <int Dim, bool InFlowFrame>
 inline double displacement_sq(const FlowFrame& flow, double x, double y, double z, double rx, double ry, double rz) {
   double dx = x - rx, dy = Dim == 3 ? y - ry : 0.0;
@@ -72,10 +73,9 @@ inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const Dis
   p.pos_x[i] += dt * p.vel_x[i];
   p.pos_z[i] += dt * p.vel_z[i];
   if constexpr (Dim == 3) p.pos_y[i] += dt * p.vel_y[i];
-  const double y = Dim == 3 ? p.pos_y[i] : 0.0, ry = Dim == 3 ? ref.y[i] : 0.0;
   if (ref.flow.active())
-    return displacement_sq<Dim, true>(ref.flow, p.pos_x[i], y, p.pos_z[i], ref.x[i], ry, ref.z[i]);
-  return displacement_sq<Dim, false>(ref.flow, p.pos_x[i], y, p.pos_z[i], ref.x[i], ry, ref.z[i]);
+    return displacement_sq<Dim, true>(ref.flow, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
+  return displacement_sq<Dim, false>(ref.flow, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
 }
 
 // Brings every particle back into [0, L) in x (and y), counting crossings in the image columns.
@@ -163,8 +163,7 @@ double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange rang
       wz[i] += b * tz[i];
       y[i] += dt * vy[i];
     }
-    const double disp_sq = Dim == 3 ? displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i])
-                                    : displacement_sq<Dim, InFlowFrame>(flow, x[i], 0.0, z[i], rx[i], 0.0, rz[i]);
+    const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
     max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0 (a byte test would not vectorise)
     fx[i] = m * gx;

@@ -35,7 +35,7 @@ struct FlowFrame {
   const double* u_y = nullptr;
   const double* slope_x = nullptr;
   const double* slope_y = nullptr;
-  double z0 = 0.0, inv_width = 0.0, last_bin = 0.0;
+  double z0 = 0.0, inv_width = 0.0, last_knot = 0.0;
   double elapsed = 0.0;  // time since the build
   bool active() const { return u_x != nullptr; }
 
@@ -45,7 +45,7 @@ struct FlowFrame {
     // not an index out of the table.
     double t = (z_ref - z0) * inv_width;
     t = t > 0.0 ? t : 0.0;
-    t = t < last_bin ? t : last_bin;
+    t = t < last_knot ? t : last_knot;
     const int k = static_cast<int>(t);  // the knot below (the last one's slope is zero)
     const double f = t - k;
     dx -= elapsed * (u_x[k] + f * slope_x[k]);
@@ -118,6 +118,8 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     z_min = std::min(z_min, p.pos_z[i]);
     z_max = std::max(z_max, p.pos_z[i]);
     any_mobile = any_mobile || !p.frozen[i];
+    const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
+    largest_speed_ = std::max(largest_speed_, std::sqrt(p.vel_x[i] * p.vel_x[i] + vy * vy + p.vel_z[i] * p.vel_z[i]));
   }
   if (!any_mobile || !(z_min <= z_max) || !(width > 0.0)) return;  // nothing moves: the lab frame
   z0_ = z_min;
@@ -196,7 +198,6 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
     double rx = p.vel_x[i], ry = vy;
     unit.remove_carry(p.pos_z[i], rx, ry);
-    largest_speed_ = std::max(largest_speed_, std::sqrt(p.vel_x[i] * p.vel_x[i] + vy * vy + p.vel_z[i] * p.vel_z[i]));
     largest_residual_speed_ = std::max(largest_residual_speed_, std::sqrt(rx * rx + ry * ry + p.vel_z[i] * p.vel_z[i]));
   }
 }

@@ -6,8 +6,8 @@
 // the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair
 // cannot touch. With flow_frame, for each interval between builds where it should last longer,
 // the displacement is measured from the mean flow carried since the build, and the test widened
-// by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs
-// of two frozen particles are never listed.
+// by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs of two frozen particles are
+// never listed.
 #pragma once
 
 #include <cmath>

@@ -5,37 +5,18 @@
 
 #include <cmath>
 #include <random>
-#include <set>
 
 #include "kernel/flow_profile.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
+#include "tests/support/table_checks.hpp"
 
 using namespace dem;
 using namespace dem::test;
 
 namespace {
-
-// Touching pairs (minimum image) that are not in the pair table.
-template <int Dim>
-std::size_t missing_contacts(const Simulation<Dim>& sim) {
-  const auto& p = sim.particles();
-  std::set<std::pair<ParticleIndex, ParticleIndex>> listed;
-  for (std::size_t c = 0; c < sim.contacts().size(); ++c) listed.insert({sim.contacts().pair_i[c], sim.contacts().pair_j[c]});
-  std::size_t missing = 0;
-  for (std::size_t i = 0; i < p.size(); ++i)
-    for (std::size_t j = i + 1; j < p.size(); ++j) {
-      if (p.frozen[i] && p.frozen[j]) continue;
-      const Vec3 r = sim.box().template separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j],
-                                                        p.pos_z[j]);
-      const double reach = p.radius[i] + p.radius[j];
-      if (dot(r, r) < reach * reach && !listed.count({static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j)}))
-        ++missing;
-    }
-  return missing;
-}
 
 // Layers 0.96 apart of rows 1.4 apart in x, each layer offset by half a row spacing from the one
 // below, so that neighbours in adjacent layers are 1.19 apart at rest (not listed: above
@@ -185,10 +166,8 @@ TEST_CASE("under fast shear the flow frame never misses a contact and rebuilds l
 TEST_CASE("in the flow frame a simulation rebuilt from a sync point continues bitwise equal to the original") {
   Simulation<3> original = sheared_packing(true);
   original.run(150);
-  original.sync_point();
-  Simulation<3> resumed(original.particles(), original.box(), original.settings(), original.resume_point());
+  Simulation<3> resumed = resumed_at_sync_point(original);
   CHECK(resumed.neighbors().in_flow_frame() == original.neighbors().in_flow_frame());
-  CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
   original.run(250);
   resumed.run(250);
   CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));

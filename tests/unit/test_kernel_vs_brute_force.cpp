@@ -3,7 +3,6 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
-#include <set>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -13,6 +12,7 @@
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
+#include "tests/support/table_checks.hpp"
 
 using namespace dem;
 using namespace dem::test;
@@ -87,25 +87,12 @@ TEST_CASE("kernel forces equal the brute-force reference on a box wide enough fo
 
 TEST_CASE("no touching pair is ever missing from the pair table") {
   for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
-  Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::slabs, order);
-  for (int step = 0; step < 400; ++step) {
-    sim.run(1);
-    const auto& p = sim.particles();
-    std::set<std::pair<ParticleIndex, ParticleIndex>> listed;
-    for (std::size_t c = 0; c < sim.contacts().size(); ++c)
-      listed.insert({sim.contacts().pair_i[c], sim.contacts().pair_j[c]});
-    std::size_t missing = 0;
-    for (std::size_t i = 0; i < p.size(); ++i)
-      for (std::size_t j = i + 1; j < p.size(); ++j) {
-        if (p.frozen[i] && p.frozen[j]) continue;
-        const Vec3 r = sim.box().separation<3>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-        const double reach = p.radius[i] + p.radius[j];
-        if (dot(r, r) < reach * reach && !listed.count({static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j)}))
-          ++missing;
-      }
-    REQUIRE(missing == 0);
-  }
-  CHECK(sim.neighbors().builds() > 3);
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::slabs, order);
+    for (int step = 0; step < 400; ++step) {
+      sim.run(1);
+      REQUIRE(missing_contacts(sim) == 0);
+    }
+    CHECK(sim.neighbors().builds() > 3);
   }
 }
 
@@ -184,11 +171,7 @@ TEST_CASE("a run split into pieces ends bitwise equal to one run") {
 TEST_CASE("a simulation rebuilt from a sync point continues bitwise equal to the original") {
   Simulation<3> original = dense_packing<3>(contact_preset("3d-hertz"), 1);
   original.run(150);
-  original.sync_point();
-  Simulation<3> resumed(original.particles(), original.box(), original.settings(), original.resume_point());
-  CHECK(resumed.steps_done() == original.steps_done());
-  CHECK(resumed.contacts().touching_count() == original.contacts().touching_count());
-  CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
+  Simulation<3> resumed = resumed_at_sync_point(original);
   original.run(250);
   resumed.run(250);
   CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
