@@ -7,8 +7,9 @@
 // cache hits after the reorder along the cell order) and its history handle (4 B); a touching pair (about 1 in 7
 // on data.chute) also reads velocities, spins and inverse masses (112 B) and reads and writes u_t
 // in its chunk's pool (48 B). No race: thread t writes only its own chunk's handles and pool, its
-// own slab, and the force columns of particles no other chunk names (thread 0: of every particle
-// it meets, the shared ones included, which no other thread writes in the columns).
+// own deferred shares, and the force columns of the particles whose lowest naming chunk is its
+// own (deferred_shares.hpp). Every particle's force is then the sum of its shares in pair order,
+// the bits of one thread, whatever the thread count or the cut between chunks.
 //
 // Streaming: a particle's pairs all lie in rows at or below it, so once a thread's pair loop has
 // passed a particle that only its chunk names, that particle's force is final; the thread
@@ -18,6 +19,7 @@
 #pragma once
 
 #include <algorithm>
+#include <chrono>
 #include <vector>
 #include <cstddef>
 #include <cstdint>
@@ -25,7 +27,7 @@
 #include "integrators/body_force.hpp"
 #include "integrators/velocity_verlet.hpp"
 #include "kernel/contact_table.hpp"
-#include "kernel/force_slabs.hpp"
+#include "kernel/deferred_shares.hpp"
 #include "kernel/models/contact_kinematics.hpp"
 #include "kernel/periodic_box.hpp"
 #include "kernel/thread_range.hpp"
@@ -83,8 +85,9 @@ struct NothingAfterReduce {
 };
 
 // How pair forces reach the particles.
-//   slabs:  each thread adds both particles' shares into its own slab, then slabs are summed per
-//           particle (fastest; bitwise repeatable for a fixed thread count).
+//   slabs:  each chunk adds both particles' shares into the columns, or defers them when a lower
+//           chunk names the particle too (deferred_shares.hpp); fastest, and the same bits for
+//           any thread count. (The name is older than the deferred shares: per-thread slabs.)
 //   gather: each pair's result is stored; each particle then sums its pairs in pair order (its
 //           row, then its column). The same bits for any thread count, for 72 B more per pair.
 enum class ForceAccumulation { slabs, gather };
@@ -96,18 +99,14 @@ enum class ForceAccumulation { slabs, gather };
 template <int Dim, class Law, bool UpdateHistory, ForceAccumulation Mode = ForceAccumulation::slabs,
           class AfterReduce = NothingAfterReduce>
 void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, const Law& law,
-                            double dt, const BodyForce& body, ForceSlabs& slabs, bool reset_forces = true,
+                            double dt, const BodyForce& body, DeferredShares& deferred_shares, bool reset_forces = true,
                             AfterReduce&& after_reduce = {}) {
   const std::size_t n = p.size();
   const int threads = max_threads();
-  slabs.resize(threads);
   if (table.chunks() != static_cast<std::size_t>(threads)) partition_chunks(table, threads);
   auto chunk_of = [&](int t) { return IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}; };
-  if constexpr (Mode == ForceAccumulation::slabs) {
-    for (int t = 1; t < threads; ++t) {
-      slabs.slabs[t - 1].cover_slots(table.slab_cover[t]);
-    }
-  }
+  deferred_shares.resize(static_cast<std::size_t>(threads));
+  if (table.chunk_seconds.size() != static_cast<std::size_t>(threads)) table.chunk_seconds.assign(threads, 0.0);
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
@@ -118,23 +117,16 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       for (std::size_t i = own.begin; i < own.end; ++i) reset_to_body_force(p, i, body);
 #pragma omp barrier
     }
-    ForceSlab* slab = t == 0 || Mode == ForceAccumulation::gather ? nullptr : &slabs.slabs[t - 1];
-    const SlabCover cover = slab ? slab->cover : SlabCover{};  // slot q is entry cover.entry(q) of fx..tz
-    double* __restrict fx = slab ? slab->force_x.data() : p.force_x.data();
-    double* __restrict fy = slab ? slab->force_y.data() : p.force_y.data();
-    double* __restrict fz = slab ? slab->force_z.data() : p.force_z.data();
-    double* __restrict tx = slab ? slab->torque_x.data() : p.torque_x.data();
-    double* __restrict ty = slab ? slab->torque_y.data() : p.torque_y.data();
-    double* __restrict tz = slab ? slab->torque_z.data() : p.torque_z.data();
+    const auto loop_began = std::chrono::steady_clock::now();
     double* __restrict column_fx = p.force_x.data();
     double* __restrict column_fy = p.force_y.data();
     double* __restrict column_fz = p.force_z.data();
     double* __restrict column_tx = p.torque_x.data();
     double* __restrict column_ty = p.torque_y.data();
     double* __restrict column_tz = p.torque_z.data();
-    const std::uint8_t* __restrict shared = Mode == ForceAccumulation::slabs ? table.shared.data() : nullptr;
+    const std::uint16_t* __restrict first_chunk = table.first_chunk.data();
     // Column pointers in locals: the compiler then keeps them in registers instead of reloading
-    // them from the columns after every store through fx..tz.
+    // them from the columns after every store through column_fx..column_tz.
     const double* __restrict px = p.pos_x.data();
     const double* __restrict py = p.pos_y.data();
     const double* __restrict pz = p.pos_z.data();
@@ -156,8 +148,14 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     std::vector<std::uint32_t> free_handles;
     pool.swap(table.pools[t]);
     free_handles.swap(table.free_handles[t]);
+    std::vector<DeferredShare> deferred;
+    const bool may_defer = streaming && t > 0;
+    if (may_defer) {
+      deferred.swap(deferred_shares.chunks[t]);
+      deferred.clear();
+      deferred.reserve(table.deferred_sides[t]);  // rarely grows in the loop (sized at the partition)
+    }
     const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, history, &free_handles, box.length_x, box.length_y};
-    std::size_t touched_begin = n, touched_end = 0;
     const IndexRange chunk = chunk_of(t);
     // Integrate (and, after the barrier, reduce) in blocks of slots, so that the integration
     // sweep finds the block's forces still in L1.
@@ -218,31 +216,26 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       }
       scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits,
                                         table.uniform_diameter);
-      // Adds one particle's share of a contact. Thread 0, and any thread for a particle that only
-      // its own chunk names, adds straight into the columns (no other thread writes or reads that
-      // particle's force this step); a shared particle goes to the thread's slab.
+      // Adds one particle's share of a contact: into the columns if this is the lowest chunk naming
+      // the particle (no other thread writes that particle's force in the loop), else deferred.
       auto add_share = [&](std::size_t q, const Vec3& f, const Vec3& tq) {
-        const bool to_slab = slab && shared[q];
-        const std::size_t k = to_slab ? cover.entry(q) : q;
-        double* __restrict ax = to_slab ? fx : column_fx;
-        double* __restrict az = to_slab ? fz : column_fz;
-        double* __restrict aty = to_slab ? ty : column_ty;
-        ax[k] += f.x;
-        az[k] += f.z;
-        if constexpr (Dim == 3) (to_slab ? fy : column_fy)[k] += f.y;
+        if (may_defer && first_chunk[q] != t) {
+          deferred.push_back({static_cast<ParticleIndex>(q), {f.x, f.y, f.z}, {tq.x, tq.y, tq.z}});
+          return;
+        }
+        column_fx[q] += f.x;
+        column_fz[q] += f.z;
+        if constexpr (Dim == 3) column_fy[q] += f.y;
         if constexpr (Law::k_makes_torque) {
-          aty[k] += tq.y;
+          column_ty[q] += tq.y;
           if constexpr (Dim == 3) {
-            (to_slab ? tx : column_tx)[k] += tq.x;
-            (to_slab ? tz : column_tz)[k] += tq.z;
+            column_tx[q] += tq.x;
+            column_tz[q] += tq.z;
           }
         }
-        if (to_slab) {
-          touched_begin = std::min(touched_begin, q);
-          touched_end = std::max(touched_end, q + 1);
-        }
       };
-      // Keeps one contact's new history and adds its forces (thread-private: slab or column).
+      // Keeps one contact's new history and adds its forces (into columns no other thread writes
+      // in the loop, or this chunk's deferred shares).
       auto store = [&](std::size_t c, ParticleIndex i, ParticleIndex j, const Vec3& shear, const ContactResult& res) {
         std::uint32_t& handle = history[c];
         if constexpr (UpdateHistory) {
@@ -368,39 +361,37 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     stream_below(own.end);
     table.pools[t].swap(pool);
     table.free_handles[t].swap(free_handles);
-    if (slab) {
-      slab->touched_begin = touched_begin;
-      slab->touched_end = std::max(touched_begin, touched_end);
-    }
+    if (may_defer) deferred_shares.chunks[t].swap(deferred);
+    table.chunk_seconds[t] += std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_began).count();
 #pragma omp barrier
     // The rest: in slab mode the particles other chunks name too, in gather mode all of them.
     const IndexRange* rests = streaming ? table.deferred[t].data() : &own;
     const std::size_t rest_count = streaming ? table.deferred[t].size() : 1;
+    if constexpr (streaming) {
+      // The deferred shares of this thread's rest (which lies in [lo, hi), in slot order), in
+      // chunk order and each chunk's pair order: the pair order of all shares.
+      if (rest_count > 0) {
+        const std::size_t lo = rests[0].begin, hi = rests[rest_count - 1].end;
+        for (std::size_t k = 1; k < static_cast<std::size_t>(threads); ++k)
+          for (const DeferredShare& d : deferred_shares.chunks[k]) {
+            if (d.slot < lo || d.slot >= hi) continue;
+            column_fx[d.slot] += d.force[0];
+            column_fz[d.slot] += d.force[2];
+            if constexpr (Dim == 3) column_fy[d.slot] += d.force[1];
+            if constexpr (Law::k_makes_torque) {
+              column_ty[d.slot] += d.torque[1];
+              if constexpr (Dim == 3) {
+                column_tx[d.slot] += d.torque[0];
+                column_tz[d.slot] += d.torque[2];
+              }
+            }
+          }
+      }
+    }
     for (const IndexRange* rest = rests; rest != rests + rest_count; ++rest) {
       for (std::size_t block = rest->begin; block < rest->end; block += k_reduce_block) {
         const IndexRange part{block, std::min(block + k_reduce_block, rest->end)};
-        if constexpr (Mode == ForceAccumulation::gather) {
-          gather_pair_results(p, table, part);
-        } else {
-          for (ForceSlab& s : slabs.slabs) {
-            const std::size_t begin = std::max(part.begin, s.touched_begin);
-            const std::size_t end = std::min(part.end, s.touched_end);
-            s.cover.for_covered(begin, end, [&](std::size_t first, std::size_t last, std::size_t first_entry) {
-              for (std::size_t i = first, k = first_entry; i < last; ++i, ++k) {
-                p.force_x[i] += s.force_x[k];
-                p.force_z[i] += s.force_z[k];
-                p.torque_y[i] += s.torque_y[k];
-                s.force_x[k] = s.force_z[k] = s.torque_y[k] = 0.0;
-                if constexpr (Dim == 3) {
-                  p.force_y[i] += s.force_y[k];
-                  p.torque_x[i] += s.torque_x[k];
-                  p.torque_z[i] += s.torque_z[k];
-                  s.force_y[k] = s.torque_x[k] = s.torque_z[k] = 0.0;
-                }
-              }
-            });
-          }
-        }
+        if constexpr (Mode == ForceAccumulation::gather) gather_pair_results(p, table, part);
         after_reduce(t, part);
       }
     }

@@ -7,8 +7,8 @@
 namespace dem {
 namespace {
 
-// Chunk boundaries of equal cost, at multiples of 8 pairs: where one serial sweep accumulating
-// the cost pair by pair first reaches t/T of the total. The block sums are taken in parallel;
+// Chunk boundaries at multiples of 8 pairs: where one serial sweep accumulating the cost pair by
+// pair first reaches the chunks' cumulative share of the total (t/T without shares). The block sums are taken in parallel;
 // costs are small integers, exact in any order, so the boundaries are those of the serial sweep,
 // which then only runs through the blocks that hold a boundary.
 std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int threads, double contact_weight) {
@@ -29,19 +29,56 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
   }
   double total = 0.0;
   for (double c : block_cost) total += c;
+  const bool by_share = table.chunk_share.size() == static_cast<std::size_t>(threads);
+  std::vector<double> until(static_cast<std::size_t>(threads) + 1, 0.0);  // cumulative cost at boundary t
+  for (int t = 0; t < threads; ++t)
+    until[t + 1] = until[t] + total * (by_share ? table.chunk_share[t] : 1.0 / threads);
   double cost = 0.0;
   int next = 1;
   for (std::size_t b = 0; b < blocks && next < threads; ++b) {
-    if (cost + block_cost[b] < total * next / threads) {  // no boundary in this block
+    if (cost + block_cost[b] < until[next]) {  // no boundary in this block
       cost += block_cost[b];
       continue;
     }
     for (std::size_t c = b * k_block; c < std::min(pairs, (b + 1) * k_block) && next < threads; ++c) {
       cost += cost_of(c);
-      if (cost >= total * next / threads && c % 8 == 7) start[next++] = c + 1;
+      if (cost >= until[next] && c % 8 == 7) start[next++] = c + 1;
     }
   }
   return start;
+}
+
+// Before a partition into `chunks` chunks: the shares the timings since the last one imply; equal
+// shares when the chunk count changes; with balancing off, the shares as they are.
+void update_chunk_shares(ContactTable& table, std::size_t chunks) {
+  std::vector<double>& share = table.chunk_share;
+  const std::vector<double>& seconds = table.chunk_seconds;
+  const bool timed = table.balance_by_time && share.size() == chunks && seconds.size() == chunks &&
+                     std::all_of(seconds.begin(), seconds.end(), [](double s) { return s > 0.0; });
+  if (!timed) {
+    if (share.size() != chunks) {
+      share.assign(chunks, 1.0 / static_cast<double>(chunks));
+      table.chunk_share_timed = false;
+    }
+  } else {
+    // Chunk t did share[t] of the work in seconds[t]: its thread's speed is share[t] / seconds[t],
+    // and equal times need shares in proportion to the speeds.
+    std::vector<double> speed(chunks);
+    double speed_sum = 0.0;
+    for (std::size_t t = 0; t < chunks; ++t) speed_sum += speed[t] = share[t] / seconds[t];
+    // No chunk below a quarter of an equal share: a thread stalled once (a page fault, a
+    // preemption) must not be starved for the intervals it takes to recover.
+    const double floor = 0.25 / static_cast<double>(chunks);
+    // The first timing replaces the equal start; later ones go half way, so that one noisy
+    // interval cannot swing the cut.
+    const double keep = table.chunk_share_timed ? 0.5 : 0.0;
+    double sum = 0.0;
+    for (std::size_t t = 0; t < chunks; ++t)
+      sum += share[t] = std::max(floor, keep * share[t] + (1.0 - keep) * speed[t] / speed_sum);
+    table.chunk_share_timed = true;
+    for (double& s : share) s /= sum;
+  }
+  table.chunk_seconds.assign(chunks, 0.0);
 }
 
 }  // namespace
@@ -72,27 +109,23 @@ void plan_ownership(ContactTable& table) {
   }
   for (const auto& list : outside)
     for (ParticleIndex q : list) shared[q] = 1;
-  // Thread t >= 1 adds only shared particles at or above its first row into its slab, so the slab
-  // leaves out the longest run of unshared slots there (most of the range).
-  table.slab_cover.assign(threads, {});
-  for (std::size_t t = 1; t < threads; ++t) {
-    SlabCover& cover = table.slab_cover[t];
-    cover.begin = table.own_start[t];
-    cover.end = n;
-    cover.gap_begin = cover.gap_end = cover.begin;
-    for (std::size_t p = cover.begin; p < n;) {
-      if (shared[p]) {
-        ++p;
-        continue;
-      }
-      std::size_t q = p;
-      while (q < n && !shared[q]) ++q;
-      if (q - p > cover.gap_end - cover.gap_begin) {
-        cover.gap_begin = p;
-        cover.gap_end = q;
-      }
-      p = q;
+  // The lowest chunk that names each particle adds its shares into the columns; chunk t counts the
+  // sides of its touching pairs that it will defer, to size its DeferredShares.
+  table.first_chunk.assign(n, 0);
+  table.deferred_sides.assign(threads, 0);
+  for (std::size_t t = threads; t-- > 1;)
+    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
+      table.first_chunk[table.pair_i[c]] = static_cast<std::uint16_t>(t);
+      table.first_chunk[table.pair_j[c]] = static_cast<std::uint16_t>(t);
     }
+  for (std::size_t c = table.chunk_start[0]; c < table.chunk_start[1]; ++c)
+    table.first_chunk[table.pair_i[c]] = table.first_chunk[table.pair_j[c]] = 0;
+#pragma omp parallel for schedule(static, 1) num_threads(static_cast<int>(threads))
+  for (std::size_t t = 1; t < threads; ++t) {
+    std::size_t sides = 0;
+    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
+      if (table.touching(c)) sides += (table.first_chunk[table.pair_i[c]] != t) + (table.first_chunk[table.pair_j[c]] != t);
+    table.deferred_sides[t] = sides + sides / 4 + 64;  // room for contacts that begin before the next build
   }
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
   // in setup than it saves in cache misses.
@@ -113,16 +146,25 @@ void plan_ownership(ContactTable& table) {
       p = q;
     }
   }
-  // After the barrier every pair is done, so the rest is cut into equal shares whoever owns it.
+  // After the barrier every pair is done, so the rest is cut in the chunks' shares (by speed, see
+  // chunk_share) whoever owns it.
   std::size_t total = 0;
   for (const IndexRange& r : rest) total += r.end - r.begin;
+  std::vector<std::size_t> cut(threads + 1, total);  // thread t takes the rest's [cut[t], cut[t + 1])
+  cut[0] = 0;
+  const bool by_share = table.chunk_share.size() == threads;
+  for (std::size_t t = 1; t < threads; ++t) {
+    double before = 0.0;
+    for (std::size_t u = 0; u < t; ++u) before += by_share ? table.chunk_share[u] : 1.0 / static_cast<double>(threads);
+    cut[t] = std::min(total, static_cast<std::size_t>(before * static_cast<double>(total)));
+  }
   table.deferred.assign(threads, {});
   std::size_t counted = 0;  // particles of `rest` before run r
   for (const IndexRange& r : rest) {
     const std::size_t length = r.end - r.begin;
-    for (std::size_t t = 0; t < threads; ++t) {  // thread t takes the rest's [total t/T, total (t+1)/T)
-      const std::size_t lo = std::max(counted, total * t / threads);
-      const std::size_t hi = std::min(counted + length, total * (t + 1) / threads);
+    for (std::size_t t = 0; t < threads; ++t) {
+      const std::size_t lo = std::max(counted, cut[t]);
+      const std::size_t hi = std::min(counted + length, cut[t + 1]);
       if (lo < hi) table.deferred[t].push_back({r.begin + (lo - counted), r.begin + (hi - counted)});
     }
     counted += length;
@@ -130,6 +172,7 @@ void plan_ownership(ContactTable& table) {
 }
 
 void partition_chunks(ContactTable& table, int threads, double contact_weight) {
+  update_chunk_shares(table, static_cast<std::size_t>(threads));
   std::vector<std::size_t> start = balanced_boundaries(table, threads, contact_weight);
   std::vector<std::vector<Vec3>> pools(threads);
   std::size_t old_chunk = 0;
@@ -180,6 +223,7 @@ std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex
 #pragma omp parallel for schedule(static)
   for (std::size_t k = 0; k < carried.size(); ++k)
     if (found[k] != none) table.history[found[k]] = 0;
+  update_chunk_shares(table, static_cast<std::size_t>(threads));
   table.chunk_start = balanced_boundaries(table, threads, 7.0);
   table.pools.assign(threads, {});
   table.free_handles.assign(threads, {});

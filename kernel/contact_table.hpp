@@ -21,7 +21,6 @@
 #include "soa/particle_columns.hpp"
 #include "kernel/models/contact_kinematics.hpp"
 #include "soa/vec3.hpp"
-#include "kernel/force_slabs.hpp"
 #include "kernel/thread_range.hpp"
 
 namespace dem {
@@ -43,13 +42,27 @@ struct ContactTable {
   // rows at or below it (pair_i < pair_j), so once thread t's pair loop has passed row p, every
   // particle below p that no other chunk's pair names is final: `streamed[t]` lists those runs,
   // which thread t integrates during its pair loop, while they are still in cache.
-  // shared[p] = 1: pairs of more than one chunk name particle p; the other threads add into their
-  // slabs, and it is reduced and integrated after the barrier, with the runs too short to stream:
-  // `deferred[t]` is thread t's equal share of those. Set by plan_ownership() at every partition.
+  // shared[p] = 1: pairs of more than one chunk name particle p. first_chunk[p], the lowest chunk
+  // naming p, adds its shares straight into the columns; the later chunks defer theirs
+  // (DeferredShares), which are added in pair order after the barrier, when p is integrated with
+  // the runs too short to stream: `deferred[t]` is thread t's equal share of those, in slot order.
+  // Set by plan_ownership() at every partition.
   std::vector<std::size_t> own_start;
   std::vector<std::vector<IndexRange>> streamed, deferred;
   std::vector<std::uint8_t> shared;
-  std::vector<SlabCover> slab_cover;  // per thread: what its slab must cover (thread 0: none)
+  std::vector<std::uint16_t> first_chunk;
+  std::vector<std::size_t> deferred_sides;  // per chunk: room for its deferred shares
+
+  // Balance by measured speed. chunk_share[t] is chunk t's fraction of the estimated cost at the
+  // next partition (equal at the start); with balance_by_time each partition moves it towards
+  // equal times per chunk, from the seconds each chunk's pair loop took since the last one (added
+  // by compute_contact_forces); without, it stays as set.
+  // Where the chunks are cut never changes a result (every particle sums its shares in pair
+  // order), so balancing by the clock keeps runs bitwise repeatable.
+  bool balance_by_time = true;
+  std::vector<double> chunk_share;
+  bool chunk_share_timed = false;     // chunk_share comes from timings, not the equal start
+  std::vector<double> chunk_seconds;  // per chunk, since the last partition
 
   // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in
   // ascending pair order (the transpose of the rows), and every pair's last contact result.
@@ -82,7 +95,7 @@ struct ContactTable {
     return (pair_i.capacity() + pair_j.capacity()) * sizeof(ParticleIndex) +
            (history.capacity() + row_start.capacity()) * sizeof(std::uint32_t) +
            (chunk_start.capacity() + own_start.capacity()) * sizeof(std::size_t) + pool_bytes +
-           slab_cover.capacity() * sizeof(SlabCover) +
+           first_chunk.capacity() * sizeof(std::uint16_t) +
            (col_start.capacity() + col_pairs.capacity()) * sizeof(std::uint32_t) + shared.capacity() +
            pair_result.capacity() * sizeof(ContactResult);
   }
@@ -115,13 +128,15 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
   return carried;
 }
 
-// Cuts the pairs into `threads` contiguous chunks of equal estimated cost: 1 per listed pair (the
-// touch test) plus `contact_weight` per pair that touched at the last evaluation (the contact
-// law), and moves every touching pair's history into the pool of its new chunk. Contacts crowd the
-// dense bottom of a chute, so equal pair counts would leave the thread with the bottom slower.
+// Cuts the pairs into `threads` contiguous chunks of estimated cost in proportion to chunk_share
+// (equal if unset): 1 per listed pair (the touch test) plus `contact_weight` per pair that touched
+// at the last evaluation (the contact law), and moves every touching pair's history into the pool
+// of its new chunk. Contacts crowd the dense bottom of a chute, so equal pair counts would leave
+// the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
 
-// Fills own_start, shared, slab_cover, streamed and deferred for the current chunks (see ContactTable).
+// Fills own_start, shared, first_chunk, deferred_sides, streamed and deferred for the current
+// chunks (see ContactTable).
 void plan_ownership(ContactTable& table);
 
 // Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.

@@ -138,10 +138,10 @@ class Simulation {
         using Law = std::decay_t<decltype(law)>;
         if (settings_.accumulation == ForceAccumulation::gather)
           compute_contact_forces<Dim, Law, false, ForceAccumulation::gather>(
-              particles_, box_, contacts_, law, settings_.dt, settings_.body_force, slabs_);
+              particles_, box_, contacts_, law, settings_.dt, settings_.body_force, deferred_shares_);
         else
           compute_contact_forces<Dim, Law, false>(particles_, box_, contacts_, law, settings_.dt,
-                                                  settings_.body_force, slabs_);
+                                                  settings_.body_force, deferred_shares_);
       };
       if (gear())
         refresh(GearHistoryLaw<std::decay_t<decltype(plain)>>{plain});
@@ -207,11 +207,11 @@ class Simulation {
 
   // Bytes held (vector capacities) by each part of the state, and their sum.
   struct MemoryUse {
-    std::size_t particles, contacts, neighbors, slabs, integrator;
-    std::size_t total() const { return particles + contacts + neighbors + slabs + integrator; }
+    std::size_t particles, contacts, neighbors, deferred_shares, integrator;
+    std::size_t total() const { return particles + contacts + neighbors + deferred_shares + integrator; }
   };
   MemoryUse memory() const {
-    return {particles_.bytes(), contacts_.bytes(), neighbors_.bytes(), slabs_.bytes(), gear_.bytes()};
+    return {particles_.bytes(), contacts_.bytes(), neighbors_.bytes(), deferred_shares_.bytes(), gear_.bytes()};
   }
   std::size_t bytes() const { return memory().total(); }
 
@@ -242,7 +242,7 @@ class Simulation {
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference(dt);
       compute_contact_forces<Dim, Law, true, Mode>(
-          particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
+          particles_, box_, contacts_, law, dt, settings_.body_force, deferred_shares_, s == 0, [&](int t, IndexRange own) {
             if (last) {
               velocity_verlet_second_half(particles_, own, dt);
             } else {
@@ -281,7 +281,7 @@ class Simulation {
       const bool last = s + 1 == steps;
       const DisplacementReference ref = reference(dt);
       compute_contact_forces<Dim, Law, true, Mode>(
-          particles_, box_, contacts_, law, dt, settings_.body_force, slabs_, s == 0, [&](int t, IndexRange own) {
+          particles_, box_, contacts_, law, dt, settings_.body_force, deferred_shares_, s == 0, [&](int t, IndexRange own) {
             if (last) {
               gear_sweep<Dim, true, false>(particles_, gear_, own, factors, ref, settings_.body_force);
             } else {
@@ -366,7 +366,7 @@ class Simulation {
   SimulationSettings settings_;
   NeighborList<Dim> neighbors_;
   ContactTable contacts_;
-  ForceSlabs slabs_;
+  DeferredShares deferred_shares_;
   GearColumns gear_;
   std::uint64_t step_ = 0;
   std::uint64_t last_good_check_ = 0;  // steps done at the last passed check

@@ -48,6 +48,7 @@ struct Options {
   double angle = 26.0;
   double skin = 0.1;
   bool flow_frame = false;
+  bool even_split = false;
   int reorder_every = dem::NeighborSettings{}.reorder_every;
   int frozen_type = 2;
   std::uint64_t thermo = 100;
@@ -91,6 +92,7 @@ int run(const Options& o) {
 
   const auto t_setup = std::chrono::steady_clock::now();
   dem::Simulation<3> sim(std::move(data.particles), data.box, s);
+  sim.contacts().balance_by_time = !o.even_split;
   const double setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_setup).count();
   if (!o.dump_first.empty()) dem::write_lammps_dump(o.dump_first, sim.particles(), sim.box(), sim.steps_done());
 
@@ -116,10 +118,10 @@ int run(const Options& o) {
               nb.reorders(), nb.lost_history(), sim.contacts().size(), static_cast<double>(sim.bytes()) / 1e6);
   const auto mem = sim.memory();
   const double per = 1.0 / static_cast<double>(sim.particles().size());
-  std::printf("Bytes per particle: %.0f (particles %.0f, pair table %.0f, cell grid and neighbour state %.0f, force slabs %.0f)\n",
+  std::printf("Bytes per particle: %.0f (particles %.0f, pair table %.0f, cell grid and neighbour state %.0f, deferred shares %.0f)\n",
               static_cast<double>(mem.total()) * per, static_cast<double>(mem.particles) * per,
               static_cast<double>(mem.contacts) * per, static_cast<double>(mem.neighbors) * per,
-              static_cast<double>(mem.slabs) * per);
+              static_cast<double>(mem.deferred_shares) * per);
   return 0;
 }
 
@@ -142,6 +144,9 @@ int main(int argc, char** argv) {
   app.add_option("--skin", o.skin, "neighbour skin");
   app.add_flag("--flow-frame", o.flow_frame,
                "rebuild test in the frame of the mean flow u(z) (same physics, rarer neighbour builds)");
+  app.add_flag("--even-split", o.even_split,
+               "cut the pairs into chunks of equal estimated cost instead of by the threads' measured speed "
+               "(the same results either way)");
   app.add_option("--reorder-every", o.reorder_every, "reorder slots along the cell order every this many neighbour builds (0: never)")
       ->check(CLI::NonNegativeNumber);
   app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");
