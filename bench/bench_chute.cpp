@@ -54,13 +54,13 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation a
 
 }  // namespace
 
-BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear, dem::ForceAccumulation::slabs)
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke, dem::ForceShape::linear, dem::ForceAccumulation::scatter)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz, dem::ForceAccumulation::slabs)
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz, dem::ForceShape::hertz, dem::ForceAccumulation::scatter)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_ChuteStep, hooke_flow, dem::ForceShape::linear, dem::ForceAccumulation::slabs, true)
+BENCHMARK_CAPTURE(BM_ChuteStep, hooke_flow, dem::ForceShape::linear, dem::ForceAccumulation::scatter, true)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_ChuteStep, hertz_flow, dem::ForceShape::hertz, dem::ForceAccumulation::slabs, true)
+BENCHMARK_CAPTURE(BM_ChuteStep, hertz_flow, dem::ForceShape::hertz, dem::ForceAccumulation::scatter, true)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_ChuteStep, hooke_gather, dem::ForceShape::linear, dem::ForceAccumulation::gather)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -51,22 +51,23 @@ inline Vec3 load_spin(const Column<double>& x, const Column<double>& y, const Co
   return {0.0, y[i], 0.0};
 }
 
-// Gather mode's reduction: particle i adds its row's results (as pair_i), then its column's (as
-// pair_j), each in ascending pair order, whatever the thread count.
+// Gather mode's reduction: particle i adds its column's results (as pair_j, in rows below i), then
+// its row's (as pair_i): all its pairs in ascending pair order, whatever the thread count. That is
+// the order scatter mode adds them in, so the two modes give the same bits.
 template <int Dim>
 void gather_pair_results(ParticleColumns<Dim>& p, const ContactTable& table, IndexRange own) {
   for (std::size_t i = own.begin; i < own.end; ++i) {
     Vec3 f{p.force_x[i], p.force_y[i], p.force_z[i]}, tq{p.torque_x[i], p.torque_y[i], p.torque_z[i]};
+    for (std::uint32_t k = table.col_start[i]; k < table.col_start[i + 1]; ++k) {
+      const std::uint32_t c = table.col_pairs[k];
+      if (!table.touching(c)) continue;
+      f += -table.pair_result[c].force_i;  // as scatter mode adds it: the same bits as f - force_i
+      tq += table.pair_result[c].torque_j;
+    }
     for (std::uint32_t c = table.row_start[i]; c < table.row_start[i + 1]; ++c) {
       if (!table.touching(c)) continue;
       f += table.pair_result[c].force_i;
       tq += table.pair_result[c].torque_i;
-    }
-    for (std::uint32_t k = table.col_start[i]; k < table.col_start[i + 1]; ++k) {
-      const std::uint32_t c = table.col_pairs[k];
-      if (!table.touching(c)) continue;
-      f -= table.pair_result[c].force_i;
-      tq += table.pair_result[c].torque_j;
     }
     p.force_x[i] = f.x;
     p.force_z[i] = f.z;
@@ -85,18 +86,19 @@ struct NothingAfterReduce {
 };
 
 // How pair forces reach the particles.
-//   slabs:  each chunk adds both particles' shares into the columns, or defers them when a lower
-//           chunk names the particle too (deferred_shares.hpp); fastest, and the same bits for
-//           any thread count. (The name is older than the deferred shares: per-thread slabs.)
-//   gather: each pair's result is stored; each particle then sums its pairs in pair order (its
-//           row, then its column). The same bits for any thread count, for 72 B more per pair.
-enum class ForceAccumulation { slabs, gather };
+//   scatter: each chunk adds both particles' shares into the columns, or defers them when a lower
+//            chunk names the particle too (deferred_shares.hpp); fastest, and the same bits for
+//            any thread count and any cut between chunks.
+//   gather:  each pair's result is stored; each particle then sums its pairs in pair order. The
+//            same bits as scatter mode, for 72 B more per pair and a second pass; kept as the
+//            plain reference the streamed, deferred scatter path is checked against.
+enum class ForceAccumulation { scatter, gather };
 
 // reset_forces: start from the body force (false when the previous step's integration sweep has
 // already reset them). after_reduce(t, range) runs on each thread right after it has reduced the
 // forces of a block of its own slots (blocks in slot order), still inside the parallel region: the
 // step puts its integration there.
-template <int Dim, class Law, bool UpdateHistory, ForceAccumulation Mode = ForceAccumulation::slabs,
+template <int Dim, class Law, bool UpdateHistory, ForceAccumulation Mode = ForceAccumulation::scatter,
           class AfterReduce = NothingAfterReduce>
 void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table, const Law& law,
                             double dt, const BodyForce& body, DeferredShares& deferred_shares, bool reset_forces = true,
@@ -110,7 +112,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
-    constexpr bool streaming = Mode == ForceAccumulation::slabs;
+    constexpr bool streaming = Mode == ForceAccumulation::scatter;
     const IndexRange own = streaming ? IndexRange{table.own_start[t], table.own_start[t + 1]}
                                      : split_range(n, threads, t);
     if (reset_forces) {
@@ -148,10 +150,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     std::vector<std::uint32_t> free_handles;
     pool.swap(table.pools[t]);
     free_handles.swap(table.free_handles[t]);
-    std::vector<DeferredShare> deferred;
+    ShareBuffer deferred;
     const bool may_defer = streaming && t > 0;
     if (may_defer) {
-      deferred.swap(deferred_shares.chunks[t]);
+      std::swap(deferred, deferred_shares.chunks[t]);
       deferred.clear();
       deferred.reserve(table.deferred_sides[t]);  // rarely grows in the loop (sized at the partition)
     }
@@ -160,7 +162,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // Integrate (and, after the barrier, reduce) in blocks of slots, so that the integration
     // sweep finds the block's forces still in L1.
     constexpr std::size_t k_reduce_block = 512;
-    // Streaming (slab mode): this thread's particles that no other chunk names have their whole
+    // Streaming (scatter mode): this thread's particles that no other chunk names have their whole
     // force in the columns once the pair loop has passed their rows; they are integrated then, in
     // pieces of at least this many slots (or the rest of a run), while still in cache.
     constexpr std::size_t k_stream_piece = 128;
@@ -361,10 +363,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     stream_below(own.end);
     table.pools[t].swap(pool);
     table.free_handles[t].swap(free_handles);
-    if (may_defer) deferred_shares.chunks[t].swap(deferred);
+    if (may_defer) std::swap(deferred_shares.chunks[t], deferred);
     table.chunk_seconds[t] += std::chrono::duration<double>(std::chrono::steady_clock::now() - loop_began).count();
 #pragma omp barrier
-    // The rest: in slab mode the particles other chunks name too, in gather mode all of them.
+    // The rest: in scatter mode the particles other chunks name too, in gather mode all of them.
     const IndexRange* rests = streaming ? table.deferred[t].data() : &own;
     const std::size_t rest_count = streaming ? table.deferred[t].size() : 1;
     if constexpr (streaming) {

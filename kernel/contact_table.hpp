@@ -37,7 +37,7 @@ struct ContactTable {
   double uniform_diameter = 0.0;              // > 0: every particle has this diameter (set at build)
   std::vector<std::vector<std::uint32_t>> free_handles;  // per chunk: pool entries free for reuse
 
-  // Who integrates which particle (slab accumulation, contact_forces.hpp). Thread t owns the
+  // Who integrates which particle (scatter accumulation, contact_forces.hpp). Thread t owns the
   // particles [own_start[t], own_start[t+1]): the rows of its chunk. A particle's pairs all lie in
   // rows at or below it (pair_i < pair_j), so once thread t's pair loop has passed row p, every
   // particle below p that no other chunk's pair names is final: `streamed[t]` lists those runs,

@@ -11,7 +11,10 @@
 // measured speed (ContactTable::chunk_share).
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "soa/particle_id.hpp"
@@ -23,14 +26,53 @@ struct DeferredShare {
   double force[3], torque[3];
 };
 
+// An append-only buffer with the append inlined (std::vector's push_back, with its reallocation
+// path, was a call per share in the pair loop: 3 % of the second thread's samples on data.chute).
+class ShareBuffer {
+ public:
+  ShareBuffer() = default;
+  ShareBuffer(ShareBuffer&& o) noexcept
+      : data_(std::move(o.data_)), size_(std::exchange(o.size_, 0)), capacity_(std::exchange(o.capacity_, 0)) {}
+  ShareBuffer& operator=(ShareBuffer&& o) noexcept {
+    data_ = std::move(o.data_);
+    size_ = std::exchange(o.size_, 0);
+    capacity_ = std::exchange(o.capacity_, 0);
+    return *this;
+  }
+
+  void clear() { size_ = 0; }
+  void reserve(std::size_t n) {
+    if (n > capacity_) reallocate(n);
+  }
+  void push_back(const DeferredShare& s) {
+    if (size_ == capacity_) [[unlikely]]
+      reallocate(2 * capacity_ + 64);
+    data_[size_++] = s;
+  }
+  const DeferredShare* begin() const { return data_.get(); }
+  const DeferredShare* end() const { return data_.get() + size_; }
+  std::size_t size() const { return size_; }
+  std::size_t bytes() const { return capacity_ * sizeof(DeferredShare); }
+
+ private:
+  void reallocate(std::size_t n) {
+    std::unique_ptr<DeferredShare[]> grown(new DeferredShare[n]);  // default-initialised: no zeroing
+    std::copy(data_.get(), data_.get() + size_, grown.get());
+    data_ = std::move(grown);
+    capacity_ = n;
+  }
+  std::unique_ptr<DeferredShare[]> data_;
+  std::size_t size_ = 0, capacity_ = 0;
+};
+
 struct DeferredShares {
-  std::vector<std::vector<DeferredShare>> chunks;  // one per chunk; chunk 0 never defers
+  std::vector<ShareBuffer> chunks;  // one per chunk; chunk 0 never defers
 
   void resize(std::size_t count) { chunks.resize(count); }
 
   std::size_t bytes() const {
     std::size_t total = 0;
-    for (const auto& c : chunks) total += c.capacity() * sizeof(DeferredShare);
+    for (const ShareBuffer& c : chunks) total += c.bytes();
     return total;
   }
 };

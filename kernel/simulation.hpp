@@ -73,7 +73,7 @@ struct SimulationSettings {
   BodyForce body_force;
   double dt = 1e-4;
   NeighborSettings neighbors;
-  ForceAccumulation accumulation = ForceAccumulation::slabs;
+  ForceAccumulation accumulation = ForceAccumulation::scatter;
   Integrator integrator = Integrator::velocity_verlet;
   GuardSettings guard;
   bool allow_unstable_dt = false;  // skip the stability check (for stability studies only)
@@ -167,11 +167,11 @@ class Simulation {
         if (settings_.accumulation == ForceAccumulation::gather)
           advance_gear<ForceAccumulation::gather>(law, steps);
         else
-          advance_gear<ForceAccumulation::slabs>(law, steps);
+          advance_gear<ForceAccumulation::scatter>(law, steps);
       } else if (settings_.accumulation == ForceAccumulation::gather) {
         advance<ForceAccumulation::gather>(law, steps);
       } else {
-        advance<ForceAccumulation::slabs>(law, steps);
+        advance<ForceAccumulation::scatter>(law, steps);
       }
     });
   }

@@ -1,4 +1,4 @@
-// Slab-mode accumulation (deferred_shares.hpp): every particle sums its contact shares in pair
+// Scatter-mode accumulation (deferred_shares.hpp): every particle sums its contact shares in pair
 // order, so the result is the bits of one thread whatever the thread count and wherever the
 // chunks are cut; and the cut follows the threads' measured speed.
 #include <doctest/doctest.h>
@@ -69,7 +69,7 @@ Outcome run(int threads, const std::vector<double>& shares) {
 
 }  // namespace
 
-TEST_CASE("slab mode gives one state hash for any thread count and any cut between chunks") {
+TEST_CASE("scatter mode gives one state hash for any thread count and any cut between chunks") {
   const Outcome one = run(1, {});
   const Outcome timed = run(2, {});
   const Outcome low = run(2, {0.15, 0.85});

@@ -1,4 +1,4 @@
-// The fast kernel (Morton cell grid, pair table, per-thread slabs) against the O(N^2) reference, on
+// The fast kernel (cell grid, pair table, per-thread deferred shares) against the O(N^2) reference, on
 // random dense periodic packings with frozen particles, before and after rebuilds and reorders.
 #include <doctest/doctest.h>
 
@@ -33,7 +33,7 @@ ContactModel lammps_damped_hertz() {
 
 template <int Dim>
 Simulation<Dim> dense_packing(const ContactModel& model, int reorder_every, bool polydisperse = false,
-                              ForceAccumulation accumulation = ForceAccumulation::slabs,
+                              ForceAccumulation accumulation = ForceAccumulation::scatter,
                               CellOrder order = CellOrder::columns) {
   SimulationSettings s;
   s.accumulation = accumulation;
@@ -55,7 +55,7 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
   constexpr int dim = T::value;
   for (const ContactModel& model : {contact_preset("3d-hertz"), contact_preset("2d-linear"), lammps_damped_hertz()}) {
     for (bool poly : {false, true}) {
-      Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::slabs,
+      Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::scatter,
                                                poly ? CellOrder::morton : CellOrder::columns);
       CHECK(sim.neighbors().uses_grid());
       CHECK(kernel_vs_reference_difference(sim) < 1e-12);
@@ -87,7 +87,7 @@ TEST_CASE("kernel forces equal the brute-force reference on a box wide enough fo
 
 TEST_CASE("no touching pair is ever missing from the pair table") {
   for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
-    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::slabs, order);
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::scatter, order);
     for (int step = 0; step < 400; ++step) {
       sim.run(1);
       REQUIRE(missing_contacts(sim) == 0);
@@ -98,7 +98,7 @@ TEST_CASE("no touching pair is ever missing from the pair table") {
 
 TEST_CASE("contact history survives a rebuild that reorders the slots exactly") {
   for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
-    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, true, ForceAccumulation::slabs, order);
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, true, ForceAccumulation::scatter, order);
     // Force rebuilds until one really permutes the slots (some particle changed cell since the
     // last build), then compare every touching contact's history before and after it.
     bool permuted = false;
@@ -195,11 +195,11 @@ TEST_CASE("a resume whose stored contacts do not touch is refused") {
                        doctest::Contains("not touching pairs"), std::invalid_argument);
 }
 
-TEST_CASE("a slab-mode trajectory follows the gather-mode one to rounding, at any thread count") {
-  // Slab mode integrates most particles inside the pair loop, as soon as their rows are done; a
-  // particle integrated before its last contact (or read after it moved) would be off by about
-  // dt^2 F / m within one step, some 1e-6 d here. The two modes differ only in summation order,
-  // which the dense packing amplifies, but only from 1e-16 and by a few per step.
+TEST_CASE("a scatter-mode trajectory equals the gather-mode one bit for bit, at any thread count") {
+  // Scatter mode integrates most particles inside the pair loop, as soon as their rows are done,
+  // and defers the shares of particles two chunks name; a particle integrated before its last
+  // contact (or read after it moved) would be off by about dt^2 F / m within one step, some 1e-6 d
+  // here. Both modes add each particle's shares in pair order, so they must agree exactly.
   auto packing = [](ForceAccumulation accumulation) {
     SimulationSettings s;
     s.accumulation = accumulation;
@@ -209,11 +209,11 @@ TEST_CASE("a slab-mode trajectory follows the gather-mode one to rounding, at an
     return Simulation<3>(jittered_lattice<3>(24, 12, 12, 0.97, 0.05, true, 11, false),
                          PeriodicBox(24 * 0.97, 12 * 0.97), s);
   };
-  Simulation<3> slabs = packing(ForceAccumulation::slabs);
+  Simulation<3> scatter = packing(ForceAccumulation::scatter);
   Simulation<3> gather = packing(ForceAccumulation::gather);
   auto largest_difference = [&] {
     // Slots are compared by id: a particle within rounding of a cell face may sort either way.
-    const auto& a = slabs.particles();
+    const auto& a = scatter.particles();
     const auto& b = gather.particles();
     std::vector<std::size_t> slot_in_b(b.size());
     for (std::size_t s = 0; s < b.size(); ++s) slot_in_b[b.id[s].value] = s;
@@ -225,11 +225,12 @@ TEST_CASE("a slab-mode trajectory follows the gather-mode one to rounding, at an
     }
     return largest;
   };
-  slabs.run(200);
+  scatter.run(200);
   gather.run(200);
-  CHECK(slabs.neighbors().builds() > 2);
-  CHECK(slabs.neighbors().reorders() >= 1);
+  CHECK(scatter.neighbors().builds() > 2);
+  CHECK(scatter.neighbors().reorders() >= 1);
   const double largest = largest_difference();
   MESSAGE("largest position difference after 200 steps: " << largest);
-  CHECK(largest < 1e-12);
+  CHECK(largest == 0.0);
+  CHECK(state_hash(scatter.particles(), scatter.contacts()) == state_hash(gather.particles(), gather.contacts()));
 }

@@ -435,6 +435,7 @@ void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& statu
       .add("tilt_degrees", config_.run.tilt_degrees)
       .add("particles", static_cast<std::uint64_t>(sim_->particles().size()))
       .add("threads", max_threads())
+      .add("neighbor_builds", static_cast<std::uint64_t>(sim_->neighbors().builds()))
       .add("machine", machine_description())
       .add("scene", scene_description_)
       .add_object("summary", summary)
