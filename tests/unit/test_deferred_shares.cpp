@@ -14,6 +14,7 @@
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
+#include "tests/support/table_checks.hpp"
 
 using namespace dem;
 using namespace dem::test;
@@ -84,6 +85,20 @@ TEST_CASE("scatter mode gives one state hash for any thread count and any cut be
   CHECK(low.deferring_chunks == 1);
   CHECK(high.deferring_chunks == 1);
   CHECK(three.deferring_chunks == 2);
+}
+
+// What the chute driver's resume with another run.threads relies on.
+TEST_CASE("a run synced at 2 threads and resumed at 1 continues bit for bit") {
+  const ThreadCount count(2);
+  Simulation<3> original = dense_chute_packing();
+  original.run(150);
+  Simulation<3> resumed = resumed_at_sync_point(original);
+  original.run(200);
+  omp_set_num_threads(1);
+  resumed.run(200);
+  CHECK(resumed.neighbors().builds() == original.neighbors().builds());
+  CHECK(original.neighbors().builds() >= 3);
+  CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
 }
 
 TEST_CASE("first_chunk is the lowest chunk naming each particle") {
