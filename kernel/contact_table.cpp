@@ -8,9 +8,9 @@ namespace dem {
 namespace {
 
 // Chunk boundaries at multiples of 8 pairs: where one serial sweep accumulating the cost pair by
-// pair first reaches the chunks' cumulative share of the total (t/T without shares). The block sums are taken in parallel;
-// costs are small integers, exact in any order, so the boundaries are those of the serial sweep,
-// which then only runs through the blocks that hold a boundary.
+// pair first reaches the chunks' cumulative share of the total (t/T with equal shares). The block
+// sums are taken in parallel; costs are small integers, exact in any order, so the boundaries are
+// those of the serial sweep, which then only runs through the blocks that hold a boundary.
 std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int threads, double contact_weight) {
   const std::size_t pairs = table.size();
   std::vector<std::size_t> start(static_cast<std::size_t>(threads) + 1, pairs);

@@ -45,7 +45,8 @@ struct ContactTable {
   // shared[p] = 1: pairs of more than one chunk name particle p. first_chunk[p], the lowest chunk
   // naming p, adds its shares straight into the columns; the later chunks defer theirs
   // (DeferredShares), which are added in pair order after the barrier, when p is integrated with
-  // the runs too short to stream: `deferred[t]` is thread t's equal share of those, in slot order.
+  // the runs too short to stream: `deferred[t]` is thread t's share of those (in proportion to
+  // chunk_share), in slot order.
   // Set by plan_ownership() at every partition.
   std::vector<std::size_t> own_start;
   std::vector<std::vector<IndexRange>> streamed, deferred;
