@@ -114,8 +114,9 @@ int run(const Options& o) {
               static_cast<unsigned long long>(o.steps), atoms, dem::max_threads());
   std::printf("Performance: %.6g atom-steps/s\n",
               loop_seconds > 0.0 ? static_cast<double>(atoms) * static_cast<double>(o.steps) / loop_seconds : 0.0);
-  std::printf("Neighbor builds: %zu, reorders: %zu, lost history: %zu, pairs: %zu, memory: %.1f MB\n", nb.builds(),
-              nb.reorders(), nb.lost_history(), sim.contacts().size(), static_cast<double>(sim.bytes()) / 1e6);
+  std::printf("Neighbor builds: %zu, reorders: %zu, lost history: %zu, pairs: %zu, touching: %zu, memory: %.1f MB\n",
+              nb.builds(), nb.reorders(), nb.lost_history(), sim.contacts().size(), sim.contacts().touching_count(),
+              static_cast<double>(sim.bytes()) / 1e6);
   const auto mem = sim.memory();
   const double per = 1.0 / static_cast<double>(sim.particles().size());
   std::printf("Bytes per particle: %.0f (particles %.0f, pair table %.0f, cell grid and neighbour state %.0f, deferred shares %.0f)\n",
