@@ -8,10 +8,6 @@
 
 #include <unistd.h>
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -24,8 +20,10 @@
 #include "kernel/simulation.hpp"
 #include "tools/chute/chute_scenes.hpp"
 #include "tools/chute/random_close_packing.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
+using dem::test::ScopedThreadCount;
 
 namespace {
 
@@ -143,12 +141,8 @@ double centre_slab_fraction(const ParticleColumns<Dim>& p) {
 // Runs its scope on one OpenMP thread. The settle is a statement about the base's geometry (the
 // kernel's thread-count invariance has suites of its own); at 2 threads a 200-particle system
 // spends its steps in barriers, which on a loaded 2-core machine cost ~5 ms a step.
-struct OneThread {
-#ifdef _OPENMP
-  int saved = omp_get_max_threads();
-  OneThread() { omp_set_num_threads(1); }
-  ~OneThread() { omp_set_num_threads(saved); }
-#endif
+struct OneThread : ScopedThreadCount {
+  OneThread() : ScopedThreadCount(1) {}
 };
 
 // Throws every mobile particle down at the base (v_z = -4 on top of gravity, tilt 0, the 3d-hertz

@@ -11,35 +11,16 @@
 #include <cmath>
 #include <numbers>
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 #include "kernel/simulation.hpp"
+#include "tests/support/thread_count.hpp"
 
 namespace dem::test {
 
 // Runs its scope on one OpenMP thread. For the two-particle scenes, whose thousands of tiny steps
 // would otherwise be dominated by fork-join time (and on a busy machine by descheduled spinning
 // threads); the dense-packing tests keep the suite's thread count.
-class SingleThreaded {
- public:
-  SingleThreaded() {
-#ifdef _OPENMP
-    before_ = omp_get_max_threads();
-    omp_set_num_threads(1);
-#endif
-  }
-  ~SingleThreaded() {
-#ifdef _OPENMP
-    omp_set_num_threads(before_);
-#endif
-  }
-  SingleThreaded(const SingleThreaded&) = delete;
-  SingleThreaded& operator=(const SingleThreaded&) = delete;
-
- private:
-  int before_ = 1;
+struct SingleThreaded : ScopedThreadCount {
+  SingleThreaded() : ScopedThreadCount(1) {}
 };
 
 struct ContactOutcome {

@@ -3,8 +3,6 @@
 // chunks are cut; and the cut follows the threads' measured speed.
 #include <doctest/doctest.h>
 
-#include <omp.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -15,6 +13,7 @@
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
 #include "tests/support/table_checks.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
 using namespace dem::test;
@@ -36,13 +35,6 @@ Simulation<3> dense_chute_packing() {
                        sheared_settings());
 }
 
-// Restores the OpenMP thread count when a test case ends.
-struct ThreadCount {
-  int before = omp_get_max_threads();
-  explicit ThreadCount(int threads) { omp_set_num_threads(threads); }
-  ~ThreadCount() { omp_set_num_threads(before); }
-};
-
 struct Outcome {
   std::uint64_t hash;
   std::size_t first_boundary;  // chunk_start[1] at the end (pairs), 0 for one chunk
@@ -52,7 +44,7 @@ struct Outcome {
 // 300 steps (several builds and reorders) at `threads`, with the chunks cut in the fixed
 // `shares`, or by measured speed when none are given.
 Outcome run(int threads, const std::vector<double>& shares) {
-  const ThreadCount count(threads);
+  const ScopedThreadCount count(threads);
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
   if (!shares.empty()) {
@@ -89,20 +81,22 @@ TEST_CASE("scatter mode gives one state hash for any thread count and any cut be
 
 // What the chute driver's resume with another run.threads relies on.
 TEST_CASE("a run synced at 2 threads and resumed at 1 continues bit for bit") {
-  const ThreadCount count(2);
+  const ScopedThreadCount count(2);
   Simulation<3> original = dense_chute_packing();
   original.run(150);
   Simulation<3> resumed = resumed_at_sync_point(original);
   original.run(200);
-  omp_set_num_threads(1);
-  resumed.run(200);
+  {
+    const ScopedThreadCount one(1);
+    resumed.run(200);
+  }
   CHECK(resumed.neighbors().builds() == original.neighbors().builds());
   CHECK(original.neighbors().builds() >= 3);
   CHECK(state_hash(resumed.particles(), resumed.contacts()) == state_hash(original.particles(), original.contacts()));
 }
 
 TEST_CASE("first_chunk is the lowest chunk naming each particle") {
-  const ThreadCount count(1);
+  const ScopedThreadCount count(1);
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
   table.balance_by_time = false;
@@ -123,7 +117,7 @@ TEST_CASE("first_chunk is the lowest chunk naming each particle") {
 }
 
 TEST_CASE("the cut between chunks follows the measured speed, half way after the first timing") {
-  const ThreadCount count(1);
+  const ScopedThreadCount count(1);
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
   table.chunk_share.clear();

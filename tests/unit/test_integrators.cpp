@@ -15,10 +15,6 @@
 #include <string>
 #include <vector>
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/accuracy_scenes.hpp"
@@ -369,21 +365,13 @@ TEST_CASE_TEMPLATE("Gear: frozen particles stay exactly put", T, std::integral_c
 
 TEST_CASE("Gear in gather mode gives the same state hash at 1 and 2 threads") {
   auto run_hash = [](int threads) {
-#ifdef _OPENMP
-    omp_set_num_threads(threads);
-#endif
+    const ScopedThreadCount count(threads);
     SimulationSettings s = packing_settings(contact_preset("3d-hertz"), 1e-4, k_gear);
     s.accumulation = ForceAccumulation::gather;
     Simulation<3> sim = dense_packing<3>(s);
     sim.run(300);
     return state_hash(sim.particles(), sim.contacts());
   };
-#ifdef _OPENMP
-  const int before = omp_get_max_threads();
-#endif
   const std::uint64_t one = run_hash(1), two = run_hash(2);
-#ifdef _OPENMP
-  omp_set_num_threads(before);
-#endif
   CHECK(one == two);
 }

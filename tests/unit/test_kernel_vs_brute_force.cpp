@@ -4,15 +4,12 @@
 
 #include <cmath>
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"
 #include "tests/support/packings.hpp"
 #include "tests/support/table_checks.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
 using namespace dem::test;
@@ -136,23 +133,15 @@ TEST_CASE("reruns give the same state hash") {
 
 TEST_CASE("gather mode equals the reference and gives the same state hash at 1 and 2 threads") {
   auto run_hash = [](int threads) {
-#ifdef _OPENMP
-    omp_set_num_threads(threads);
-#endif
+    const ScopedThreadCount count(threads);
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, false, ForceAccumulation::gather);
     sim.run(400);
     const double diff = kernel_vs_reference_difference(sim);
     CHECK(diff < 1e-12);
     return state_hash(sim.particles(), sim.contacts());
   };
-#ifdef _OPENMP
-  const int before = omp_get_max_threads();
-#endif
   const std::uint64_t one = run_hash(1);
   const std::uint64_t two = run_hash(2);
-#ifdef _OPENMP
-  omp_set_num_threads(before);
-#endif
   CHECK(one == two);
 }
 
