@@ -7,6 +7,16 @@
 namespace dem {
 namespace {
 
+// Where each of `chunks` chunks begins as a fraction of the total estimated cost: the sum of the
+// shares before it (t / chunks while chunk_share is unset); one entry more for the end.
+std::vector<double> share_starts(const ContactTable& table, std::size_t chunks) {
+  const bool set = table.chunk_share.size() == chunks;
+  std::vector<double> start(chunks + 1, 0.0);
+  for (std::size_t t = 0; t < chunks; ++t)
+    start[t + 1] = start[t] + (set ? table.chunk_share[t] : 1.0 / static_cast<double>(chunks));
+  return start;
+}
+
 // Chunk boundaries at multiples of 8 pairs: where one serial sweep accumulating the cost pair by
 // pair first reaches the chunks' cumulative share of the total (t/T with equal shares). The block
 // sums are taken in parallel; costs are small integers, exact in any order, so the boundaries are
@@ -29,20 +39,18 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
   }
   double total = 0.0;
   for (double c : block_cost) total += c;
-  const bool by_share = table.chunk_share.size() == static_cast<std::size_t>(threads);
-  std::vector<double> until(static_cast<std::size_t>(threads) + 1, 0.0);  // cumulative cost at boundary t
-  for (int t = 0; t < threads; ++t)
-    until[t + 1] = until[t] + total * (by_share ? table.chunk_share[t] : 1.0 / threads);
+  const std::vector<double> start_share = share_starts(table, static_cast<std::size_t>(threads));
+  auto until = [&](int t) { return total * start_share[t]; };  // the cost before boundary t
   double cost = 0.0;
   int next = 1;
   for (std::size_t b = 0; b < blocks && next < threads; ++b) {
-    if (cost + block_cost[b] < until[next]) {  // no boundary in this block
+    if (cost + block_cost[b] < until(next)) {  // no boundary in this block
       cost += block_cost[b];
       continue;
     }
     for (std::size_t c = b * k_block; c < std::min(pairs, (b + 1) * k_block) && next < threads; ++c) {
       cost += cost_of(c);
-      if (cost >= until[next] && c % 8 == 7) start[next++] = c + 1;
+      if (cost >= until(next) && c % 8 == 7) start[next++] = c + 1;
     }
   }
   return start;
@@ -150,14 +158,11 @@ void plan_ownership(ContactTable& table) {
   // chunk_share) whoever owns it.
   std::size_t total = 0;
   for (const IndexRange& r : rest) total += r.end - r.begin;
+  const std::vector<double> start_share = share_starts(table, threads);
   std::vector<std::size_t> cut(threads + 1, total);  // thread t takes the rest's [cut[t], cut[t + 1])
   cut[0] = 0;
-  const bool by_share = table.chunk_share.size() == threads;
-  for (std::size_t t = 1; t < threads; ++t) {
-    double before = 0.0;
-    for (std::size_t u = 0; u < t; ++u) before += by_share ? table.chunk_share[u] : 1.0 / static_cast<double>(threads);
-    cut[t] = std::min(total, static_cast<std::size_t>(before * static_cast<double>(total)));
-  }
+  for (std::size_t t = 1; t < threads; ++t)
+    cut[t] = std::min(total, static_cast<std::size_t>(start_share[t] * static_cast<double>(total)));
   table.deferred.assign(threads, {});
   std::size_t counted = 0;  // particles of `rest` before run r
   for (const IndexRange& r : rest) {

@@ -51,7 +51,6 @@ class ShareBuffer {
   }
   const DeferredShare* begin() const { return data_.get(); }
   const DeferredShare* end() const { return data_.get() + size_; }
-  std::size_t size() const { return size_; }
   std::size_t bytes() const { return capacity_ * sizeof(DeferredShare); }
 
  private:
