@@ -6,3 +6,6 @@ target_link_libraries(bench_chute PRIVATE dem::tools benchmark::benchmark)
 # Accuracy against cost of the integrators (docs/accuracy.md; plot with bench/work_precision.py).
 add_executable(work_precision work_precision.cpp)
 target_link_libraries(work_precision PRIVATE dem::kernel)
+# The force loop's eight-lane column read: gather instruction against scalar loads.
+add_executable(bench_gather bench_gather.cpp)
+target_link_libraries(bench_gather PRIVATE dem::kernel benchmark::benchmark)

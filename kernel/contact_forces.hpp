@@ -275,18 +275,22 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
         for (std::size_t m = 0; m < block_hits.count; m += 8) {
           const std::size_t lanes = std::min<std::size_t>(8, block_hits.count - m);
           const __mmask8 live = static_cast<__mmask8>((1u << lanes) - 1u);
-          // Slots, pairs and handles of the group as vectors straight from memory (gathers), not
-          // eight scalar stores read back as one vector, which the store buffer cannot forward
-          // (+1 % measured). Idle lanes repeat lane 0.
-          const __m256i slots = _mm256_mask_blend_epi32(
-              live, _mm256_set1_epi32(static_cast<int>(block_hits.slot[m])),
-              _mm256_loadu_si256(reinterpret_cast<const __m256i*>(block_hits.slot + m)));
-          const auto* pairs_i = reinterpret_cast<const int*>(pair_i + block);
-          const auto* pairs_j = reinterpret_cast<const int*>(pair_j + block);
-          const __m256i vi = _mm256_i32gather_epi32(pairs_i, slots, 4);
-          const __m256i vj = _mm256_i32gather_epi32(pairs_j, slots, 4);
-          const __m256i handles = _mm256_i32gather_epi32(reinterpret_cast<const int*>(history + block), slots, 4);
-          auto gather = [](__m256i index, const double* column) { return Double8(gather8(index, column)); };
+          // The group's rows, partners and handles, lane by lane (idle lanes repeat lane 0), and
+          // each column's eight values by eight loads (load8): faster than the gather instruction.
+          alignas(32) std::uint32_t rows[8], partners[8];
+          const double* shear_at[8];
+          static constexpr double k_no_shear[3] = {0.0, 0.0, 0.0};
+          const double* const base_u = reinterpret_cast<const double*>(pool.data());
+          for (std::size_t l = 0; l < 8; ++l) {
+            const std::size_t c = block + block_hits.slot[m + (l < lanes ? l : 0)];
+            rows[l] = pair_i[c];
+            partners[l] = pair_j[c];
+            // Handles below k_touching_without_history point into the pool (3 doubles each).
+            const std::uint32_t h = history[c];
+            shear_at[l] = h < ContactTable::k_touching_without_history ? base_u + 3 * std::size_t{h} : k_no_shear;
+          }
+          auto gather_i = [&](const double* column) { return Double8(load8(rows, column)); };
+          auto gather_j = [&](const double* column) { return Double8(load8(partners, column)); };
           ContactKinematicsT<Double8> k;
           k.r12 = {_mm512_maskz_loadu_pd(live, block_hits.r_x + m), _mm512_maskz_loadu_pd(live, block_hits.r_y + m),
                    _mm512_maskz_loadu_pd(live, block_hits.r_z + m)};
@@ -295,25 +299,21 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           if (uniform_radius > 0.0) {  // monodisperse: two gathers fewer (the same doubles)
             k.radius_i = k.radius_j = Double8(_mm512_set1_pd(uniform_radius));
           } else {
-            k.radius_i = gather(vi, radius);
-            k.radius_j = gather(vj, radius);
+            k.radius_i = gather_i(radius);
+            k.radius_j = gather_j(radius);
           }
-          k.inv_mass_i = gather(vi, inv_mass);
-          k.inv_mass_j = gather(vj, inv_mass);
-          k.v12 = {gather(vi, vx) - gather(vj, vx), gather(vi, vy) - gather(vj, vy), gather(vi, vz) - gather(vj, vz)};
-          k.omega_i = {gather(vi, wx), gather(vi, wy), gather(vi, wz)};
-          k.omega_j = {gather(vj, wx), gather(vj, wy), gather(vj, wz)};
+          k.inv_mass_i = gather_i(inv_mass);
+          k.inv_mass_j = gather_j(inv_mass);
+          k.v12 = {gather_i(vx) - gather_j(vx), gather_i(vy) - gather_j(vy), gather_i(vz) - gather_j(vz)};
+          k.omega_i = {gather_i(wx), gather_i(wy), gather_i(wz)};
+          k.omega_j = {gather_j(wx), gather_j(wy), gather_j(wz)};
           Vec3T<Double8> shear;
           if constexpr (Law::k_has_history) {
-            // Handles below k_touching_without_history point into the pool (3 doubles each).
-            const __mmask8 kept = _mm256_cmplt_epu32_mask(
-                handles, _mm256_set1_epi32(static_cast<int>(ContactTable::k_touching_without_history)));
-            const __m256i vh = _mm256_mullo_epi32(handles, _mm256_set1_epi32(3));
-            const double* base_u = reinterpret_cast<const double*>(pool.data());
-            const __m512d zero = _mm512_setzero_pd();
-            shear = {_mm512_mask_i32gather_pd(zero, kept, vh, base_u, 8),
-                     _mm512_mask_i32gather_pd(zero, kept, vh, base_u + 1, 8),
-                     _mm512_mask_i32gather_pd(zero, kept, vh, base_u + 2, 8)};
+            auto shear_part = [&](std::size_t axis) {
+              return Double8(_mm512_setr_pd(shear_at[0][axis], shear_at[1][axis], shear_at[2][axis], shear_at[3][axis],
+                                            shear_at[4][axis], shear_at[5][axis], shear_at[6][axis], shear_at[7][axis]));
+            };
+            shear = {shear_part(0), shear_part(1), shear_part(2)};
           }
           ContactResultT<Double8> res;
           law.template evaluate<UpdateHistory>(k, shear, dt, res);
@@ -325,8 +325,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           for (std::size_t l = 0; l < lanes; ++l) {
             const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
                                   {out[6][l], out[7][l], out[8][l]}};
-            const std::size_t c = block + block_hits.slot[m + l];
-            store(c, pair_i[c], pair_j[c], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+            store(block + block_hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], out[10][l], out[11][l]}, r);
           }
         }
         continue;

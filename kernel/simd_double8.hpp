@@ -17,13 +17,29 @@
 #include <immintrin.h>
 #pragma GCC diagnostic pop
 
+#include <cstdint>
+
 namespace dem {
 
-// All-lane gather of base[index[l]]. Written as a masked gather into zeros because GCC 12's
-// unmasked _mm512_i32gather_pd starts from an "undefined" register that -Wmaybe-uninitialized
-// reports in every caller.
+// Eight doubles base[index[l]] by eight scalar loads paired into one vector, not by the AVX-512
+// gather instruction: on the Zen 5 host of our benchmarks vgatherdpd takes 2.5 times as long
+// from L1, 1.9 times from L2 (bench/bench_gather.cpp). The same doubles either way.
+inline __m512d load8(const std::uint32_t* index, const double* base) {
+  const __m128d a = _mm_loadh_pd(_mm_load_sd(base + index[0]), base + index[1]);
+  const __m128d b = _mm_loadh_pd(_mm_load_sd(base + index[2]), base + index[3]);
+  const __m128d c = _mm_loadh_pd(_mm_load_sd(base + index[4]), base + index[5]);
+  const __m128d d = _mm_loadh_pd(_mm_load_sd(base + index[6]), base + index[7]);
+  const __m256d low = _mm256_insertf128_pd(_mm256_castpd128_pd256(a), b, 1);
+  const __m256d high = _mm256_insertf128_pd(_mm256_castpd128_pd256(c), d, 1);
+  return _mm512_insertf64x4(_mm512_castpd256_pd512(low), high, 1);
+}
+
+// The same from indices in a register: stored to the stack and read back lane by lane (each
+// load is forwarded from the store).
 inline __m512d gather8(__m256i index, const double* base) {
-  return _mm512_mask_i32gather_pd(_mm512_setzero_pd(), static_cast<__mmask8>(0xff), index, base, 8);
+  alignas(32) std::uint32_t lanes[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), index);
+  return load8(lanes, base);
 }
 
 struct Mask8 {
