@@ -44,7 +44,7 @@ class ShareBuffer {
   void reserve(std::size_t n) {
     if (n > capacity_) reallocate(n);
   }
-  void push_back(const DeferredShare& s) {
+  [[gnu::always_inline]] void push_back(const DeferredShare& s) {
     if (size_ == capacity_) [[unlikely]]
       reallocate(2 * capacity_ + 64);
     data_[size_++] = s;

@@ -24,7 +24,7 @@ namespace dem {
 // Eight doubles base[index[l]] by eight scalar loads paired into one vector, not by the AVX-512
 // gather instruction: on the Zen 5 host of our benchmarks vgatherdpd takes 2.5 times as long
 // from L1, 1.9 times from L2 (bench/bench_gather.cpp). The same doubles either way.
-inline __m512d load8(const std::uint32_t* index, const double* base) {
+[[gnu::always_inline]] inline __m512d load8(const std::uint32_t* index, const double* base) {
   const __m128d a = _mm_loadh_pd(_mm_load_sd(base + index[0]), base + index[1]);
   const __m128d b = _mm_loadh_pd(_mm_load_sd(base + index[2]), base + index[3]);
   const __m128d c = _mm_loadh_pd(_mm_load_sd(base + index[4]), base + index[5]);
@@ -36,7 +36,7 @@ inline __m512d load8(const std::uint32_t* index, const double* base) {
 
 // The same from indices in a register: stored to the stack and read back lane by lane (each
 // load is forwarded from the store).
-inline __m512d gather8(__m256i index, const double* base) {
+[[gnu::always_inline]] inline __m512d gather8(__m256i index, const double* base) {
   alignas(32) std::uint32_t lanes[8];
   _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), index);
   return load8(lanes, base);
