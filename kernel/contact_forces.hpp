@@ -289,8 +289,13 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
             const std::uint32_t h = history[c];
             shear_at[l] = h < ContactTable::k_touching_without_history ? base_u + 3 * std::size_t{h} : k_no_shear;
           }
-          auto gather_i = [&](const double* column) { return Double8(load8(rows, column)); };
-          auto gather_j = [&](const double* column) { return Double8(load8(partners, column)); };
+          // Inlined by force: GCC otherwise calls these out of line (13 % of the samples).
+          auto gather_i = [&](const double* column) __attribute__((always_inline)) {
+            return Double8(load8(rows, column));
+          };
+          auto gather_j = [&](const double* column) __attribute__((always_inline)) {
+            return Double8(load8(partners, column));
+          };
           ContactKinematicsT<Double8> k;
           k.r12 = {_mm512_maskz_loadu_pd(live, block_hits.r_x + m), _mm512_maskz_loadu_pd(live, block_hits.r_y + m),
                    _mm512_maskz_loadu_pd(live, block_hits.r_z + m)};
@@ -309,7 +314,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           k.omega_j = {gather_j(wx), gather_j(wy), gather_j(wz)};
           Vec3T<Double8> shear;
           if constexpr (Law::k_has_history) {
-            auto shear_part = [&](std::size_t axis) {
+            auto shear_part = [&](std::size_t axis) __attribute__((always_inline)) {
               return Double8(_mm512_setr_pd(shear_at[0][axis], shear_at[1][axis], shear_at[2][axis], shear_at[3][axis],
                                             shear_at[4][axis], shear_at[5][axis], shear_at[6][axis], shear_at[7][axis]));
             };
