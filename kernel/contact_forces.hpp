@@ -20,6 +20,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <memory>
 #include <vector>
 #include <cstddef>
 #include <cstdint>
@@ -192,7 +193,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
     // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
     const double uniform_radius = 0.5 * table.uniform_diameter;  // exact: the diameter is 2 R
-    TouchingBlock block_hits;
+    const std::unique_ptr<TouchingBlock> hits(new TouchingBlock);  // default-initialised: no zeroing
+    TouchingBlock& block_hits = *hits;
     // The partners j of a block reach up to a few strips' columns ahead of its rows, and that
     // leading edge is where each particle's columns are first touched in a step (later touches
     // find them cached). It advances steadily, one stream per column, more streams than the

@@ -24,7 +24,10 @@
 
 namespace dem {
 
-constexpr std::size_t k_touch_block = 256;
+// Pairs per block: the scan, then the law on the block's touching pairs. Measured on data.chute
+// at 2 threads against 256: 1.05x (Hooke) and 1.03-1.05x (Hertz) at 32k, 1.08x and 1.05x at 960k;
+// 4096 gains nothing more. The block's hits (74 KB) live on the heap, not a thread's stack.
+constexpr std::size_t k_touch_block = 2048;
 
 // Sized one SIMD group beyond the block, so eight-lane loads past the last hit stay in bounds.
 struct TouchingBlock {
