@@ -100,9 +100,17 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
         yi = gather8(vi, py);
         zi = gather8(vi, pz);
       }
-      __m512d dx = _mm512_sub_pd(xi, gather8(vj, px));
-      __m512d dy = _mm512_sub_pd(yi, gather8(vj, py));
-      const __m512d dz = _mm512_sub_pd(zi, gather8(vj, pz));
+      // The partners' positions by eight loads each (load8), their slots read in place but for
+      // the last group, whose idle lanes repeat the first pair's.
+      alignas(32) std::uint32_t last_group[8];
+      const std::uint32_t* j_at = pair_j + c;
+      if (live != 0xffu) {
+        _mm256_store_si256(reinterpret_cast<__m256i*>(last_group), vj);
+        j_at = last_group;
+      }
+      __m512d dx = _mm512_sub_pd(xi, load8(j_at, px));
+      __m512d dy = _mm512_sub_pd(yi, load8(j_at, py));
+      const __m512d dz = _mm512_sub_pd(zi, load8(j_at, pz));
       // Minimum image exactly as PeriodicBox::min_image: one conditional shift per axis.
       dx = _mm512_mask_sub_pd(dx, _mm512_cmp_pd_mask(dx, v_half_lx, _CMP_GT_OQ), dx, v_lx);
       dx = _mm512_mask_add_pd(dx, _mm512_cmp_pd_mask(dx, v_neg_half_lx, _CMP_LT_OQ), dx, v_lx);
