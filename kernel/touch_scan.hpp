@@ -3,8 +3,9 @@
 // For each pair: minimum-image separation and the test |r12| < R_i + R_j. The touching ones are
 // appended (slot in block, r12, |r12|^2) without a branch; a pair that does not touch now loses
 // its history handle (so if it touches again it starts from u_t = 0). On AVX-512 machines eight
-// pairs go at once with gathers and a compress-store, the last group of a block with idle lanes;
-// elsewhere (and in 2D) the scalar loop does the same operations in the same order.
+// pairs go at once (the partners' positions by eight loads each, load8) with a compress-store,
+// the last group of a block with idle lanes; elsewhere (and in 2D) the scalar loop does the same
+// operations in the same order.
 //
 // Per pair: reads pair_i, pair_j (8 B), positions (48 B, and radii unless all are equal; mostly
 // cached after the reorder along the cell order), reads and writes the history handle (8 B).
