@@ -34,14 +34,6 @@ namespace dem {
   return _mm512_insertf64x4(_mm512_castpd256_pd512(low), high, 1);
 }
 
-// The same from indices in a register: stored to the stack and read back lane by lane (each
-// load is forwarded from the store).
-[[gnu::always_inline]] inline __m512d gather8(__m256i index, const double* base) {
-  alignas(32) std::uint32_t lanes[8];
-  _mm256_store_si256(reinterpret_cast<__m256i*>(lanes), index);
-  return load8(lanes, base);
-}
-
 struct Mask8 {
   __mmask8 m;
   friend Mask8 operator&(Mask8 a, Mask8 b) { return {static_cast<__mmask8>(a.m & b.m)}; }

@@ -84,9 +84,20 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       // may be integrating meanwhile), and their result is masked off.
       const __m256i vi = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_i[c])), live, pair_i + c);
       const __m256i vj = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_j[c])), live, pair_j + c);
+      // The group's slots for load8: read in place, but for the last group, whose idle lanes
+      // repeat the first pair's (stored once here for every column read below).
+      alignas(32) std::uint32_t last_rows[8], last_partners[8];
+      const std::uint32_t* i_at = pair_i + c;
+      const std::uint32_t* j_at = pair_j + c;
+      if (live != 0xffu) {
+        _mm256_store_si256(reinterpret_cast<__m256i*>(last_rows), vi);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(last_partners), vj);
+        i_at = last_rows;
+        j_at = last_partners;
+      }
       // Rows are in slot order and short (3 to 4 pairs on a dense chute), so the group's i
       // usually lie within 8 consecutive slots: then one load of those slots and an in-register
-      // permute give x_i, y_i, z_i (the same doubles) instead of three gathers.
+      // permute give x_i, y_i, z_i (the same doubles) instead of 24 loads.
       __m512d xi, yi, zi;
       const std::uint32_t i_first = pair_i[c];
       const std::uint32_t span = pair_i[c + static_cast<std::size_t>(__builtin_popcount(live)) - 1] - i_first;
@@ -97,17 +108,9 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
         yi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, py + i_first));
         zi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, pz + i_first));
       } else {
-        xi = gather8(vi, px);
-        yi = gather8(vi, py);
-        zi = gather8(vi, pz);
-      }
-      // The partners' positions by eight loads each (load8), their slots read in place but for
-      // the last group, whose idle lanes repeat the first pair's.
-      alignas(32) std::uint32_t last_group[8];
-      const std::uint32_t* j_at = pair_j + c;
-      if (live != 0xffu) {
-        _mm256_store_si256(reinterpret_cast<__m256i*>(last_group), vj);
-        j_at = last_group;
+        xi = load8(i_at, px);
+        yi = load8(i_at, py);
+        zi = load8(i_at, pz);
       }
       __m512d dx = _mm512_sub_pd(xi, load8(j_at, px));
       __m512d dy = _mm512_sub_pd(yi, load8(j_at, py));
@@ -121,7 +124,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
       __m512d reach_sq = v_uniform_reach_sq;
       if (!uniform) {
-        const __m512d reach = _mm512_add_pd(gather8(vi, in.radius), gather8(vj, in.radius));
+        const __m512d reach = _mm512_add_pd(load8(i_at, in.radius), load8(j_at, in.radius));
         reach_sq = _mm512_mul_pd(reach, reach);
       }
       const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, reach_sq, _CMP_LT_OQ);
