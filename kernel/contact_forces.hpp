@@ -27,6 +27,7 @@
 
 #include "integrators/body_force.hpp"
 #include "integrators/velocity_verlet.hpp"
+#include "kernel/cache_size.hpp"
 #include "kernel/contact_table.hpp"
 #include "kernel/deferred_shares.hpp"
 #include "kernel/models/contact_kinematics.hpp"
@@ -167,8 +168,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // force in the columns once the pair loop has passed their rows; they are integrated then, in
     // pieces of at least this many slots (or the rest of a run), while still in cache.
     constexpr std::size_t k_stream_piece = 128;
-    constexpr std::size_t k_prefetch_ahead = 160;     // slots beyond the furthest j
-    constexpr std::size_t k_prefetch_from = 500'000;  // particles
+    constexpr std::size_t k_prefetch_ahead = 160;      // slots beyond the furthest j
+    constexpr std::size_t k_bytes_per_particle = 256;  // about what a step touches (columns, pairs)
     static const std::vector<IndexRange> k_none;
     const std::vector<IndexRange>& runs = streaming ? table.streamed[t] : k_none;
     std::size_t run = 0, next = 0;
@@ -195,31 +196,26 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     const double uniform_radius = 0.5 * table.uniform_diameter;  // exact: the diameter is 2 R
     const std::unique_ptr<TouchingBlock> hits(new TouchingBlock);  // default-initialised: no zeroing
     TouchingBlock& block_hits = *hits;
-    // The partners j of a block reach up to a few strips' columns ahead of its rows, and that
-    // leading edge is where each particle's columns are first touched in a step (later touches
-    // find them cached). It advances steadily, one stream per column, more streams than the
-    // hardware prefetcher follows: so the lines up to the block's furthest j, and a little
-    // beyond, are prefetched here, each line once. Only for systems too large for the caches:
-    // measured on data.chute replicas (2 threads), +18 % at 960k spheres, but -8 % at 256k and
-    // -5 % at 32k, whose columns stay cached and where the prefetches only take load slots.
-    const bool prefetch = n >= k_prefetch_from;
-    std::size_t prefetched = chunk.begin < chunk.end ? pair_i[chunk.begin] : n;
+    // The partners j of a row reach up to a few strips' columns ahead of it, and that leading
+    // edge is where each particle's columns are first touched in a step (later touches find them
+    // cached). It advances steadily, one stream per column, more streams than the hardware
+    // prefetcher follows: so the scan prefetches every column's lines up to the furthest j seen
+    // and a little beyond, each line once, a few per group of eight pairs (touch_scan.hpp). Only
+    // for systems whose step touches more than the last-level cache holds: on the AMD host (32 MiB
+    // L3), 2 threads, data.chute replicas, +25 % at 256k and +17 % at 960k spheres against one
+    // burst per block of pairs; at 32k, whose columns stay cached, it costs 2-5 %.
+    const bool prefetch = Dim == 3 && n * k_bytes_per_particle > last_level_cache_bytes();
     const double* const prefetch_columns[] = {px, py, pz, vx, vy, vz, wx, wy, wz, column_fx, column_fy,
                                               column_fz, column_tx, column_ty, column_tz, inv_mass};
+    LeadingEdgePrefetch edge{prefetch_columns, std::size(prefetch_columns),
+                             chunk.begin < chunk.end ? std::size_t{pair_i[chunk.begin]} : n, n, k_prefetch_ahead, n / 8};
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
       stream_below(pair_i[block]);
-      if (Dim == 3 && prefetch) {
-        const std::size_t block_end = std::min(block + k_touch_block, chunk.end);
-        // A row's last partners are its dx = +1 neighbours, the furthest ahead, so the block's
-        // last pair marks the edge; a partner across the periodic wrap (far ahead) is ignored.
-        const std::size_t last_j = pair_j[block_end - 1];
-        const std::size_t furthest = last_j < pair_i[block] + n / 8 ? last_j : 0;
-        const std::size_t until = std::min<std::size_t>(n, furthest + k_prefetch_ahead);
-        for (; prefetched < until; prefetched += 8)
-          for (const double* column : prefetch_columns) __builtin_prefetch(column + prefetched, 0, 2);  // to L2
-      }
-      scan_touching<Dim, UpdateHistory>(scan, block, std::min(block + k_touch_block, chunk.end), block_hits,
-                                        table.uniform_diameter);
+      const std::size_t block_end = std::min(block + k_touch_block, chunk.end);
+      if (prefetch)
+        scan_touching<Dim, UpdateHistory, true>(scan, block, block_end, block_hits, table.uniform_diameter, &edge);
+      else
+        scan_touching<Dim, UpdateHistory>(scan, block, block_end, block_hits, table.uniform_diameter);
       // Adds one particle's share of a contact: into the columns if this is the lowest chunk naming
       // the particle (no other thread writes that particle's force in the loop), else deferred.
       auto add_share = [&](std::size_t q, const Vec3& f, const Vec3& tq) {

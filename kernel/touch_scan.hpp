@@ -11,6 +11,7 @@
 // cached after the reorder along the cell order), reads and writes the history handle (8 B).
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -38,6 +39,23 @@ struct TouchingBlock {
   std::size_t count = 0;
 };
 
+// The partners' leading edge, prefetched as the scan advances (systems too large for the caches,
+// see contact_forces.hpp): every column's lines up to `ahead` slots beyond the furthest partner
+// seen, each line once; `next` is the first slot not yet prefetched. A partner more than `far`
+// slots beyond its row (across the periodic wrap) does not move the edge.
+struct LeadingEdgePrefetch {
+  const double* const* columns;
+  std::size_t column_count;
+  std::size_t next, limit, ahead, far;
+
+  [[gnu::always_inline]] void advance(std::size_t row, std::size_t partner) {
+    if (partner >= row + far) return;
+    const std::size_t until = std::min(limit, partner + ahead);
+    for (; next < until; next += 8)
+      for (std::size_t k = 0; k < column_count; ++k) __builtin_prefetch(columns[k] + next, 0, 2);  // to L2
+  }
+};
+
 struct TouchScanInput {
   const double* pos_x;
   const double* pos_y;
@@ -54,9 +72,9 @@ struct TouchScanInput {
 // of pairs not touching (false for the setup force call, which must not change state).
 // uniform_diameter > 0 says every particle has that diameter (the paper's monodisperse scenes):
 // the contact distance is then a constant and the two radius gathers per pair are skipped.
-template <int Dim, bool ResetHistory>
+template <int Dim, bool ResetHistory, bool Prefetch = false>
 inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size_t end, TouchingBlock& out,
-                          double uniform_diameter) {
+                          double uniform_diameter, LeadingEdgePrefetch* edge = nullptr) {
   std::size_t count = 0;
   std::size_t c = begin;
   const double lx = in.length_x, ly = in.length_y;
@@ -80,6 +98,10 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
     // machines without AVX-512 and for 2D).
     for (; c < end; c += 8) {
       const __mmask8 live = static_cast<__mmask8>(end - c >= 8 ? 0xffu : (1u << (end - c)) - 1u);
+      if constexpr (Prefetch) {
+        const std::size_t last = std::min<std::size_t>(end - c, 8) - 1;
+        edge->advance(pair_i[c + last], pair_j[c + last]);
+      }
       // Idle lanes test the group's first pair again (never another thread's particles, which it
       // may be integrating meanwhile), and their result is masked off.
       const __m256i vi = _mm256_mask_loadu_epi32(_mm256_set1_epi32(static_cast<int>(pair_i[c])), live, pair_i + c);
@@ -158,6 +180,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
 #endif
   for (; c < end; ++c) {
     const ParticleIndex i = in.pair_i[c], j = in.pair_j[c];
+    if constexpr (Prefetch) edge->advance(i, j);
     const double dx = PeriodicBox::min_image(in.pos_x[i] - in.pos_x[j], lx);
     const double dy = Dim == 3 ? PeriodicBox::min_image(in.pos_y[i] - in.pos_y[j], ly) : 0.0;
     const double dz = in.pos_z[i] - in.pos_z[j];
