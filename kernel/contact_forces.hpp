@@ -208,7 +208,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     const double* const prefetch_columns[] = {px, py, pz, vx, vy, vz, wx, wy, wz, column_fx, column_fy,
                                               column_fz, column_tx, column_ty, column_tz, inv_mass};
     LeadingEdgePrefetch edge{prefetch_columns, std::size(prefetch_columns),
-                             chunk.begin < chunk.end ? std::size_t{pair_i[chunk.begin]} : n, n, k_prefetch_ahead, n / 8};
+                             chunk.begin < chunk.end ? std::size_t{pair_i[chunk.begin]} : n, n, k_prefetch_ahead, n / 8,
+                             table.size()};
     for (std::size_t block = chunk.begin; block < chunk.end; block += k_touch_block) {
       stream_below(pair_i[block]);
       const std::size_t block_end = std::min(block + k_touch_block, chunk.end);

@@ -39,14 +39,19 @@ struct TouchingBlock {
   std::size_t count = 0;
 };
 
-// The partners' leading edge, prefetched as the scan advances (systems too large for the caches,
-// see contact_forces.hpp): every column's lines up to `ahead` slots beyond the furthest partner
-// seen, each line once; `next` is the first slot not yet prefetched. A partner more than `far`
-// slots beyond its row (across the periodic wrap) does not move the edge.
+// Prefetches for systems too large for the caches (contact_forces.hpp), issued as the scan
+// advances. The partners' leading edge: every column's lines up to `ahead` slots beyond the
+// furthest partner seen, each line once; `next` is the first slot not yet prefetched, and a
+// partner more than `far` slots beyond its row (across the periodic wrap) does not move the edge.
+// And the scan's own three streams (pair_i, pair_j, history), k_pairs_ahead pairs ahead: with
+// the columns' streams there are more than the hardware prefetcher follows (measured, 1 thread,
+// 256k spheres: +10 %).
 struct LeadingEdgePrefetch {
+  static constexpr std::size_t k_pairs_ahead = 512;
   const double* const* columns;
   std::size_t column_count;
   std::size_t next, limit, ahead, far;
+  std::size_t pair_end;  // the table's size
 
   [[gnu::always_inline]] void advance(std::size_t row, std::size_t partner) {
     if (partner >= row + far) return;
@@ -101,6 +106,11 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       if constexpr (Prefetch) {
         const std::size_t last = std::min<std::size_t>(end - c, 8) - 1;
         edge->advance(pair_i[c + last], pair_j[c + last]);
+        if (c + LeadingEdgePrefetch::k_pairs_ahead < edge->pair_end) {
+          __builtin_prefetch(pair_i + c + LeadingEdgePrefetch::k_pairs_ahead, 0, 2);
+          __builtin_prefetch(pair_j + c + LeadingEdgePrefetch::k_pairs_ahead, 0, 2);
+          __builtin_prefetch(history + c + LeadingEdgePrefetch::k_pairs_ahead, 0, 2);
+        }
       }
       // Idle lanes test the group's first pair again (never another thread's particles, which it
       // may be integrating meanwhile), and their result is masked off.
