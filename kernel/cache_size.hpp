@@ -1,5 +1,5 @@
 // The size of the last-level cache, for choices that depend on whether a system's columns stay
-// cached between steps (the leading-edge prefetch of contact_forces.hpp).
+// cached between steps (the prefetches and the pool packing of contact_forces.hpp).
 #pragma once
 
 #include <cstddef>
@@ -29,5 +29,9 @@ inline std::size_t last_level_cache_bytes() {
   }();
   return bytes;
 }
+
+// Whether a step over `particles` touches more than the last-level cache holds, at about 256 B
+// per particle (columns, pair table, history): then its data comes from memory at every step.
+inline bool outgrows_cache(std::size_t particles) { return particles * 256 > last_level_cache_bytes(); }
 
 }  // namespace dem

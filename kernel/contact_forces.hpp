@@ -111,6 +111,18 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   auto chunk_of = [&](int t) { return IndexRange{table.chunk_start[t], table.chunk_start[t + 1]}; };
   deferred_shares.resize(static_cast<std::size_t>(threads));
   if (table.chunk_seconds.size() != static_cast<std::size_t>(threads)) table.chunk_seconds.assign(threads, 0.0);
+  const bool large = outgrows_cache(n);
+  // Contacts that begin take the handles of ones that ended, wherever those were, so between
+  // builds a chunk's pool scatters (after ~100 steps, 84 % of consecutive contacts' handles lie
+  // more than 8 apart, 20 % more than 4096). Systems that outgrow the caches then read their u_t
+  // from memory at random; every k_pack_every steps each chunk's pool is put back in pair order.
+  // Measured on data.chute replicas, 2 threads, flow frame: 960k +6 % (Hooke) and +25 % (Hertz);
+  // at 32k, whose pool stays cached, it cost 17 %, so it is off there.
+  constexpr std::uint32_t k_pack_every = 10;
+  const std::uint32_t pack_every = table.pack_every > 0 ? table.pack_every : large ? k_pack_every : 0;
+  bool pack = false;
+  if constexpr (UpdateHistory && Law::k_has_history)
+    if (pack_every > 0 && ++table.evaluations_since_pack >= pack_every) pack = true, table.evaluations_since_pack = 0;
 #pragma omp parallel num_threads(threads)
   {
     const int t = thread_id();
@@ -152,6 +164,8 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     std::vector<std::uint32_t> free_handles;
     pool.swap(table.pools[t]);
     free_handles.swap(table.free_handles[t]);
+    const IndexRange chunk = chunk_of(t);
+    if (pack) pack_pool(pool, free_handles, history, chunk);
     ShareBuffer deferred;
     const bool may_defer = streaming && t > 0;
     if (may_defer) {
@@ -160,7 +174,6 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
       deferred.reserve(table.deferred_sides[t]);  // rarely grows in the loop (sized at the partition)
     }
     const TouchScanInput scan{px, py, pz, radius, pair_i, pair_j, history, &free_handles, box.length_x, box.length_y};
-    const IndexRange chunk = chunk_of(t);
     // Integrate (and, after the barrier, reduce) in blocks of slots, so that the integration
     // sweep finds the block's forces still in L1.
     constexpr std::size_t k_reduce_block = 512;
@@ -168,8 +181,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // force in the columns once the pair loop has passed their rows; they are integrated then, in
     // pieces of at least this many slots (or the rest of a run), while still in cache.
     constexpr std::size_t k_stream_piece = 128;
-    constexpr std::size_t k_prefetch_ahead = 160;      // slots beyond the furthest j
-    constexpr std::size_t k_bytes_per_particle = 256;  // about what a step touches (columns, pairs)
+    constexpr std::size_t k_prefetch_ahead = 160;  // slots beyond the furthest j
     static const std::vector<IndexRange> k_none;
     const std::vector<IndexRange>& runs = streaming ? table.streamed[t] : k_none;
     std::size_t run = 0, next = 0;
@@ -204,7 +216,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // for systems whose step touches more than the last-level cache holds: on the AMD host (32 MiB
     // L3), 2 threads, data.chute replicas, +25 % at 256k and +17 % at 960k spheres against one
     // burst per block of pairs; at 32k, whose columns stay cached, it costs 2-5 %.
-    const bool prefetch = Dim == 3 && n * k_bytes_per_particle > last_level_cache_bytes();
+    const bool prefetch = Dim == 3 && large;
     const double* const prefetch_columns[] = {px, py, pz, vx, vy, vz, wx, wy, wz, column_fx, column_fy,
                                               column_fz, column_tx, column_ty, column_tz, inv_mass};
     LeadingEdgePrefetch edge{prefetch_columns, std::size(prefetch_columns),

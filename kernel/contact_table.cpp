@@ -196,6 +196,20 @@ void partition_chunks(ContactTable& table, int threads, double contact_weight) {
   plan_ownership(table);
 }
 
+void pack_pool(std::vector<Vec3>& pool, std::vector<std::uint32_t>& free_handles, std::uint32_t* history,
+               IndexRange chunk) {
+  std::vector<Vec3> packed;
+  packed.reserve(pool.capacity());  // the same room: packing must not shrink what growth reserved
+  for (std::size_t c = chunk.begin; c < chunk.end; ++c) {
+    std::uint32_t& h = history[c];
+    if (h >= ContactTable::k_touching_without_history) continue;
+    packed.push_back(pool[h]);
+    h = static_cast<std::uint32_t>(packed.size() - 1);
+  }
+  pool.swap(packed);
+  free_handles.clear();
+}
+
 void build_gather_index(ContactTable& table, std::size_t particles) {
   const std::size_t pairs = table.size();
   table.col_start.assign(particles + 1, 0);

@@ -64,6 +64,10 @@ struct ContactTable {
   std::vector<double> chunk_share;
   bool chunk_share_timed = false;     // chunk_share comes from timings, not the equal start
   std::vector<double> chunk_seconds;  // per chunk, since the last partition
+  // Pool packing (pack_pool, contact_forces.hpp): every pack_every force evaluations, or with 0
+  // every 10 for systems that outgrow the caches and never for the others.
+  std::uint32_t pack_every = 0;
+  std::uint32_t evaluations_since_pack = 0;
 
   // Gather mode only (see contact_forces.hpp): the pairs in which each particle is pair_j, in
   // ascending pair order (the transpose of the rows), and every pair's last contact result.
@@ -135,6 +139,12 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
 // of its new chunk. Contacts crowd the dense bottom of a chute, so equal pair counts would leave
 // the thread with the bottom slower.
 void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
+
+// Moves the pool entries of pairs [chunk.begin, chunk.end) into pair order (their handles follow)
+// and empties the free list: the law stage then reads the pool as one stream again, where the
+// contacts that began and ended since the last build had scattered it.
+void pack_pool(std::vector<Vec3>& pool, std::vector<std::uint32_t>& free_handles, std::uint32_t* history,
+               IndexRange chunk);
 
 // Fills own_start, shared, first_chunk, deferred_sides, streamed and deferred for the current
 // chunks (see ContactTable).

@@ -122,6 +122,49 @@ TEST_CASE("contact history survives a rebuild that reorders the slots exactly") 
   }
 }
 
+TEST_CASE("packing the history pools keeps every contact's history and puts the pools in pair order") {
+  auto run = [](std::uint32_t pack_every, int steps) {
+    Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 2);
+    sim.contacts().pack_every = pack_every;
+    sim.run(steps);
+    return sim;
+  };
+  // Packing changes where u_t is kept, never its value: the same hash as without, on a run long
+  // enough for contacts to begin and end between builds.
+  const Simulation<3> plain = run(0, 400), packed = run(3, 400);
+  CHECK(state_hash(packed.particles(), packed.contacts()) == state_hash(plain.particles(), plain.contacts()));
+  // Unpacked (this system is small enough for the caches, so never packed by itself), the pools
+  // scatter; one pack puts each chunk's in pair order, with every u_t as it was.
+  Simulation<3> sim = run(0, 300);
+  ContactTable& table = sim.contacts();
+  auto out_of_order = [&](std::size_t t) {  // handles that go down along the chunk's pairs
+    std::size_t count = 0;
+    std::uint32_t last = 0;
+    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
+      const std::uint32_t h = table.history[c];
+      if (h >= ContactTable::k_touching_without_history) continue;
+      count += h < last;
+      last = h;
+    }
+    return count;
+  };
+  std::size_t scattered = 0;
+  for (std::size_t t = 0; t < table.chunks(); ++t) scattered += out_of_order(t);
+  REQUIRE(scattered > 0);  // without packing, the pools have scattered: the check below can fail
+  const HistoryById before = history_by_id(sim.particles(), table);
+  for (std::size_t t = 0; t < table.chunks(); ++t) {
+    pack_pool(table.pools[t], table.free_handles[t], table.history.data(), {table.chunk_start[t], table.chunk_start[t + 1]});
+    CHECK(out_of_order(t) == 0);
+    CHECK(table.free_handles[t].empty());
+  }
+  const HistoryById after = history_by_id(sim.particles(), table);
+  REQUIRE(after.size() == before.size());
+  for (const auto& [ids, shear] : before) {
+    const Vec3 now = after.at(ids);
+    CHECK((now.x == shear.x && now.y == shear.y && now.z == shear.z));
+  }
+}
+
 TEST_CASE("reruns give the same state hash") {
   auto run_hash = [] {
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 2);
