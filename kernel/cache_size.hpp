@@ -9,8 +9,9 @@
 namespace dem {
 
 // The largest cache level Linux lists for CPU 0 (sysfs; a VM lists its virtual CPU's, or, on
-// some VMs, nothing), else 32 MiB. glibc's sysconf(_SC_LEVEL3_CACHE_SIZE) is not used: on the AMD EPYC VM it reports
-// 512 MiB, the whole package's L3, where sysfs gives the 32 MiB one core sees. Read once.
+// some VMs, nothing), else 32 MiB. glibc's sysconf(_SC_LEVEL3_CACHE_SIZE) is not used: on the
+// AMD EPYC VM it reports 512 MiB, the whole package's L3, where sysfs gives the 32 MiB one core
+// sees. Read once.
 inline std::size_t last_level_cache_bytes() {
   static const std::size_t bytes = [] {
     std::size_t best_level = 0, best_bytes = std::size_t{32} << 20;

@@ -116,7 +116,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
   // builds a chunk's pool scatters (after ~100 steps, 84 % of consecutive contacts' handles lie
   // more than 8 apart, 20 % more than 4096). Systems that outgrow the caches then read their u_t
   // from memory at random; every k_pack_every steps each chunk's pool is put back in pair order.
-  // Measured on data.chute replicas, 2 threads, flow frame: 960k +6 % (Hooke) and +25 % (Hertz);
+  // Measured on data.chute replicas, 2 threads, flow frame: 960k +5 % (Hooke), +16-25 % (Hertz);
   // at 32k, whose pool stays cached, it cost 17 %, so it is off there.
   constexpr std::uint32_t k_pack_every = 10;
   const std::uint32_t pack_every = table.pack_every > 0 ? table.pack_every : large ? k_pack_every : 0;
@@ -214,7 +214,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // prefetcher follows: so the scan prefetches every column's lines up to the furthest j seen
     // and a little beyond, each line once, a few per group of eight pairs (touch_scan.hpp). Only
     // for systems whose step touches more than the last-level cache holds: on the AMD host (32 MiB
-    // L3), 2 threads, data.chute replicas, +25 % at 256k and +17 % at 960k spheres against one
+    // L3), 2 threads, data.chute replicas, +28 % at 256k and +18 % at 960k spheres against one
     // burst per block of pairs; at 32k, whose columns stay cached, it costs 2-5 %.
     const bool prefetch = Dim == 3 && large;
     const double* const prefetch_columns[] = {px, py, pz, vx, vy, vz, wx, wy, wz, column_fx, column_fy,
