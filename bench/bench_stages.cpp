@@ -59,10 +59,23 @@ void BM_PairTableRebuild(benchmark::State& state) {
   set_counters(state, sim, static_cast<double>(sim.particles().size()));
 }
 
-void BM_Integration(benchmark::State& state) {
+// in_flow_frame: the rebuild test measured in the frame of the mean flow (what chute runs use):
+// the sweep then also looks up each particle's carry u(z_ref).
+void BM_Integration(benchmark::State& state, bool in_flow_frame) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
   auto& p = sim.particles();
-  const DisplacementReference ref{sim.neighbors().ref_x(), sim.neighbors().ref_y(), sim.neighbors().ref_z()};
+  for (std::size_t i = 0; i < p.size(); ++i) p.vel_x[i] += 0.5 * p.pos_z[i];  // a shear flow to measure
+  FlowProfile profile;
+  profile.measure(p, 2.0);
+  Column<float> carry_x(p.size()), carry_y(p.size());  // as NeighborList keeps them
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    double ux = 0.0, uy = 0.0;
+    profile.velocity_at(sim.neighbors().ref_z()[i], ux, uy);
+    carry_x[i] = static_cast<float>(ux);
+    carry_y[i] = static_cast<float>(uy);
+  }
+  DisplacementReference ref{sim.neighbors().ref_x(), sim.neighbors().ref_y(), sim.neighbors().ref_z()};
+  if (in_flow_frame) ref.flow = FlowFrame{carry_x.data(), carry_y.data(), 1e-3};
   const BodyForce body = BodyForce::chute(26.0);
   for (auto _ : state) {
     double moved = 0.0;
@@ -101,7 +114,8 @@ BENCHMARK_CAPTURE(BM_FullStep, hertz, dem::ForceShape::hertz)->ArgsProduct({k_si
 BENCHMARK_CAPTURE(BM_ForceLoop, hooke, dem::ForceShape::linear)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_ForceLoop, hertz, dem::ForceShape::hertz)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_PairTableRebuild)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_Integration)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Integration, lab, false)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Integration, flow, true)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_CellGrid)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Reorder)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_MAIN();

@@ -229,7 +229,7 @@ double gear_sweep_in(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, 
         gear_predict_spin(wx[i], alx[i], blx[i], g);
         gear_predict_spin(wz[i], alz[i], blz[i], g);
       }
-      const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
+      const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
       max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     }
     if constexpr (k_reset) {

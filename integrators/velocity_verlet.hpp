@@ -36,14 +36,15 @@ struct DisplacementReference {
   FlowFrame flow{};
 };
 
-// Squared displacement of a particle at (x, y, z) from its reference (rx, ry, rz), in the flow
+// Squared displacement of slot i at (x, y, z) from its reference (rx, ry, rz), in the flow
 // frame if InFlowFrame (kernel/flow_profile.hpp); x*x + z*z first, then y*y. In 2D y and ry are
 // not used (the y columns hold zeros; their loads are dead and dropped).
 template <int Dim, bool InFlowFrame>
-inline double displacement_sq(const FlowFrame& flow, double x, double y, double z, double rx, double ry, double rz) {
+inline double displacement_sq(const FlowFrame& flow, std::size_t i, double x, double y, double z, double rx, double ry,
+                              double rz) {
   double dx = x - rx, dy = Dim == 3 ? y - ry : 0.0;
   const double dz = z - rz;
-  if constexpr (InFlowFrame) flow.remove_carry(rz, dx, dy);
+  if constexpr (InFlowFrame) flow.remove_carry(i, dx, dy);
   const double xz = dx * dx + dz * dz;
   return Dim == 3 ? xz + dy * dy : xz;
 }
@@ -74,8 +75,8 @@ inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const Dis
   p.pos_z[i] += dt * p.vel_z[i];
   if constexpr (Dim == 3) p.pos_y[i] += dt * p.vel_y[i];
   if (ref.flow.active())
-    return displacement_sq<Dim, true>(ref.flow, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
-  return displacement_sq<Dim, false>(ref.flow, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
+    return displacement_sq<Dim, true>(ref.flow, i, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
+  return displacement_sq<Dim, false>(ref.flow, i, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
 }
 
 // Brings every particle back into [0, L) in x (and y), counting crossings in the image columns.
@@ -163,7 +164,7 @@ double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange rang
       wz[i] += b * tz[i];
       y[i] += dt * vy[i];
     }
-    const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
+    const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
     max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0 (a byte test would not vectorise)
     fx[i] = m * gx;

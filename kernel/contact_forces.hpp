@@ -205,7 +205,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     // 7 on a dense chute) without a branch; pass 2 runs the law on those only. A branch on
     // "touching" would mispredict often and flush the pipeline, serialising the long sqrt and
     // divide chains of consecutive contacts; without it the out-of-order core overlaps them.
-    const double uniform_radius = 0.5 * table.uniform_diameter;  // exact: the diameter is 2 R
+    [[maybe_unused]] const double uniform_radius = 0.5 * table.uniform_diameter;  // exact: the diameter is 2 R (SIMD path)
     const std::unique_ptr<TouchingBlock> hits(new TouchingBlock);  // default-initialised: no zeroing
     TouchingBlock& block_hits = *hits;
     // The partners j of a row reach up to a few strips' columns ahead of it, and that leading

@@ -28,28 +28,21 @@
 
 namespace dem {
 
-// What the integration sweep needs per step: the profile's knots and the time since the build.
-// Default: no flow frame (the lab frame).
+// What the integration sweep needs per step: each slot's carry u(z_ref) (float; see
+// NeighborList::due for the margin the rounding takes) and the time since the build. Per slot,
+// not looked up in the profile per step: the lookup (a float-to-int conversion and four gathers
+// per particle) made the flow-frame sweep 2.2 times as slow as the lab frame's on a Skylake-SP
+// host (bench_stages, BM_Integration). Default: no flow frame (the lab frame).
 struct FlowFrame {
-  const double* u_x = nullptr;  // knot values, and the slope to the next knot (per bin)
-  const double* u_y = nullptr;
-  const double* slope_x = nullptr;
-  const double* slope_y = nullptr;
-  double z0 = 0.0, inv_width = 0.0, last_knot = 0.0;
+  const float* carry_x = nullptr;
+  const float* carry_y = nullptr;
   double elapsed = 0.0;  // time since the build
-  bool active() const { return u_x != nullptr; }
+  bool active() const { return carry_x != nullptr; }
 
-  // Displacement since the build minus the flow's carry, (dx, dy) in place; z is not carried.
-  void remove_carry(double z_ref, double& dx, double& dy) const {
-    // In knot spacings, clamped so that a NaN height (caught later by the guards) gives knot 0,
-    // not an index out of the table.
-    double t = (z_ref - z0) * inv_width;
-    t = t > 0.0 ? t : 0.0;
-    t = t < last_knot ? t : last_knot;
-    const int k = static_cast<int>(t);  // the knot below (the last one's slope is zero)
-    const double f = t - k;
-    dx -= elapsed * (u_x[k] + f * slope_x[k]);
-    dy -= elapsed * (u_y[k] + f * slope_y[k]);
+  // Slot i's displacement since the build minus the flow's carry, (dx, dy) in place; z is not carried.
+  void remove_carry(std::size_t i, double& dx, double& dy) const {
+    dx -= elapsed * static_cast<double>(carry_x[i]);
+    dy -= elapsed * static_cast<double>(carry_y[i]);
   }
 };
 
@@ -83,18 +76,20 @@ class FlowProfile {
     return t_flow > margin * t_lab;
   }
   std::size_t knots() const { return u_x_.size(); }
-  // u at height z (for tests and diagnostics; the sweep uses frame()).
+  // u at height z, constant beyond the first and last knot (zero before any measurement).
   void velocity_at(double z, double& ux, double& uy) const {
     ux = uy = 0.0;
     if (knots() == 0) return;
-    frame(1.0).remove_carry(z, ux, uy);
-    ux = -ux;
-    uy = -uy;
-  }
-  FlowFrame frame(double elapsed) const {
-    if (knots() == 0) return {};
-    return {u_x_.data(), u_y_.data(), slope_x_.data(), slope_y_.data(), z0_, inv_width_,
-            static_cast<double>(knots() - 1), elapsed};
+    // In knot spacings, clamped so that a NaN height (caught later by the guards) gives knot 0,
+    // not an index out of the table.
+    double t = (z - z0_) * inv_width_;
+    t = t > 0.0 ? t : 0.0;
+    const double last_knot = static_cast<double>(knots() - 1);
+    t = t < last_knot ? t : last_knot;
+    const auto k = static_cast<std::size_t>(t);  // the knot below (the last one's slope is zero)
+    const double f = t - static_cast<double>(k);
+    ux = u_x_[k] + f * slope_x_[k];
+    uy = u_y_[k] + f * slope_y_[k];
   }
   std::size_t bytes() const { return 4 * u_x_.capacity() * sizeof(double); }
 
@@ -193,11 +188,11 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     // covers that.)
     shear_bound_ = std::max(shear_bound_, std::hypot(slope_x_[k], slope_y_[k]) * inv_width_);
   }
-  const FlowFrame unit = frame(1.0);  // removes u itself from a velocity
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
-    double rx = p.vel_x[i], ry = vy;
-    unit.remove_carry(p.pos_z[i], rx, ry);
+    double ux = 0.0, uy = 0.0;
+    velocity_at(p.pos_z[i], ux, uy);
+    const double rx = p.vel_x[i] - ux, ry = vy - uy;
     largest_residual_speed_ = std::max(largest_residual_speed_, std::sqrt(rx * rx + ry * ry + p.vel_z[i] * p.vel_z[i]));
   }
 }

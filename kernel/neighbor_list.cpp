@@ -62,6 +62,26 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   reach_max_ = 2.0 * max_radius;
   if (settings_.flow_frame) flow_.measure(p, settings_.flow_bin_width * 2.0 * max_radius);
   in_flow_frame_ = settings_.flow_frame && flow_.outlasts_lab_frame(reach_max_, settings_.skin);
+  if (in_flow_frame_) {
+    carry_x_.resize(n);
+    carry_y_.resize(n);
+    double largest = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : largest)
+    for (std::size_t i = 0; i < n; ++i) {
+      double ux = 0.0, uy = 0.0;
+      flow_.velocity_at(ref_z_[i], ux, uy);
+      carry_x_[i] = static_cast<float>(ux);
+      carry_y_[i] = static_cast<float>(uy);
+      largest = std::max({largest, std::fabs(ux), std::fabs(uy)});
+    }
+    // Each component rounds by at most half an ulp, 2^-24 of it (2^-126 near zero: subnormals),
+    // so the error vector is at most sqrt(2) 2^-24 |u|max long; 2^-23 |u|max + 2^-125 bounds it.
+    carry_rounding_ = std::ldexp(largest, -23) + std::ldexp(1.0, -125);
+  } else {
+    Column<float>().swap(carry_x_);
+    Column<float>().swap(carry_y_);
+    carry_rounding_ = 0.0;
+  }
   ++builds_;
 }
 
@@ -331,6 +351,7 @@ std::size_t NeighborList<Dim>::bytes() const {
   std::size_t scratch = 0;
   for (const auto& v : thread_pairs_) scratch += v.capacity() * sizeof(ParticleIndex);
   return grid_.bytes() + flow_.bytes() + (ref_x_.capacity() + ref_y_.capacity() + ref_z_.capacity()) * sizeof(double) +
+         (carry_x_.capacity() + carry_y_.capacity()) * sizeof(float) +
          slot_of_id_.capacity() * sizeof(ParticleIndex) + scratch;
 }
 

@@ -58,13 +58,17 @@ class NeighborList {
   // since the build.
   bool due(double max_displacement_sq, double elapsed) const {
     if (!in_flow_frame_) return max_displacement_sq > 0.25 * settings_.skin * settings_.skin;
+    // The carries are u(z_ref) rounded to float, a profile u' with |u' - u| <= carry_rounding_:
+    // a pair's carried part then grows by up to 2 t carry_rounding_ more than t G |z_ij| bounds,
+    // which E + t carry_rounding_ in place of E covers.
     const double carried = elapsed * flow_.shear_bound();
-    const double reach = (1.0 + carried) * (reach_max_ + 2.0 * std::sqrt(max_displacement_sq));
-    return reach > (reach_max_ + settings_.skin) * (1.0 - 1e-10);  // margin: rounding of u and of E
+    const double e = std::sqrt(max_displacement_sq) + elapsed * carry_rounding_;
+    const double reach = (1.0 + carried) * (reach_max_ + 2.0 * e);
+    return reach > (reach_max_ + settings_.skin) * (1.0 - 1e-10);  // margin: rounding of u (in double) and of E
   }
   // The frame the integrator measures displacements in, at `elapsed` after the build.
   FlowFrame displacement_frame(double elapsed) const {
-    return in_flow_frame_ ? flow_.frame(elapsed) : FlowFrame{};
+    return in_flow_frame_ ? FlowFrame{carry_x_.data(), carry_y_.data(), elapsed} : FlowFrame{};
   }
   // Whether the interval since the last build is measured in the flow frame: flow_frame set and,
   // judged from the velocities at the build, the flow frame outlasting the lab frame
@@ -97,6 +101,10 @@ class NeighborList {
   Column<double> ref_x_, ref_y_, ref_z_;
   FlowProfile flow_;
   bool in_flow_frame_ = false;
+  // Each slot's u(z_ref), in the flow frame only (empty otherwise), and a bound on the length of
+  // its rounding error.
+  Column<float> carry_x_, carry_y_;
+  double carry_rounding_ = 0.0;
   double reach_max_ = 0.0;  // the largest R_i + R_j
   std::vector<ParticleIndex> slot_of_id_;
   std::vector<std::vector<ParticleIndex>> thread_pairs_;  // scratch: partners found by each thread

@@ -137,7 +137,30 @@ TEST_CASE("no mobile particle: no flow frame, the lab-frame test") {
   flow.measure(p, 2.0);
   CHECK(flow.knots() == 0);
   CHECK(flow.shear_bound() == 0.0);
-  CHECK_FALSE(flow.frame(1.0).active());
+  double ux = 1.0, uy = 1.0;
+  flow.velocity_at(0.5, ux, uy);
+  CHECK(ux == 0.0);
+  CHECK(uy == 0.0);
+}
+
+TEST_CASE("the sweep's carry of each slot is the profile at its build height, rounded to float") {
+  const Simulation<3> sim = sheared_packing(true);
+  const auto& neighbors = sim.neighbors();
+  REQUIRE(neighbors.in_flow_frame());
+  const FlowFrame frame = neighbors.displacement_frame(0.25);
+  REQUIRE(frame.active());
+  CHECK(frame.elapsed == 0.25);
+  std::size_t moving = 0;
+  for (std::size_t i = 0; i < sim.particles().size(); ++i) {
+    double ux = 0.0, uy = 0.0;
+    neighbors.flow_profile().velocity_at(neighbors.ref_z()[i], ux, uy);
+    CHECK(frame.carry_x[i] == static_cast<float>(ux));
+    CHECK(frame.carry_y[i] == static_cast<float>(uy));
+    if (ux != 0.0) ++moving;
+  }
+  CHECK(moving > sim.particles().size() / 2);  // a real profile, not zeros
+  // The lab frame keeps no carries.
+  CHECK_FALSE(sheared_packing(false).neighbors().displacement_frame(0.25).active());
 }
 
 TEST_CASE("under fast shear the flow frame never misses a contact and rebuilds less than the lab frame") {
