@@ -60,7 +60,7 @@ void BM_PairTableRebuild(benchmark::State& state) {
 }
 
 // in_flow_frame: the rebuild test measured in the frame of the mean flow (what chute runs use):
-// the sweep then also looks up each particle's carry u(z_ref).
+// the sweep then also subtracts each slot's carry t u(z_ref), as NeighborList stores it.
 void BM_Integration(benchmark::State& state, bool in_flow_frame) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
   auto& p = sim.particles();

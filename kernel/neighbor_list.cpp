@@ -1,6 +1,7 @@
 #include "neighbor_list.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
