@@ -68,12 +68,7 @@ void BM_Integration(benchmark::State& state, bool in_flow_frame) {
   FlowProfile profile;
   profile.measure(p, 2.0);
   Column<float> carry_x(p.size()), carry_y(p.size());  // as NeighborList keeps them
-  for (std::size_t i = 0; i < p.size(); ++i) {
-    double ux = 0.0, uy = 0.0;
-    profile.velocity_at(sim.neighbors().ref_z()[i], ux, uy);
-    carry_x[i] = static_cast<float>(ux);
-    carry_y[i] = static_cast<float>(uy);
-  }
+  profile.fill_carries(sim.neighbors().ref_z().data(), p.size(), carry_x.data(), carry_y.data());
   DisplacementReference ref{sim.neighbors().ref_x(), sim.neighbors().ref_y(), sim.neighbors().ref_z()};
   if (in_flow_frame) ref.flow = FlowFrame{carry_x.data(), carry_y.data(), 1e-3};
   const BodyForce body = BodyForce::chute(26.0);

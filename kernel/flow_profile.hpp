@@ -91,6 +91,22 @@ class FlowProfile {
     ux = u_x_[k] + f * slope_x_[k];
     uy = u_y_[k] + f * slope_y_[k];
   }
+  // Slot i's carry u(ref_z[i]) rounded to float, for i < n (what FlowFrame reads). Returns a
+  // bound on the rounding, |carry - u| <= bound for every slot: each component rounds by at
+  // most half an ulp, 2^-24 of it (2^-126 near zero: subnormals), so the error vector is at most
+  // sqrt(2) 2^-24 |u|max long, which 2^-23 |u|max + 2^-125 bounds.
+  double fill_carries(const double* ref_z, std::size_t n, float* carry_x, float* carry_y) const {
+    double largest = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : largest)
+    for (std::size_t i = 0; i < n; ++i) {
+      double ux = 0.0, uy = 0.0;
+      velocity_at(ref_z[i], ux, uy);
+      carry_x[i] = static_cast<float>(ux);
+      carry_y[i] = static_cast<float>(uy);
+      largest = std::max({largest, std::fabs(ux), std::fabs(uy)});
+    }
+    return std::ldexp(largest, -23) + std::ldexp(1.0, -125);
+  }
   std::size_t bytes() const { return 4 * u_x_.capacity() * sizeof(double); }
 
  private:

@@ -66,18 +66,7 @@ void NeighborList<Dim>::rebuild_with(ParticleColumns<Dim>& p, const PeriodicBox&
   if (in_flow_frame_) {
     carry_x_.resize(n);
     carry_y_.resize(n);
-    double largest = 0.0;
-#pragma omp parallel for schedule(static) reduction(max : largest)
-    for (std::size_t i = 0; i < n; ++i) {
-      double ux = 0.0, uy = 0.0;
-      flow_.velocity_at(ref_z_[i], ux, uy);
-      carry_x_[i] = static_cast<float>(ux);
-      carry_y_[i] = static_cast<float>(uy);
-      largest = std::max({largest, std::fabs(ux), std::fabs(uy)});
-    }
-    // Each component rounds by at most half an ulp, 2^-24 of it (2^-126 near zero: subnormals),
-    // so the error vector is at most sqrt(2) 2^-24 |u|max long; 2^-23 |u|max + 2^-125 bounds it.
-    carry_rounding_ = std::ldexp(largest, -23) + std::ldexp(1.0, -125);
+    carry_rounding_ = flow_.fill_carries(ref_z_.data(), n, carry_x_.data(), carry_y_.data());
   } else {
     Column<float>().swap(carry_x_);
     Column<float>().swap(carry_y_);
