@@ -34,6 +34,33 @@ namespace dem {
   return _mm512_insertf64x4(_mm512_castpd256_pd512(low), high, 1);
 }
 
+// Eight doubles base[index[l]] for indices in slot order that span fewer than 16 slots (the rows
+// of a group of pairs: the table lists pairs row by row): one or two vector loads of the slots
+// from the first index on and an in-register permute, instead of eight scalar loads. The same
+// doubles as load8. Lanes of slots between the indices are loaded and dropped.
+class SlotWindow {
+ public:
+  // index: the eight indices, first and last the smallest and largest.
+  SlotWindow(__m256i index, std::uint32_t first, std::uint32_t last)
+      : first_(first),
+        span_(last - first),
+        lane_(_mm512_cvtepu32_epi64(_mm256_sub_epi32(index, _mm256_set1_epi32(static_cast<int>(first))))),
+        low_(static_cast<__mmask8>(span_ < 8 ? (2u << span_) - 1u : 0xffu)),
+        high_(static_cast<__mmask8>(span_ < 8 || span_ >= 16 ? 0u : (2u << (span_ - 8)) - 1u)) {}
+  bool fits() const { return span_ < 16; }
+  // Requires fits(). Masked loads: no slot past the last index is read.
+  [[gnu::always_inline]] __m512d load(const double* base) const {
+    const __m512d low = _mm512_maskz_loadu_pd(low_, base + first_);
+    if (span_ < 8) return _mm512_permutexvar_pd(lane_, low);
+    return _mm512_permutex2var_pd(low, lane_, _mm512_maskz_loadu_pd(high_, base + first_ + 8));
+  }
+
+ private:
+  std::uint32_t first_, span_;
+  __m512i lane_;
+  __mmask8 low_, high_;
+};
+
 struct Mask8 {
   __mmask8 m;
   friend Mask8 operator&(Mask8 a, Mask8 b) { return {static_cast<__mmask8>(a.m & b.m)}; }

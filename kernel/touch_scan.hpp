@@ -129,16 +129,14 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       }
       // Rows are in slot order and short (3 to 4 pairs on a dense chute), so the group's i
       // usually lie within 8 consecutive slots: then one load of those slots and an in-register
-      // permute give x_i, y_i, z_i (the same doubles) instead of 24 loads.
+      // permute give x_i, y_i, z_i (the same doubles) instead of 24 loads (SlotWindow; it also
+      // takes spans up to 16 slots, which the scan rarely meets: the same speed, measured).
       __m512d xi, yi, zi;
-      const std::uint32_t i_first = pair_i[c];
-      const std::uint32_t span = pair_i[c + static_cast<std::size_t>(__builtin_popcount(live)) - 1] - i_first;
-      if (span < 8) {
-        const __mmask8 window = static_cast<__mmask8>((2u << span) - 1u);
-        const __m512i lane_of = _mm512_cvtepu32_epi64(_mm256_sub_epi32(vi, _mm256_set1_epi32(static_cast<int>(i_first))));
-        xi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, px + i_first));
-        yi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, py + i_first));
-        zi = _mm512_permutexvar_pd(lane_of, _mm512_maskz_loadu_pd(window, pz + i_first));
+      const SlotWindow rows(vi, pair_i[c], pair_i[c + static_cast<std::size_t>(__builtin_popcount(live)) - 1]);
+      if (rows.fits()) {
+        xi = rows.load(px);
+        yi = rows.load(py);
+        zi = rows.load(pz);
       } else {
         xi = load8(i_at, px);
         yi = load8(i_at, py);
