@@ -303,12 +303,10 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
           // The rows lie in slot order, about ten slots for a group on data.chute: one or two
           // loads and a permute per column where they span fewer than 16 slots (Skylake-SP,
           // 2 threads: force stage 5 % faster with Hertz, 2 % with Hooke).
-          const SlotWindow row_window(_mm256_load_si256(reinterpret_cast<const __m256i*>(rows)), rows[0],
-                                      rows[lanes - 1]);
-          const bool rows_fit = row_window.fits();
+          const SlotWindow row_window(rows, lanes);
           // Inlined by force: GCC otherwise calls these out of line (13 % of the samples).
           auto gather_i = [&](const double* column) __attribute__((always_inline)) {
-            return Double8(rows_fit ? row_window.load(column) : load8(rows, column));
+            return Double8(row_window.load(column));
           };
           auto gather_j = [&](const double* column) __attribute__((always_inline)) {
             return Double8(load8(partners, column));

@@ -17,6 +17,7 @@
 #include <immintrin.h>
 #pragma GCC diagnostic pop
 
+#include <cstddef>
 #include <cstdint>
 
 namespace dem {
@@ -34,28 +35,31 @@ namespace dem {
   return _mm512_insertf64x4(_mm512_castpd256_pd512(low), high, 1);
 }
 
-// Eight doubles base[index[l]] for indices in slot order that span fewer than 16 slots (the rows
-// of a group of pairs: the table lists pairs row by row): one or two vector loads of the slots
-// from the first index on and an in-register permute, instead of eight scalar loads. The same
-// doubles as load8. Lanes of slots between the indices are loaded and dropped.
+// Eight doubles base[index[l]] for indices in slot order (the rows of a group of pairs: the table
+// lists pairs row by row). Where they span fewer than 16 slots, one or two vector loads of the
+// slots from the first index on and an in-register permute, instead of eight scalar loads; else
+// load8. The same doubles either way. Lanes of slots between the indices are loaded and dropped.
 class SlotWindow {
  public:
-  // index: the eight indices, first and last the smallest and largest.
-  SlotWindow(__m256i index, std::uint32_t first, std::uint32_t last)
-      : first_(first),
-        span_(last - first),
-        lane_(_mm512_cvtepu32_epi64(_mm256_sub_epi32(index, _mm256_set1_epi32(static_cast<int>(first))))),
+  // index: eight indices, in slot order up to lane count - 1 (later lanes may repeat lane 0).
+  SlotWindow(const std::uint32_t* index, std::size_t count)
+      : index_(index),
+        first_(index[0]),
+        span_(index[count - 1] - first_),
+        lane_(_mm512_cvtepu32_epi64(_mm256_sub_epi32(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(index)),
+                                                     _mm256_set1_epi32(static_cast<int>(first_))))),
         low_(static_cast<__mmask8>(span_ < 8 ? (2u << span_) - 1u : 0xffu)),
         high_(static_cast<__mmask8>(span_ < 8 || span_ >= 16 ? 0u : (2u << (span_ - 8)) - 1u)) {}
-  bool fits() const { return span_ < 16; }
-  // Requires fits(). Masked loads: no slot past the last index is read.
+  // Masked loads: no slot past the last index is read.
   [[gnu::always_inline]] __m512d load(const double* base) const {
+    if (span_ >= 16) return load8(index_, base);
     const __m512d low = _mm512_maskz_loadu_pd(low_, base + first_);
     if (span_ < 8) return _mm512_permutexvar_pd(lane_, low);
     return _mm512_permutex2var_pd(low, lane_, _mm512_maskz_loadu_pd(high_, base + first_ + 8));
   }
 
  private:
+  const std::uint32_t* index_;
   std::uint32_t first_, span_;
   __m512i lane_;
   __mmask8 low_, high_;

@@ -131,17 +131,8 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       // usually lie within 8 consecutive slots: then one load of those slots and an in-register
       // permute give x_i, y_i, z_i (the same doubles) instead of 24 loads (SlotWindow; it also
       // takes spans up to 16 slots, which the scan rarely meets: the same speed, measured).
-      __m512d xi, yi, zi;
-      const SlotWindow rows(vi, pair_i[c], pair_i[c + static_cast<std::size_t>(__builtin_popcount(live)) - 1]);
-      if (rows.fits()) {
-        xi = rows.load(px);
-        yi = rows.load(py);
-        zi = rows.load(pz);
-      } else {
-        xi = load8(i_at, px);
-        yi = load8(i_at, py);
-        zi = load8(i_at, pz);
-      }
+      const SlotWindow rows(i_at, static_cast<std::size_t>(__builtin_popcount(live)));
+      const __m512d xi = rows.load(px), yi = rows.load(py), zi = rows.load(pz);
       __m512d dx = _mm512_sub_pd(xi, load8(j_at, px));
       __m512d dy = _mm512_sub_pd(yi, load8(j_at, py));
       const __m512d dz = _mm512_sub_pd(zi, load8(j_at, pz));
