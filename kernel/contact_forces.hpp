@@ -300,9 +300,11 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
             const std::uint32_t h = history[c];
             shear_at[l] = h < ContactTable::k_touching_without_history ? base_u + 3 * std::size_t{h} : k_no_shear;
           }
-          // The rows lie in slot order, about ten slots for a group on data.chute: one or two
-          // loads and a permute per column where they span fewer than 16 slots (Skylake-SP,
-          // 2 threads: force stage 5 % faster with Hertz, 2 % with Hooke).
+          // The rows lie in slot order: one or two loads and a permute per column where they span
+          // fewer than 16 slots (SlotWindow). On data.chute (a counter over 1000 steps) a full
+          // group spans at most 7 slots in half the groups and fewer than 16 in 96 % with Hertz;
+          // with Hooke, which has fewer contacts, 13 and 62 %. Skylake-SP, 2 threads: force
+          // stage 5 % faster with Hertz, 2 % with Hooke.
           const SlotWindow row_window(rows, lanes);
           // Inlined by force: GCC otherwise calls these out of line (13 % of the samples).
           auto gather_i = [&](const double* column) __attribute__((always_inline)) {
