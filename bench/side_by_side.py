@@ -28,11 +28,16 @@ Our rebuild test runs in the mean flow's frame by default (--frame flow, kernel/
 with the same skin it keeps the same contacts at every step as LAMMPS's lab-frame test, and
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
+The skin is a parameter of the neighbour list, not of the physics: --skin sets both programs'
+(in.hooke's 0.1 by default), --our-skin ours alone, for comparing each program at its own best
+skin. Every contact is found at any skin, so the checks apply unchanged.
+
 Throughput counts every atom, frozen or not, as LAMMPS does: atoms * steps / loop seconds, where
 the loop time excludes setup (LAMMPS's "Loop time"; our "Loop time" likewise).
 
 Usage:  python3 bench/side_by_side.py [--data FILE] [--steps 1000] [--laws hooke,hertz]
             [--np 2] [--threads 2] [--repeat 1] [--foreign-max 0.1] [--newton off] [--frame flow]
+            [--skin 0.1] [--our-skin S]
             [--keep DIR]
 Exit status: 0 all checks pass, 1 a physics check failed, 2 usage, 3 a program failed.
 """
@@ -220,7 +225,7 @@ def lammps_cmd(args, input_name):
 def ours_cmd(args, law, steps, extra=()):
     return [args.dem, "--data", args.data, "--law", law, "--steps", str(steps), "--kn", repr(args.kn),
             "--gamma-n", repr(args.gamma_n), "--mu", repr(args.mu), "--dt", repr(args.dt), "--angle",
-            repr(args.angle), "--skin", repr(args.skin), "--frozen-type", "2", "--thermo", "100",
+            repr(args.angle), "--skin", repr(args.our_skin), "--frozen-type", "2", "--thermo", "100",
             *(["--flow-frame"] if args.frame == "flow" else []), *extra]
 
 
@@ -325,8 +330,8 @@ def report(args, results):
                     for s in r["lammps_thermo"] if s in r["our_thermo"])
         print(f"  {law:6s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
-    print(f"\nthroughput ({args.steps} steps; LAMMPS: {args.np} MPI processes, newton {args.newton}; ours: "
-          f"{args.threads} OpenMP threads; median of up to {args.repeat} clean runs, clean = other processes held "
+    print(f"\nthroughput ({args.steps} steps; LAMMPS: {args.np} MPI processes, newton {args.newton}, skin {args.skin:g}; "
+          f"ours: {args.threads} OpenMP threads, skin {args.our_skin:g}; median of up to {args.repeat} clean runs, clean = other processes held "
           f"<= {args.foreign_max:g} cores)")
     print(f"  {'law':6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} {'ours atom-steps/s':>18s} "
           f"{'ours/LAMMPS':>11s}")
@@ -364,16 +369,21 @@ def main():
     parser.add_argument("--mu", type=float, default=0.5)
     parser.add_argument("--dt", type=float, default=1e-4)
     parser.add_argument("--angle", type=float, default=26.0)
-    parser.add_argument("--skin", type=float, default=0.1)
+    parser.add_argument("--skin", type=float, default=0.1, help="neighbour skin of both programs (in.hooke: 0.1)")
+    parser.add_argument("--our-skin", type=float, help="our neighbour skin alone (default: --skin)")
     parser.add_argument("--frame", choices=["flow", "lab"], default="flow",
                         help="our rebuild test: in the mean flow's frame (default) or LAMMPS's lab-frame test; "
                              "the same contacts at every step either way")
     args = parser.parse_args()
     args.data = os.path.abspath(args.data)
+    if args.our_skin is None:
+        args.our_skin = args.skin
     laws = [l for l in args.laws.split(",") if l]
     bad = [l for l in laws if l not in PAIR_STYLE]
     if bad or not laws or args.steps < 1 or args.repeat < 1 or args.threads < 1 or args.np < 0:
         parser.error(f"need laws among {', '.join(PAIR_STYLE)} (got {args.laws}), steps, repeat, threads >= 1")
+    if not (args.skin > 0.0 and args.our_skin > 0.0):
+        parser.error(f"skins must be positive (got --skin {args.skin}, --our-skin {args.our_skin})")
     if not os.path.isfile(args.data):
         parser.error(f"data file {args.data} not found (pass --data)")
     if not os.access(args.dem, os.X_OK):
@@ -383,7 +393,7 @@ def main():
 
     workdir = args.keep or tempfile.mkdtemp(prefix="side_by_side.")
     os.makedirs(workdir, exist_ok=True)
-    print(f"data {args.data}\nwork directory {workdir}\nour rebuild test: {args.frame} frame, skin {args.skin}")
+    print(f"data {args.data}\nwork directory {workdir}\nour rebuild test: {args.frame} frame, skin {args.our_skin}; LAMMPS skin {args.skin}")
     try:
         results = [side_by_side(args, law, workdir) for law in laws]
         ok = report(args, results)
