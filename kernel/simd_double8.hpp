@@ -41,7 +41,8 @@ namespace dem {
 // load8. The same doubles either way. Lanes of slots between the indices are loaded and dropped.
 class SlotWindow {
  public:
-  // index: eight indices, in slot order up to lane count - 1 (later lanes may repeat lane 0).
+  // index: eight indices, the first `count` in slot order, the rest repeating index[0]; it must
+  // outlive the window (load8 reads it for spans of 16 slots or more).
   SlotWindow(const std::uint32_t* index, std::size_t count)
       : index_(index),
         first_(index[0]),
