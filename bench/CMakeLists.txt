@@ -9,3 +9,7 @@ target_link_libraries(work_precision PRIVATE dem::kernel)
 # The force loop's eight-lane column read: gather instruction against scalar loads.
 add_executable(bench_gather bench_gather.cpp)
 target_link_libraries(bench_gather PRIVATE dem::kernel benchmark::benchmark)
+# The core's clock after bursts of vector work of each width (why the SIMD kernel runs slower
+# clocks than scalar code on some Intel cores).
+add_executable(bench_clock bench_clock.cpp)
+target_link_libraries(bench_clock PRIVATE dem::kernel benchmark::benchmark)
