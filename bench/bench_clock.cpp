@@ -25,7 +25,7 @@ namespace {
 
 enum class Burst { none, xmm_fma, ymm_fma, zmm_load, zmm_fma };
 
-constexpr long k_burst_iterations = 20000;  // about 20 us of vector work
+constexpr long k_burst_iterations = 20000;  // tens of microseconds of vector work
 constexpr long k_chain_blocks = 20000;      // eight adds each: 160 000 cycles, under a millisecond
 
 template <Burst Kind>
