@@ -28,35 +28,36 @@ enum class Burst { none, xmm_fma, ymm_fma, zmm_load, zmm_fma };
 constexpr long k_burst_iterations = 20000;  // tens of microseconds of vector work
 constexpr long k_chain_blocks = 20000;      // eight adds each: 160 000 cycles, under a millisecond
 
+inline __m128d fused_multiply_add(__m128d a, __m128d m, __m128d k) { return _mm_fmadd_pd(a, m, k); }
+inline __m256d fused_multiply_add(__m256d a, __m256d m, __m256d k) { return _mm256_fmadd_pd(a, m, k); }
+inline __m512d fused_multiply_add(__m512d a, __m512d m, __m512d k) { return _mm512_fmadd_pd(a, m, k); }
+
+// Four independent chains of fused multiply-adds of one width; one, m and k are that width's
+// broadcasts of 1, 0.999999 and 1e-7.
+template <class Vector>
+void fma_burst(Vector one, Vector m, Vector k) {
+  Vector a = one, b = one, c = one, d = one;
+  for (long i = 0; i < k_burst_iterations; ++i) {
+    a = fused_multiply_add(a, m, k), b = fused_multiply_add(b, m, k);
+    c = fused_multiply_add(c, m, k), d = fused_multiply_add(d, m, k);
+    asm volatile("" : "+v"(a), "+v"(b), "+v"(c), "+v"(d));
+  }
+}
+
 template <Burst Kind>
 void burst() {
   alignas(64) static double memory[8] = {1, 1, 1, 1, 1, 1, 1, 1};
   if constexpr (Kind == Burst::xmm_fma) {
-    __m128d a = _mm_set1_pd(1.0), b = a, c = a, d = a;
-    const __m128d m = _mm_set1_pd(0.999999), k = _mm_set1_pd(1e-7);
-    for (long i = 0; i < k_burst_iterations; ++i) {
-      a = _mm_fmadd_pd(a, m, k), b = _mm_fmadd_pd(b, m, k), c = _mm_fmadd_pd(c, m, k), d = _mm_fmadd_pd(d, m, k);
-      asm volatile("" : "+v"(a), "+v"(b), "+v"(c), "+v"(d));
-    }
+    fma_burst(_mm_set1_pd(1.0), _mm_set1_pd(0.999999), _mm_set1_pd(1e-7));
   } else if constexpr (Kind == Burst::ymm_fma) {
-    __m256d a = _mm256_set1_pd(1.0), b = a, c = a, d = a;
-    const __m256d m = _mm256_set1_pd(0.999999), k = _mm256_set1_pd(1e-7);
-    for (long i = 0; i < k_burst_iterations; ++i) {
-      a = _mm256_fmadd_pd(a, m, k), b = _mm256_fmadd_pd(b, m, k), c = _mm256_fmadd_pd(c, m, k), d = _mm256_fmadd_pd(d, m, k);
-      asm volatile("" : "+v"(a), "+v"(b), "+v"(c), "+v"(d));
-    }
+    fma_burst(_mm256_set1_pd(1.0), _mm256_set1_pd(0.999999), _mm256_set1_pd(1e-7));
   } else if constexpr (Kind == Burst::zmm_load) {
     for (long i = 0; i < k_burst_iterations; ++i) {
       __m512d a = _mm512_load_pd(memory);
       asm volatile("" : "+v"(a));
     }
   } else if constexpr (Kind == Burst::zmm_fma) {
-    __m512d a = _mm512_set1_pd(1.0), b = a, c = a, d = a;
-    const __m512d m = _mm512_set1_pd(0.999999), k = _mm512_set1_pd(1e-7);
-    for (long i = 0; i < k_burst_iterations; ++i) {
-      a = _mm512_fmadd_pd(a, m, k), b = _mm512_fmadd_pd(b, m, k), c = _mm512_fmadd_pd(c, m, k), d = _mm512_fmadd_pd(d, m, k);
-      asm volatile("" : "+v"(a), "+v"(b), "+v"(c), "+v"(d));
-    }
+    fma_burst(_mm512_set1_pd(1.0), _mm512_set1_pd(0.999999), _mm512_set1_pd(1e-7));
   }
 }
 
