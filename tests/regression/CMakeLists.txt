@@ -6,3 +6,7 @@ target_link_libraries(test_lammps_data PRIVATE dem::tools)
 dem_add_suite(test_data_chute regression test_data_chute.cpp)
 target_link_libraries(test_data_chute PRIVATE dem::tools)
 target_compile_definitions(test_data_chute PRIVATE DEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+dem_add_suite(test_pinned_trajectories regression test_pinned_trajectories.cpp)
+target_link_libraries(test_pinned_trajectories PRIVATE dem::chute)
+target_compile_definitions(test_pinned_trajectories PRIVATE DEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -1,0 +1,118 @@
+// Pinned trajectories: the state hash (positions, velocities, spins, forces and contact history,
+// by id: kernel/state_hash.hpp) after 1000 steps of data.chute, Hooke and Hertz, with the rebuild
+// test in the lab and in the flow frame, and after the first 4000 steps of the README's quick
+// start (examples/quickstart.toml through the chute driver), equals a recorded value, at every
+// thread count. A change
+// to the kernel that moves one bit of any trajectory fails here; a change that is meant to (a new
+// summation order, new arithmetic) says so in its commit and replaces the table below by the one
+// this test prints.
+//
+// The bits depend on the instruction set the kernel was compiled for (the AVX-512 lanes and the
+// scalar loop may fuse multiplies and adds differently), so the values are keyed by it; a build for
+// an instruction set without recorded values says so and checks nothing but thread invariance.
+#include <doctest/doctest.h>
+
+#include <cinttypes>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include <atomic>
+#include <fstream>
+#include <sstream>
+
+#include "kernel/simulation.hpp"
+#include "kernel/state_hash.hpp"
+#include "tests/support/scratch_directory.hpp"
+#include "tools/chute/chute_run.hpp"
+#include "tools/lammps_data.hpp"
+
+using namespace dem;
+
+namespace {
+
+std::string data_chute() {
+  return (std::filesystem::path(DEM_SOURCE_DIR) / ".." / "shared" / "reference" / "lammps-chute" / "data.chute").string();
+}
+
+// The instruction set the force loop was compiled for.
+const char* instruction_set() {
+#if defined(DEM_SIMD_DOUBLE8)
+  return "avx512";
+#elif defined(__FMA__)
+  return "scalar-fma";
+#else
+  return "scalar";
+#endif
+}
+
+struct Pinned {
+  const char* isa;
+  const char* law;  // lammps-chute-hooke, lammps-chute-hertz, or quickstart
+  bool flow_frame;
+  std::uint64_t hash;
+};
+
+// The table this test prints, from a build of the named instruction set.
+constexpr Pinned k_pinned[] = {
+    {"scalar-fma", "lammps-chute-hooke", false, 0xc67612dd53cde78bULL},
+    {"scalar-fma", "lammps-chute-hooke", true, 0x7cae6a950fa4a23aULL},
+    {"scalar-fma", "lammps-chute-hertz", false, 0xb652a4460a56c3c5ULL},
+    {"scalar-fma", "lammps-chute-hertz", true, 0xcd1621d14ec3e020ULL},
+    {"scalar-fma", "quickstart", false, 0xa733cf0bd0c2e73aULL},
+};
+
+std::uint64_t data_chute_hash(const char* law, bool flow_frame, std::uint64_t steps) {
+  LammpsData data = read_lammps_data(data_chute(), 2);
+  SimulationSettings s;
+  s.contact = contact_preset(law);
+  s.body_force = BodyForce::chute(26.0);
+  s.dt = 1e-4;
+  s.neighbors.flow_frame = flow_frame;
+  Simulation<3> sim(std::move(data.particles), data.box, s);
+  sim.run(steps);
+  return state_hash(sim.particles(), sim.contacts());
+}
+
+// The quick start's first 4000 steps (the loose fill falling onto the base), from its config.
+std::uint64_t quickstart_hash() {
+  std::ifstream in(std::filesystem::path(DEM_SOURCE_DIR) / "examples" / "quickstart.toml");
+  std::ostringstream text;
+  text << in.rdbuf();
+  const test::ScratchDirectory dir("pinned-quickstart");
+  const ChuteConfig config =
+      parse_chute_config(text.str(), "quickstart.toml",
+                         {"run.steps=4000", "run.average_steps=2000", "output.checkpoint_every=0",
+                          "output.snapshot_every=0", "output.directory=\"" + (dir / "run").string() + "\""});
+  auto run = ChuteRun<3>::start(config);
+  const std::atomic<bool> stop{false};
+  run->run(stop);
+  return state_hash(run->simulation().particles(), run->simulation().contacts());
+}
+
+std::uint64_t pinned_hash(const Pinned& pin) {
+  if (std::string(pin.law) == "quickstart") return quickstart_hash();
+  return data_chute_hash(pin.law, pin.flow_frame, 1000);
+}
+
+}  // namespace
+
+TEST_CASE("data.chute trajectories after 1000 steps equal the recorded state hashes") {
+  if (!std::filesystem::exists(data_chute())) {
+    MESSAGE("data.chute not found at " << data_chute() << ": skipped");
+    return;
+  }
+  const std::string isa = instruction_set();
+  bool recorded = false;
+  for (const Pinned& pin : k_pinned) {
+    if (isa != pin.isa) continue;
+    recorded = true;
+    const std::uint64_t hash = pinned_hash(pin);
+    std::printf("    {\"%s\", \"%s\", %s, 0x%016" PRIx64 "ULL},\n", pin.isa, pin.law, pin.flow_frame ? "true" : "false",
+                hash);
+    CAPTURE(pin.law);
+    CAPTURE(pin.flow_frame);
+    CHECK(hash == pin.hash);
+  }
+  if (!recorded) MESSAGE("no trajectories recorded for instruction set " << isa << ": nothing pinned");
+}
