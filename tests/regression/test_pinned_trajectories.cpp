@@ -1,6 +1,6 @@
 // Pinned trajectories: the state hash (positions, velocities, spins, forces and contact history,
 // by id: kernel/state_hash.hpp) after 1000 steps of data.chute, Hooke and Hertz, with the rebuild
-// test in the lab and in the flow frame, and after the first 4000 steps of the README's quick
+// test in the lab and in the flow frame (and Hertz under Gear, Hooke in gather mode), and after the first 4000 steps of the README's quick
 // start (examples/quickstart.toml through the chute driver), equals a recorded value, at every
 // thread count. A change
 // to the kernel that moves one bit of any trajectory fails here; a change that is meant to (a new
@@ -50,25 +50,30 @@ struct Pinned {
   const char* isa;
   const char* law;  // lammps-chute-hooke, lammps-chute-hertz, or quickstart
   bool flow_frame;
+  const char* variant;  // "" (velocity Verlet, scatter), "gear3", or "gather"
   std::uint64_t hash;
 };
 
 // The table this test prints, from a build of the named instruction set.
 constexpr Pinned k_pinned[] = {
-    {"scalar-fma", "lammps-chute-hooke", false, 0xc67612dd53cde78bULL},
-    {"scalar-fma", "lammps-chute-hooke", true, 0x7cae6a950fa4a23aULL},
-    {"scalar-fma", "lammps-chute-hertz", false, 0xb652a4460a56c3c5ULL},
-    {"scalar-fma", "lammps-chute-hertz", true, 0xcd1621d14ec3e020ULL},
-    {"scalar-fma", "quickstart", false, 0xa733cf0bd0c2e73aULL},
+    {"scalar-fma", "lammps-chute-hooke", false, "", 0xc67612dd53cde78bULL},
+    {"scalar-fma", "lammps-chute-hooke", true, "", 0x7cae6a950fa4a23aULL},
+    {"scalar-fma", "lammps-chute-hertz", false, "", 0xb652a4460a56c3c5ULL},
+    {"scalar-fma", "lammps-chute-hertz", true, "", 0xcd1621d14ec3e020ULL},
+    {"scalar-fma", "lammps-chute-hertz", false, "gear3", 0x93cc728b7289dfd7ULL},
+    {"scalar-fma", "lammps-chute-hooke", true, "gather", 0x888d4a3bf44ad1dfULL},
+    {"scalar-fma", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
 };
 
-std::uint64_t data_chute_hash(const char* law, bool flow_frame, std::uint64_t steps) {
+std::uint64_t data_chute_hash(const char* law, bool flow_frame, const std::string& variant, std::uint64_t steps) {
   LammpsData data = read_lammps_data(data_chute(), 2);
   SimulationSettings s;
   s.contact = contact_preset(law);
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
   s.neighbors.flow_frame = flow_frame;
+  if (variant == "gear3") s.integrator = Integrator::gear3;
+  if (variant == "gather") s.accumulation = ForceAccumulation::gather;
   Simulation<3> sim(std::move(data.particles), data.box, s);
   sim.run(steps);
   return state_hash(sim.particles(), sim.contacts());
@@ -92,7 +97,7 @@ std::uint64_t quickstart_hash() {
 
 std::uint64_t pinned_hash(const Pinned& pin) {
   if (std::string(pin.law) == "quickstart") return quickstart_hash();
-  return data_chute_hash(pin.law, pin.flow_frame, 1000);
+  return data_chute_hash(pin.law, pin.flow_frame, pin.variant, 1000);
 }
 
 }  // namespace
@@ -108,10 +113,11 @@ TEST_CASE("data.chute trajectories after 1000 steps equal the recorded state has
     if (isa != pin.isa) continue;
     recorded = true;
     const std::uint64_t hash = pinned_hash(pin);
-    std::printf("    {\"%s\", \"%s\", %s, 0x%016" PRIx64 "ULL},\n", pin.isa, pin.law, pin.flow_frame ? "true" : "false",
-                hash);
+    std::printf("    {\"%s\", \"%s\", %s, \"%s\", 0x%016" PRIx64 "ULL},\n", pin.isa, pin.law,
+                pin.flow_frame ? "true" : "false", pin.variant, hash);
     CAPTURE(pin.law);
     CAPTURE(pin.flow_frame);
+    CAPTURE(pin.variant);
     CHECK(hash == pin.hash);
   }
   if (!recorded) MESSAGE("no trajectories recorded for instruction set " << isa << ": nothing pinned");
