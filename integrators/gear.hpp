@@ -37,28 +37,16 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
-#include "integrators/body_force.hpp"
-#include "integrators/velocity_verlet.hpp"
+#include "kernel/primitives/body_force.hpp"
 #include "kernel/models/contact_kinematics.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/displacement.hpp"
+#include "kernel/primitives/thread_range.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
-
-// Below this many items a parallel region costs more than the sweep it would split.
-inline constexpr std::size_t k_parallel_sweep_min = 4096;
-
-// The size of the enclosing parallel region's team (one when the region is inactive, whatever
-// the maximum thread count).
-inline int team_size() {
-#ifdef _OPENMP
-  return omp_get_num_threads();
-#else
-  return 1;
-#endif
-}
 
 // omega_0 dt below which the Gear step is linearly stable on an undamped spring (see above).
 inline constexpr double k_gear3_stability_bound = 1.4142135623730951;
@@ -206,7 +194,6 @@ double gear_sweep_in(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, 
   const double* __restrict ry = ref.y.data();
   const double* __restrict rz = ref.z.data();
   const FlowFrame flow = ref.flow;
-  const double gx = body.g_x, gy = body.g_y, gz = body.g_z;
   double max_disp_sq = 0.0;
 #pragma omp simd reduction(max : max_disp_sq)
   for (std::size_t i = range.begin; i < range.end; ++i) {
@@ -232,15 +219,7 @@ double gear_sweep_in(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, 
       const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
       max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     }
-    if constexpr (k_reset) {
-      const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0
-      fx[i] = m * gx;
-      fy[i] = m * gy;
-      fz[i] = m * gz;
-      tx[i] = 0.0;
-      ty[i] = 0.0;
-      tz[i] = 0.0;
-    }
+    if constexpr (k_reset) reset_to_body_force(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
   }
   return max_disp_sq;
 }
@@ -289,6 +268,59 @@ struct GearHistoryLaw : Law {
       out.torque_j = select(established, out.torque_j, fresh.torque_j);
     }
   }
+};
+
+}  // namespace dem
+
+namespace dem {
+
+// Gear3 as the step's integrator policy (integrators/integrator.hpp names the interface): the
+// derivative columns beside the particles, carried through every reorder; forces through
+// GearHistoryLaw; stable for omega_0 dt < sqrt(2), that is below k_gear3_stability_bound / 2 of
+// velocity Verlet's limit (which is taken at omega_0 dt = 2).
+class Gear3 {
+ public:
+  static constexpr const char* k_name = "Gear";
+  static constexpr const char* k_stability = "omega_0 dt < sqrt(2)";
+
+  template <class Law>
+  static GearHistoryLaw<Law> force_law(const Law& law) { return GearHistoryLaw<Law>{law}; }
+  static double dt_limit(double verlet_limit) { return verlet_limit * 0.5 * k_gear3_stability_bound; }
+
+  // Starts from the forces in the columns, unless columns were restored (a resumed run).
+  template <int Dim>
+  void start(const ParticleColumns<Dim>& p) {
+    if (columns_.empty()) columns_.start_from(p);
+  }
+  void restore(GearColumns columns) { columns_ = std::move(columns); }
+  bool carries_columns() const { return !columns_.empty(); }
+  void follow_reorder(const std::vector<ParticleIndex>& new_slot) { columns_.scatter(new_slot); }
+  std::size_t bytes() const { return columns_.bytes(); }
+  const GearColumns& columns() const { return columns_; }
+  GearColumns& columns() { return columns_; }
+
+  template <int Dim>
+  double begin_run(ParticleColumns<Dim>& p, double dt, const DisplacementReference& ref) {
+    factors_ = GearFactors(dt);
+    return gear_predict_all(p, columns_, dt, ref);
+  }
+  // Corrects the step and predicts the next.
+  template <int Dim>
+  double between_steps(ParticleColumns<Dim>& p, IndexRange range, double, const DisplacementReference& ref,
+                       const BodyForce& body) {
+    return gear_sweep<Dim, true, true>(p, columns_, range, factors_, ref, body);
+  }
+  // The last step of a run only corrects, so between run() calls the columns hold the corrected
+  // state, as for velocity Verlet.
+  template <int Dim>
+  void end_run(ParticleColumns<Dim>& p, IndexRange range, double, const DisplacementReference& ref,
+               const BodyForce& body) {
+    gear_sweep<Dim, true, false>(p, columns_, range, factors_, ref, body);
+  }
+
+ private:
+  GearColumns columns_;
+  GearFactors factors_{1.0};
 };
 
 }  // namespace dem

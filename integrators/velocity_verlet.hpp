@@ -19,35 +19,12 @@
 #include <cstdint>
 #include <vector>
 
-#include "integrators/body_force.hpp"
-#include "kernel/flow_profile.hpp"
-#include "kernel/periodic_box.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/body_force.hpp"
+#include "kernel/primitives/displacement.hpp"
+#include "kernel/primitives/thread_range.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
-
-// Positions at the last neighbour build, and the flow frame the displacement is measured in
-// (inactive: the lab frame).
-struct DisplacementReference {
-  const Column<double>& x;
-  const Column<double>& y;
-  const Column<double>& z;
-  FlowFrame flow{};
-};
-
-// Squared displacement of slot i at (x, y, z) from its reference (rx, ry, rz), in the flow
-// frame if InFlowFrame (kernel/flow_profile.hpp); x*x + z*z first, then y*y. In 2D y and ry are
-// not used (the y columns hold zeros; their loads are dead and dropped).
-template <int Dim, bool InFlowFrame>
-inline double displacement_sq(const FlowFrame& flow, std::size_t i, double x, double y, double z, double rx, double ry,
-                              double rz) {
-  double dx = x - rx, dy = Dim == 3 ? y - ry : 0.0;
-  const double dz = z - rz;
-  if constexpr (InFlowFrame) flow.remove_carry(i, dx, dy);
-  const double xz = dx * dx + dz * dz;
-  return Dim == 3 ? xz + dy * dy : xz;
-}
 
 template <int Dim>
 inline void half_kick(ParticleColumns<Dim>& p, std::size_t i, double half_dt) {
@@ -77,26 +54,6 @@ inline double drift(ParticleColumns<Dim>& p, std::size_t i, double dt, const Dis
   if (ref.flow.active())
     return displacement_sq<Dim, true>(ref.flow, i, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
   return displacement_sq<Dim, false>(ref.flow, i, p.pos_x[i], p.pos_y[i], p.pos_z[i], ref.x[i], ref.y[i], ref.z[i]);
-}
-
-// Brings every particle back into [0, L) in x (and y), counting crossings in the image columns.
-template <int Dim>
-void wrap_into_box(ParticleColumns<Dim>& p, const PeriodicBox& box) {
-  const std::size_t n = p.size();
-#pragma omp parallel for schedule(static)
-  for (std::size_t i = 0; i < n; ++i) {
-    PeriodicBox::wrap(p.pos_x[i], p.image_x[i], box.length_x);
-    if constexpr (Dim == 3) PeriodicBox::wrap(p.pos_y[i], p.image_y[i], box.length_y);
-  }
-}
-
-template <int Dim>
-inline void reset_to_body_force(ParticleColumns<Dim>& p, std::size_t i, const BodyForce& body) {
-  const double m = p.inv_mass[i] > 0.0 ? p.mass[i] : 0.0;  // frozen <=> inv_mass = 0
-  p.force_x[i] = m * body.g_x;
-  p.force_y[i] = m * body.g_y;
-  p.force_z[i] = m * body.g_z;
-  p.torque_x[i] = p.torque_y[i] = p.torque_z[i] = 0.0;
 }
 
 // First half of a step on all particles (the first step of a run); returns the largest squared
@@ -142,7 +99,6 @@ double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange rang
   const double* __restrict ry = ref.y.data();
   const double* __restrict rz = ref.z.data();
   const FlowFrame flow = ref.flow;
-  const double gx = body.g_x, gy = body.g_y, gz = body.g_z;
   double max_disp_sq = 0.0;
 #pragma omp simd reduction(max : max_disp_sq)
   for (std::size_t i = range.begin; i < range.end; ++i) {
@@ -166,13 +122,7 @@ double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange rang
     }
     const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
     max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
-    const double m = inv_m[i] > 0.0 ? mass[i] : 0.0;  // frozen <=> inv_mass = 0 (a byte test would not vectorise)
-    fx[i] = m * gx;
-    fy[i] = m * gy;
-    fz[i] = m * gz;
-    tx[i] = 0.0;
-    ty[i] = 0.0;
-    tz[i] = 0.0;
+    reset_to_body_force(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
   }
   return max_disp_sq;
 }
@@ -188,5 +138,42 @@ template <int Dim>
 void velocity_verlet_second_half(ParticleColumns<Dim>& p, IndexRange range, double dt) {
   for (std::size_t i = range.begin; i < range.end; ++i) half_kick(p, i, 0.5 * dt);
 }
+
+}  // namespace dem
+
+namespace dem {
+
+// Velocity Verlet as the step's integrator policy (integrators/integrator.hpp names the interface).
+// Stable for omega_0 dt < 2; the dashpot sees the mid-step velocity (damping first order in dt).
+// No columns beyond the particles'.
+struct VelocityVerlet {
+  static constexpr const char* k_name = "velocity Verlet";
+  static constexpr const char* k_stability = "omega_0 dt < 2";
+
+  template <class Law>
+  static const Law& force_law(const Law& law) { return law; }
+  static double dt_limit(double verlet_limit) { return verlet_limit; }
+
+  template <int Dim>
+  void start(const ParticleColumns<Dim>&) {}
+  bool carries_columns() const { return false; }
+  void follow_reorder(const std::vector<ParticleIndex>&) {}
+  std::size_t bytes() const { return 0; }
+
+  template <int Dim>
+  double begin_run(ParticleColumns<Dim>& p, double dt, const DisplacementReference& ref) {
+    return velocity_verlet_first_half(p, dt, ref);
+  }
+  template <int Dim>
+  double between_steps(ParticleColumns<Dim>& p, IndexRange range, double dt, const DisplacementReference& ref,
+                       const BodyForce& body) const {
+    return velocity_verlet_between_steps(p, range, dt, ref, body);
+  }
+  template <int Dim>
+  void end_run(ParticleColumns<Dim>& p, IndexRange range, double dt, const DisplacementReference&,
+               const BodyForce&) const {
+    velocity_verlet_second_half(p, range, dt);
+  }
+};
 
 }  // namespace dem

@@ -1,5 +1,5 @@
 // The size of the last-level cache, for choices that depend on whether a system's columns stay
-// cached between steps (the prefetches and the pool packing of contact_forces.hpp).
+// cached between steps (the prefetches and the pool packing of force_stage.hpp).
 #pragma once
 
 #include <cstddef>

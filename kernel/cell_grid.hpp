@@ -25,7 +25,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {

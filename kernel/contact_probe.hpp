@@ -5,9 +5,9 @@
 
 #include <cstddef>
 
-#include "kernel/contact_forces.hpp"
+#include "kernel/models/contact_kinematics.hpp"
 #include "kernel/contact_table.hpp"
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {

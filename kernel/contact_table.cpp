@@ -2,7 +2,7 @@
 
 #include <algorithm>
 
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/thread_range.hpp"
 
 namespace dem {
 namespace {
@@ -10,10 +10,10 @@ namespace {
 // Where each of `chunks` chunks begins as a fraction of the total estimated cost: the sum of the
 // shares before it (t / chunks while chunk_share is unset); one entry more for the end.
 std::vector<double> share_starts(const ContactTable& table, std::size_t chunks) {
-  const bool set = table.chunk_share.size() == chunks;
+  const bool set = table.plan.chunk_share.size() == chunks;
   std::vector<double> start(chunks + 1, 0.0);
   for (std::size_t t = 0; t < chunks; ++t)
-    start[t + 1] = start[t] + (set ? table.chunk_share[t] : 1.0 / static_cast<double>(chunks));
+    start[t + 1] = start[t] + (set ? table.plan.chunk_share[t] : 1.0 / static_cast<double>(chunks));
   return start;
 }
 
@@ -59,14 +59,14 @@ std::vector<std::size_t> balanced_boundaries(const ContactTable& table, int thre
 // Before a partition into `chunks` chunks: the shares the timings since the last one imply; equal
 // shares when the chunk count changes; with balancing off, the shares as they are.
 void update_chunk_shares(ContactTable& table, std::size_t chunks) {
-  std::vector<double>& share = table.chunk_share;
-  const std::vector<double>& seconds = table.chunk_seconds;
-  const bool timed = table.balance_by_time && share.size() == chunks && seconds.size() == chunks &&
+  std::vector<double>& share = table.plan.chunk_share;
+  const std::vector<double>& seconds = table.plan.chunk_seconds;
+  const bool timed = table.plan.balance_by_time && share.size() == chunks && seconds.size() == chunks &&
                      std::all_of(seconds.begin(), seconds.end(), [](double s) { return s > 0.0; });
   if (!timed) {
     if (share.size() != chunks) {
       share.assign(chunks, 1.0 / static_cast<double>(chunks));
-      table.chunk_share_timed = false;
+      table.plan.chunk_share_timed = false;
     }
   } else {
     // Chunk t did share[t] of the work in seconds[t]: its thread's speed is share[t] / seconds[t],
@@ -79,14 +79,14 @@ void update_chunk_shares(ContactTable& table, std::size_t chunks) {
     const double floor = 0.25 / static_cast<double>(chunks);
     // The first timing replaces the equal start; later ones go half way, so that one noisy
     // interval cannot swing the cut.
-    const double keep = table.chunk_share_timed ? 0.5 : 0.0;
+    const double keep = table.plan.chunk_share_timed ? 0.5 : 0.0;
     double sum = 0.0;
     for (std::size_t t = 0; t < chunks; ++t)
       sum += share[t] = std::max(floor, keep * share[t] + (1.0 - keep) * speed[t] / speed_sum);
-    table.chunk_share_timed = true;
+    table.plan.chunk_share_timed = true;
     for (double& s : share) s /= sum;
   }
-  table.chunk_seconds.assign(chunks, 0.0);
+  table.plan.chunk_seconds.assign(chunks, 0.0);
 }
 
 }  // namespace
@@ -94,22 +94,22 @@ void update_chunk_shares(ContactTable& table, std::size_t chunks) {
 void plan_ownership(ContactTable& table) {
   const std::size_t n = table.row_start.size() - 1, pairs = table.size();
   const std::size_t threads = table.chunks();
-  table.own_start.assign(threads + 1, n);
-  table.own_start[0] = 0;
+  table.plan.own_start.assign(threads + 1, n);
+  table.plan.own_start[0] = 0;
   for (std::size_t t = 1; t < threads; ++t)
-    table.own_start[t] = table.chunk_start[t] < pairs ? table.pair_i[table.chunk_start[t]] : n;
+    table.plan.own_start[t] = table.plan.chunk_start[t] < pairs ? table.pair_i[table.plan.chunk_start[t]] : n;
   // shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
   // (a row split with the previous chunk) and the partners that reach past its own range (the
   // next particles, and across the periodic wrap the last ones) can be.
   // Each chunk lists the particles it names outside its own range (a band at its end and the
   // periodic wrap: a few per cent of the particles), in parallel; the marks are set after.
-  std::vector<std::uint8_t>& shared = table.shared;
+  std::vector<std::uint8_t>& shared = table.plan.shared;
   shared.assign(n, 0);
   std::vector<std::vector<ParticleIndex>> outside(threads);
 #pragma omp parallel for schedule(static, 1) num_threads(static_cast<int>(threads))
   for (std::size_t t = 0; t < threads; ++t) {
-    const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
-    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
+    const std::size_t lo = table.plan.own_start[t], hi = table.plan.own_start[t + 1];
+    for (std::size_t c = table.plan.chunk_start[t]; c < table.plan.chunk_start[t + 1]; ++c) {
       const ParticleIndex i = table.pair_i[c], j = table.pair_j[c];
       if (i < lo || i >= hi) outside[t].push_back(i);
       if (j < lo || j >= hi) outside[t].push_back(j);
@@ -119,34 +119,34 @@ void plan_ownership(ContactTable& table) {
     for (ParticleIndex q : list) shared[q] = 1;
   // The lowest chunk that names each particle adds its shares into the columns; chunk t counts the
   // sides of its touching pairs that it will defer, to size its DeferredShares.
-  table.first_chunk.assign(n, 0);
-  table.deferred_sides.assign(threads, 0);
+  table.plan.first_chunk.assign(n, 0);
+  table.plan.deferred_sides.assign(threads, 0);
   for (std::size_t t = threads; t-- > 1;)
-    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
-      table.first_chunk[table.pair_i[c]] = static_cast<std::uint16_t>(t);
-      table.first_chunk[table.pair_j[c]] = static_cast<std::uint16_t>(t);
+    for (std::size_t c = table.plan.chunk_start[t]; c < table.plan.chunk_start[t + 1]; ++c) {
+      table.plan.first_chunk[table.pair_i[c]] = static_cast<std::uint16_t>(t);
+      table.plan.first_chunk[table.pair_j[c]] = static_cast<std::uint16_t>(t);
     }
-  for (std::size_t c = table.chunk_start[0]; c < table.chunk_start[1]; ++c)
-    table.first_chunk[table.pair_i[c]] = table.first_chunk[table.pair_j[c]] = 0;
+  for (std::size_t c = table.plan.chunk_start[0]; c < table.plan.chunk_start[1]; ++c)
+    table.plan.first_chunk[table.pair_i[c]] = table.plan.first_chunk[table.pair_j[c]] = 0;
 #pragma omp parallel for schedule(static, 1) num_threads(static_cast<int>(threads))
   for (std::size_t t = 1; t < threads; ++t) {
     std::size_t sides = 0;
-    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
-      if (table.touching(c)) sides += (table.first_chunk[table.pair_i[c]] != t) + (table.first_chunk[table.pair_j[c]] != t);
-    table.deferred_sides[t] = sides + sides / 4 + 64;  // room for contacts that begin before the next build
+    for (std::size_t c = table.plan.chunk_start[t]; c < table.plan.chunk_start[t + 1]; ++c)
+      if (table.touching(c)) sides += (table.plan.first_chunk[table.pair_i[c]] != t) + (table.plan.first_chunk[table.pair_j[c]] != t);
+    table.plan.deferred_sides[t] = sides + sides / 4 + 64;  // room for contacts that begin before the next build
   }
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
   // in setup than it saves in cache misses.
   constexpr std::size_t k_shortest_run = 64;
-  table.streamed.assign(threads, {});
+  table.plan.streamed.assign(threads, {});
   std::vector<IndexRange> rest;  // every particle not streamed, in slot order
   for (std::size_t t = 0; t < threads; ++t) {
-    const std::size_t lo = table.own_start[t], hi = table.own_start[t + 1];
+    const std::size_t lo = table.plan.own_start[t], hi = table.plan.own_start[t + 1];
     for (std::size_t p = lo; p < hi;) {
       std::size_t q = p;
       while (q < hi && shared[q] == shared[p]) ++q;
       if (!shared[p] && q - p >= k_shortest_run)
-        table.streamed[t].push_back({p, q});
+        table.plan.streamed[t].push_back({p, q});
       else if (!rest.empty() && rest.back().end == p)
         rest.back().end = q;
       else
@@ -163,14 +163,14 @@ void plan_ownership(ContactTable& table) {
   cut[0] = 0;
   for (std::size_t t = 1; t < threads; ++t)
     cut[t] = std::min(total, static_cast<std::size_t>(start_share[t] * static_cast<double>(total)));
-  table.deferred.assign(threads, {});
+  table.plan.deferred.assign(threads, {});
   std::size_t counted = 0;  // particles of `rest` before run r
   for (const IndexRange& r : rest) {
     const std::size_t length = r.end - r.begin;
     for (std::size_t t = 0; t < threads; ++t) {
       const std::size_t lo = std::max(counted, cut[t]);
       const std::size_t hi = std::min(counted + length, cut[t + 1]);
-      if (lo < hi) table.deferred[t].push_back({r.begin + (lo - counted), r.begin + (hi - counted)});
+      if (lo < hi) table.plan.deferred[t].push_back({r.begin + (lo - counted), r.begin + (hi - counted)});
     }
     counted += length;
   }
@@ -179,46 +179,31 @@ void plan_ownership(ContactTable& table) {
 void partition_chunks(ContactTable& table, int threads, double contact_weight) {
   update_chunk_shares(table, static_cast<std::size_t>(threads));
   std::vector<std::size_t> start = balanced_boundaries(table, threads, contact_weight);
-  std::vector<std::vector<Vec3>> pools(threads);
+  std::vector<HistoryPool> pools(threads);
   std::size_t old_chunk = 0;
   for (int t = 0; t < threads; ++t) {
     for (std::size_t c = start[t]; c < start[t + 1]; ++c) {
       std::uint32_t& h = table.history[c];
       if (h >= ContactTable::k_touching_without_history) continue;
-      while (c >= table.chunk_start[old_chunk + 1]) ++old_chunk;
-      pools[t].push_back(table.pools[old_chunk][h]);
-      h = static_cast<std::uint32_t>(pools[t].size() - 1);
+      while (c >= table.plan.chunk_start[old_chunk + 1]) ++old_chunk;
+      pools[t].entries.push_back(table.pools[old_chunk].entries[h]);
+      h = static_cast<std::uint32_t>(pools[t].entries.size() - 1);
     }
   }
-  table.chunk_start = std::move(start);
+  table.plan.chunk_start = std::move(start);
   table.pools = std::move(pools);
-  table.free_handles.assign(threads, {});
   plan_ownership(table);
-}
-
-void pack_pool(std::vector<Vec3>& pool, std::vector<std::uint32_t>& free_handles, std::uint32_t* history,
-               IndexRange chunk) {
-  std::vector<Vec3> packed;
-  packed.reserve(pool.capacity());  // the same room: packing must not shrink what growth reserved
-  for (std::size_t c = chunk.begin; c < chunk.end; ++c) {
-    std::uint32_t& h = history[c];
-    if (h >= ContactTable::k_touching_without_history) continue;
-    packed.push_back(pool[h]);
-    h = static_cast<std::uint32_t>(packed.size() - 1);
-  }
-  pool.swap(packed);
-  free_handles.clear();
 }
 
 void build_gather_index(ContactTable& table, std::size_t particles) {
   const std::size_t pairs = table.size();
-  table.col_start.assign(particles + 1, 0);
-  for (std::size_t c = 0; c < pairs; ++c) ++table.col_start[table.pair_j[c] + 1];
-  for (std::size_t i = 0; i < particles; ++i) table.col_start[i + 1] += table.col_start[i];
-  table.col_pairs.resize(pairs);
-  std::vector<std::uint32_t> fill(table.col_start.begin(), table.col_start.end() - 1);
-  for (std::size_t c = 0; c < pairs; ++c) table.col_pairs[fill[table.pair_j[c]]++] = static_cast<std::uint32_t>(c);
-  table.pair_result.resize(pairs);
+  table.gather.col_start.assign(particles + 1, 0);
+  for (std::size_t c = 0; c < pairs; ++c) ++table.gather.col_start[table.pair_j[c] + 1];
+  for (std::size_t i = 0; i < particles; ++i) table.gather.col_start[i + 1] += table.gather.col_start[i];
+  table.gather.col_pairs.resize(pairs);
+  std::vector<std::uint32_t> fill(table.gather.col_start.begin(), table.gather.col_start.end() - 1);
+  for (std::size_t c = 0; c < pairs; ++c) table.gather.col_pairs[fill[table.pair_j[c]]++] = static_cast<std::uint32_t>(c);
+  table.gather.pair_result.resize(pairs);
 }
 
 std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex>& slot_of_id,
@@ -243,19 +228,18 @@ std::size_t restore_history(ContactTable& table, const std::vector<ParticleIndex
   for (std::size_t k = 0; k < carried.size(); ++k)
     if (found[k] != none) table.history[found[k]] = 0;
   update_chunk_shares(table, static_cast<std::size_t>(threads));
-  table.chunk_start = balanced_boundaries(table, threads, 7.0);
+  table.plan.chunk_start = balanced_boundaries(table, threads, 7.0);
   table.pools.assign(threads, {});
-  table.free_handles.assign(threads, {});
   // Thread t fills chunk t's pool, in carried order (the same pools as one serial pass).
 #pragma omp parallel for schedule(static, 1) num_threads(threads)
   for (int t = 0; t < threads; ++t) {
-    const std::size_t lo = table.chunk_start[t], hi = table.chunk_start[t + 1];
+    const std::size_t lo = table.plan.chunk_start[t], hi = table.plan.chunk_start[t + 1];
     auto mine = [&](std::size_t k) { return found[k] != none && found[k] >= lo && found[k] < hi; };
     std::size_t count = 0;
     for (std::size_t k = 0; k < carried.size(); ++k) count += mine(k);
     // Room for a fifth more, so the pool rarely grows before the next build (growth doubles a
     // vector's capacity, and memory).
-    std::vector<Vec3>& pool = table.pools[t];
+    std::vector<Vec3>& pool = table.pools[t].entries;
     pool.reserve(count + count / 5 + 64);
     for (std::size_t k = 0; k < carried.size(); ++k) {
       if (!mine(k)) continue;

@@ -3,12 +3,12 @@
 // Every particle's force is its body force plus its contacts' shares added one by one in pair
 // order, whatever the thread count and wherever the chunks are cut. Pairs are sorted by pair_i
 // and pair_j > pair_i, so a particle's shares come in pair order through the chunks in chunk
-// order: the lowest chunk naming it (ContactTable::first_chunk) adds its shares straight into the
+// order: the lowest chunk naming it (ChunkPlan::first_chunk) adds its shares straight into the
 // columns, and every later chunk appends its shares here, in its pair order, to be added after
 // the barrier in chunk order. Only the particles that two chunks name (a band at each chunk
 // boundary and across the periodic wrap) have deferred shares: a few per cent of the contacts.
 // No atomics, and the result is the bits of one thread: that is what lets the chunks be cut by
-// measured speed (ContactTable::chunk_share).
+// measured speed (ChunkPlan::chunk_share).
 #pragma once
 
 #include <algorithm>

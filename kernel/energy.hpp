@@ -4,7 +4,7 @@
 #include <cstddef>
 
 #include "kernel/contact_table.hpp"
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 
 namespace dem {
 

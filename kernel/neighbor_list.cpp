@@ -5,9 +5,9 @@
 #include <stdexcept>
 #include <string>
 
-#include "integrators/velocity_verlet.hpp"
+#include "kernel/primitives/wrap_into_box.hpp"
 #include "kernel/simd_double8.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/thread_range.hpp"
 
 namespace dem {
 

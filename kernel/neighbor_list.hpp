@@ -6,7 +6,7 @@
 // the table is rebuilt before any particle has moved more than skin/2 since then, so such a pair
 // cannot touch. With flow_frame, for each interval between builds where it should last longer,
 // the displacement is measured from the mean flow carried since the build, and the test widened
-// by the flow's shear (kernel/flow_profile.hpp has the proof). Pairs of two frozen particles are
+// by the flow's shear (kernel/primitives/flow_profile.hpp has the proof). Pairs of two frozen particles are
 // never listed.
 #pragma once
 
@@ -15,10 +15,10 @@
 #include <vector>
 
 #include "kernel/cell_grid.hpp"
-#include "kernel/flow_profile.hpp"
+#include "kernel/primitives/flow_profile.hpp"
 #include "kernel/contact_table.hpp"
-#include "kernel/periodic_box.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/periodic_box.hpp"
+#include "kernel/primitives/thread_range.hpp"
 
 namespace dem {
 
@@ -53,7 +53,7 @@ class NeighborList {
 
   // True when the table may miss a contact after this step: in the lab frame, when some particle
   // moved more than skin/2 since the last build; in the flow frame, when (1 + t G)(a + 2 E) is
-  // above a + skin (kernel/flow_profile.hpp). max_displacement_sq: the largest squared
+  // above a + skin (kernel/primitives/flow_profile.hpp). max_displacement_sq: the largest squared
   // displacement E^2, as the integrator measures it in displacement_frame(); elapsed: t, the time
   // since the build.
   bool due(double max_displacement_sq, double elapsed) const {

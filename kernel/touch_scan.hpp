@@ -21,7 +21,7 @@
 #include "kernel/simd_double8.hpp"
 #endif
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_id.hpp"
 
 namespace dem {
@@ -39,7 +39,7 @@ struct TouchingBlock {
   std::size_t count = 0;
 };
 
-// Prefetches for systems too large for the caches (contact_forces.hpp), issued as the scan
+// Prefetches for systems too large for the caches (force_stage.hpp), issued as the scan
 // advances. The partners' leading edge: every column's lines up to `ahead` slots beyond the
 // furthest partner seen, each line once; `next` is the first slot not yet prefetched, and a
 // partner more than `far` slots beyond its row (across the periodic wrap) does not move the edge.

@@ -21,6 +21,7 @@
 
 #include "column.hpp"
 #include "particle_id.hpp"
+#include "vec3.hpp"
 
 namespace dem {
 
@@ -117,5 +118,19 @@ struct ParticleColumns {
     return total;
   }
 };
+
+// A vector column's value at slot i: 3D all axes, 2D x and z (y is zero there).
+template <int Dim>
+inline Vec3 load_vec(const Column<double>& x, const Column<double>& y, const Column<double>& z, std::size_t i) {
+  if constexpr (Dim == 3) return {x[i], y[i], z[i]};
+  return {x[i], 0.0, z[i]};
+}
+
+// A spin column's value at slot i: 3D all axes, 2D only about y.
+template <int Dim>
+inline Vec3 load_spin(const Column<double>& x, const Column<double>& y, const Column<double>& z, std::size_t i) {
+  if constexpr (Dim == 3) return {x[i], y[i], z[i]};
+  return {0.0, y[i], 0.0};
+}
 
 }  // namespace dem

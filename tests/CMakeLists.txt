@@ -31,3 +31,7 @@ add_subdirectory(chute)
 # The regression tooling (bench/ab_benchmarks.py, bench/compare_benchmarks.sh) on stand-in data.
 add_test(NAME bench_tools_py COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/bench/test_ab_benchmarks.py)
 set_tests_properties(bench_tools_py PROPERTIES LABELS unit)
+
+# The folders include one way (docs/architecture.md).
+add_test(NAME layers COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/check_layers.py)
+set_tests_properties(layers PROPERTIES LABELS unit)

@@ -27,7 +27,7 @@
 
 #include "kernel/energy.hpp"
 #include "kernel/simulation.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/thread_range.hpp"
 #include "tools/lammps_data.hpp"
 
 namespace {
@@ -92,7 +92,7 @@ int run(const Options& o) {
 
   const auto t_setup = std::chrono::steady_clock::now();
   dem::Simulation<3> sim(std::move(data.particles), data.box, s);
-  sim.contacts().balance_by_time = !o.even_split;
+  sim.contacts().plan.balance_by_time = !o.even_split;
   const double setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_setup).count();
   if (!o.dump_first.empty()) dem::write_lammps_dump(o.dump_first, sim.particles(), sim.box(), sim.steps_done());
 

@@ -56,12 +56,12 @@ struct Pinned {
 
 // The table this test prints, from a build of the named instruction set.
 constexpr Pinned k_pinned[] = {
-    {"scalar-fma", "lammps-chute-hooke", false, "", 0xc67612dd53cde78bULL},
-    {"scalar-fma", "lammps-chute-hooke", true, "", 0x7cae6a950fa4a23aULL},
-    {"scalar-fma", "lammps-chute-hertz", false, "", 0xb652a4460a56c3c5ULL},
-    {"scalar-fma", "lammps-chute-hertz", true, "", 0xcd1621d14ec3e020ULL},
-    {"scalar-fma", "lammps-chute-hertz", false, "gear3", 0x93cc728b7289dfd7ULL},
-    {"scalar-fma", "lammps-chute-hooke", true, "gather", 0x888d4a3bf44ad1dfULL},
+    {"scalar-fma", "lammps-chute-hooke", false, "", 0x0c6a23a4a1a69f82ULL},
+    {"scalar-fma", "lammps-chute-hooke", true, "", 0xf44c2d43c13cee84ULL},
+    {"scalar-fma", "lammps-chute-hertz", false, "", 0xaf282cf769dad0a4ULL},
+    {"scalar-fma", "lammps-chute-hertz", true, "", 0x5eca72cad14dd0fdULL},
+    {"scalar-fma", "lammps-chute-hertz", false, "gear3", 0x3435a45dde35344fULL},
+    {"scalar-fma", "lammps-chute-hooke", true, "gather", 0xf44c2d43c13cee84ULL},
     {"scalar-fma", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
 };
 

@@ -9,9 +9,9 @@
 #include <utility>
 #include <vector>
 
-#include "integrators/body_force.hpp"
+#include "kernel/primitives/body_force.hpp"
 #include "kernel/contact_table.hpp"
-#include "kernel/contact_forces.hpp"
+#include "kernel/force_stage.hpp"
 #include "kernel/contact_probe.hpp"
 #include "kernel/simulation.hpp"
 

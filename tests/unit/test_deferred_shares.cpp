@@ -48,16 +48,16 @@ Outcome run(int threads, const std::vector<double>& shares) {
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
   if (!shares.empty()) {
-    table.balance_by_time = false;
-    table.chunk_share = shares;
+    table.plan.balance_by_time = false;
+    table.plan.chunk_share = shares;
     partition_chunks(table, threads);
   }
   sim.run(300);
   CHECK(sim.neighbors().builds() >= 3);
   CHECK(kernel_vs_reference_difference(sim) < 1e-12);
   std::size_t deferring = 0;
-  for (std::size_t t = 1; t < table.chunks(); ++t) deferring += table.deferred_sides[t] > 64;
-  return {state_hash(sim.particles(), table), table.chunks() > 1 ? table.chunk_start[1] : 0, deferring};
+  for (std::size_t t = 1; t < table.chunks(); ++t) deferring += table.plan.deferred_sides[t] > 64;
+  return {state_hash(sim.particles(), table), table.chunks() > 1 ? table.plan.chunk_start[1] : 0, deferring};
 }
 
 }  // namespace
@@ -99,19 +99,19 @@ TEST_CASE("first_chunk is the lowest chunk naming each particle") {
   const ScopedThreadCount count(1);
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
-  table.balance_by_time = false;
-  table.chunk_share = {0.25, 0.4, 0.35};
+  table.plan.balance_by_time = false;
+  table.plan.chunk_share = {0.25, 0.4, 0.35};
   partition_chunks(table, 3);
   const std::size_t n = sim.particles().size();
   std::vector<std::size_t> lowest(n, table.chunks());
   for (std::size_t t = 0; t < table.chunks(); ++t)
-    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c)
+    for (std::size_t c = table.plan.chunk_start[t]; c < table.plan.chunk_start[t + 1]; ++c)
       for (std::size_t q : {std::size_t{table.pair_i[c]}, std::size_t{table.pair_j[c]}}) lowest[q] = std::min(lowest[q], t);
   std::size_t named_by_several = 0;
   for (std::size_t q = 0; q < n; ++q) {
     if (lowest[q] == table.chunks()) continue;  // in no pair
-    REQUIRE(table.first_chunk[q] == lowest[q]);
-    named_by_several += table.shared[q];
+    REQUIRE(table.plan.first_chunk[q] == lowest[q]);
+    named_by_several += table.plan.shared[q];
   }
   CHECK(named_by_several > 0);
 }
@@ -120,24 +120,24 @@ TEST_CASE("the cut between chunks follows the measured speed, half way after the
   const ScopedThreadCount count(1);
   Simulation<3> sim = dense_chute_packing();
   ContactTable& table = sim.contacts();
-  table.chunk_share.clear();
-  table.chunk_seconds.clear();
+  table.plan.chunk_share.clear();
+  table.plan.chunk_seconds.clear();
   partition_chunks(table, 2);  // no timings yet: equal shares
-  REQUIRE(table.chunk_share.size() == 2);
-  CHECK(table.chunk_share[0] == doctest::Approx(0.5));
+  REQUIRE(table.plan.chunk_share.size() == 2);
+  CHECK(table.plan.chunk_share[0] == doctest::Approx(0.5));
   // Chunk 1 took three times as long for the same work: its thread is three times slower.
-  table.chunk_seconds = {1.0, 3.0};
+  table.plan.chunk_seconds = {1.0, 3.0};
   partition_chunks(table, 2);
-  CHECK(table.chunk_share[0] == doctest::Approx(0.75));
-  CHECK(table.chunk_share[1] == doctest::Approx(0.25));
+  CHECK(table.plan.chunk_share[0] == doctest::Approx(0.75));
+  CHECK(table.plan.chunk_share[1] == doctest::Approx(0.25));
   // Now equal times: the shares are right and stay.
-  table.chunk_seconds = {2.0, 2.0};
+  table.plan.chunk_seconds = {2.0, 2.0};
   partition_chunks(table, 2);
-  CHECK(table.chunk_share[0] == doctest::Approx(0.75));
+  CHECK(table.plan.chunk_share[0] == doctest::Approx(0.75));
   // Later timings go half way: chunk 0 now took twice as long (speeds 0.375 and 0.25).
-  table.chunk_seconds = {2.0, 1.0};
+  table.plan.chunk_seconds = {2.0, 1.0};
   partition_chunks(table, 2);
-  CHECK(table.chunk_share[0] == doctest::Approx(0.5 * 0.75 + 0.5 * 0.6));
+  CHECK(table.plan.chunk_share[0] == doctest::Approx(0.5 * 0.75 + 0.5 * 0.6));
   // The cut is where the shares say: chunk 0's estimated cost (1 per pair, 7 more per touching
   // pair) is its share of the total, to within the 8-pair rounding of a boundary.
   auto cost_before = [&](std::size_t end) {
@@ -146,18 +146,18 @@ TEST_CASE("the cut between chunks follows the measured speed, half way after the
     return cost;
   };
   const double total = cost_before(table.size());
-  CHECK(std::abs(cost_before(table.chunk_start[1]) - table.chunk_share[0] * total) <= 8.0 * 8.0);
+  CHECK(std::abs(cost_before(table.plan.chunk_start[1]) - table.plan.chunk_share[0] * total) <= 8.0 * 8.0);
   // A thread that keeps stalling keeps about a quarter of an equal share.
   for (int k = 0; k < 10; ++k) {
-    table.chunk_seconds = {1.0, 1e9};
+    table.plan.chunk_seconds = {1.0, 1e9};
     partition_chunks(table, 2);
   }
-  CHECK(table.chunk_share[1] >= 0.125 / 1.125);
-  CHECK(table.chunk_share[1] < 0.125);
+  CHECK(table.plan.chunk_share[1] >= 0.125 / 1.125);
+  CHECK(table.plan.chunk_share[1] < 0.125);
   // Balancing off: the shares stay as set, whatever the timings.
-  table.balance_by_time = false;
-  table.chunk_share = {0.3, 0.7};
-  table.chunk_seconds = {1.0, 5.0};
+  table.plan.balance_by_time = false;
+  table.plan.chunk_share = {0.3, 0.7};
+  table.plan.chunk_seconds = {1.0, 5.0};
   partition_chunks(table, 2);
-  CHECK(table.chunk_share[0] == 0.3);
+  CHECK(table.plan.chunk_share[0] == 0.3);
 }

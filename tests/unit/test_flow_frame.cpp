@@ -1,4 +1,4 @@
-// The rebuild test in the frame of the mean flow (kernel/flow_profile.hpp): the measured profile,
+// The rebuild test in the frame of the mean flow (kernel/primitives/flow_profile.hpp): the measured profile,
 // its shear bound, and the guarantee that matters, that no touching pair is ever missing from the
 // table, on a packing sheared much faster than a chute.
 #include <doctest/doctest.h>
@@ -6,7 +6,7 @@
 #include <cmath>
 #include <random>
 
-#include "kernel/flow_profile.hpp"
+#include "kernel/primitives/flow_profile.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/brute_force.hpp"

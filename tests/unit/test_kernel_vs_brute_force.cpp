@@ -125,7 +125,7 @@ TEST_CASE("contact history survives a rebuild that reorders the slots exactly") 
 TEST_CASE("packing the history pools keeps every contact's history and puts the pools in pair order") {
   auto run = [](std::uint32_t pack_every, int steps) {
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 2);
-    sim.contacts().pack_every = pack_every;
+    sim.contacts().pack.every = pack_every;
     sim.run(steps);
     return sim;
   };
@@ -140,7 +140,7 @@ TEST_CASE("packing the history pools keeps every contact's history and puts the 
   auto out_of_order = [&](std::size_t t) {  // handles that go down along the chunk's pairs
     std::size_t count = 0;
     std::uint32_t last = 0;
-    for (std::size_t c = table.chunk_start[t]; c < table.chunk_start[t + 1]; ++c) {
+    for (std::size_t c = table.plan.chunk_start[t]; c < table.plan.chunk_start[t + 1]; ++c) {
       const std::uint32_t h = table.history[c];
       if (h >= ContactTable::k_touching_without_history) continue;
       count += h < last;
@@ -153,9 +153,9 @@ TEST_CASE("packing the history pools keeps every contact's history and puts the 
   REQUIRE(scattered > 0);  // without packing, the pools have scattered: the check below can fail
   const HistoryById before = history_by_id(sim.particles(), table);
   for (std::size_t t = 0; t < table.chunks(); ++t) {
-    pack_pool(table.pools[t], table.free_handles[t], table.history.data(), {table.chunk_start[t], table.chunk_start[t + 1]});
+    table.pools[t].pack(table.history.data(), table.plan.chunk(t));
     CHECK(out_of_order(t) == 0);
-    CHECK(table.free_handles[t].empty());
+    CHECK(table.pools[t].free_handles.empty());
   }
   const HistoryById after = history_by_id(sim.particles(), table);
   REQUIRE(after.size() == before.size());

@@ -26,6 +26,19 @@ inline int thread_id() {
 #endif
 }
 
+// Below this many items a parallel region costs more than the sweep it would split.
+inline constexpr std::size_t k_parallel_sweep_min = 4096;
+
+// The size of the enclosing parallel region's team (one when the region is inactive, whatever
+// the maximum thread count).
+inline int team_size() {
+#ifdef _OPENMP
+  return omp_get_num_threads();
+#else
+  return 1;
+#endif
+}
+
 struct IndexRange {
   std::size_t begin, end;
 };
