@@ -10,7 +10,7 @@
 #include <cstdint>
 #include <string>
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {

@@ -5,7 +5,7 @@
 
 #include <cstdint>
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {

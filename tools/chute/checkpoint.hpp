@@ -16,7 +16,7 @@
 #include <string>
 #include <string_view>
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "kernel/simulation.hpp"
 #include "soa/particle_columns.hpp"
 

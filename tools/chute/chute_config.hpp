@@ -56,7 +56,7 @@ struct RunConfig {
   std::uint64_t average_steps = 100000;   // the averaging window after the transient (or at the end)
   double max_speed = 50.0;                // steady: rms speed (sqrt(g d)) above which rising energy means "accelerating"
   int threads = 0;                        // 0: OpenMP's default
-  bool flow_frame = false;                // neighbour rebuild test in the mean flow's frame (kernel/flow_profile.hpp)
+  bool flow_frame = false;                // neighbour rebuild test in the mean flow's frame (kernel/primitives/flow_profile.hpp)
 };
 
 struct MeasureConfig {

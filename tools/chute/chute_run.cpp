@@ -12,7 +12,7 @@
 #endif
 
 #include "kernel/energy.hpp"
-#include "kernel/thread_range.hpp"
+#include "kernel/primitives/thread_range.hpp"
 #include "tools/chute/atomic_file.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"

@@ -30,7 +30,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 #include "tools/chute/chute_config.hpp"
 

@@ -34,10 +34,10 @@
 #include <string>
 #include <vector>
 
-#include "integrators/body_force.hpp"
+#include "kernel/primitives/body_force.hpp"
 #include "kernel/models/contact_model.hpp"
 #include "kernel/neighbor_list.hpp"
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {

@@ -17,7 +17,7 @@
 #include <vector>
 
 #include "kernel/contact_probe.hpp"
-#include "kernel/periodic_box.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
