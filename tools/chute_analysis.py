@@ -138,12 +138,35 @@ class Run:
 
     @property
     def flow_state(self) -> str:
-        """The driver's final state, except that a steady-mode run which was judged steady (and
-        averaged) but drifted again inside its averaging window still counts as steady."""
+        """The driver's final state, with the steady label revoked when the flow drifted after the
+        verdict: the driver's detector says developing at the end of a run it had judged steady,
+        or the window means after the verdict have a significant trend (`drift_after`, from the
+        run's time series when it has one). A revoked run counts as developing: it decides no
+        bracket, and its averages include the drift."""
         state = self.summary.get("flow_state", "developing")
-        if state == "developing" and (self.summary.get("steady_at_step") or 0) > 0:
-            return "steady"
+        if state == "steady" and self.drift is not None and self.drift.drifting:
+            return "developing"
         return state
+
+    @property
+    def drift(self) -> "Drift | None":
+        """The trend of KE/N over the detector windows after the steady verdict, or None when the
+        run has no time series or no verdict."""
+        if "_drift" not in self.__dict__:
+            self.__dict__["_drift"] = self._find_drift()
+        return self.__dict__["_drift"]
+
+    def _find_drift(self) -> "Drift | None":
+        steady_at = int(self.summary.get("steady_at_step") or 0)
+        path = next((self.directory / n for n in ("timeseries.csv", "timeseries.csv.xz")
+                     if (self.directory / n).exists()), None)
+        if steady_at <= 0 or path is None:
+            return None
+        series = read_timeseries(path)
+        window = int(self.config.get("run", {}).get("window_steps", 500000))
+        mobile = float(self.config.get("scene", {}).get("flowing", 1) or 1)
+        ends, means, errors = window_means(series["step"], series["ke_translational"] / mobile, window, steady_at)
+        return drift_after(ends, means, errors, steady_at)
 
     def number(self, key: str) -> float:
         """A summary number; nan when missing or null (JSON has no nan)."""
@@ -623,3 +646,206 @@ def hexatic_order(x: np.ndarray, z: np.ndarray, length_x: float, cutoff: float) 
         count[rows] = near.sum(axis=1)
         psi[rows] = bonds.sum(axis=1) / np.maximum(count[rows], 1)
     return psi, count
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints (docs/checkpoint.md): the step, the driver's phase and detector windows, and the
+# particles, read without the driver (the study's status and the base-layer series)
+
+PHASES = ("developing", "averaging", "done")
+_F64_COLUMNS = ("pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z", "omega_x", "omega_y", "omega_z", "force_x",
+                "force_y", "force_z", "torque_x", "torque_y", "torque_z", "radius", "mass", "inv_mass", "inv_inertia")
+_COLUMNS = _F64_COLUMNS + ("id", "image_x", "image_y", "frozen")
+_DTYPES = {8: "<f8", 4: "<i4", 1: "<u1"}
+
+
+@dataclass
+class Checkpoint:
+    """What a checkpoint says: step, configuration, driver phase, the detector's window means
+    (KE/N and flux with their block errors) and the particle columns."""
+
+    dimension: int
+    step: int
+    config: dict
+    phase: str
+    steady_at_step: int
+    averaging_from_step: int
+    detector_state: str
+    windows: np.ndarray          # rows: energy, energy_error, flux, flux_error
+    columns: dict[str, np.ndarray]
+    length_x: float
+    length_y: float
+
+
+def read_checkpoint(path: str | Path, particles: bool = True) -> Checkpoint:
+    """Reads a version-1 checkpoint; a ValueError names the file when it is not one or is damaged."""
+    import struct
+    import zlib
+    path = Path(path)
+    data = path.read_bytes()
+    if len(data) < 40 or data[:8] != b"DEM-CKPT":
+        raise ValueError(f"{path}: not a checkpoint")
+    mark, version = struct.unpack_from("<II", data, 8)
+    if mark != 0x01020304 or version != 1:
+        raise ValueError(f"{path}: byte order {mark:#x} or version {version} not supported")
+    dimension, = struct.unpack_from("<I", data, 24)
+    length, = struct.unpack_from("<Q", data, 28)
+    crc, = struct.unpack_from("<I", data, 36)
+    if len(data) != 40 + length:
+        raise ValueError(f"{path}: truncated: expected {40 + length} bytes, found {len(data)}")
+    if zlib.crc32(data[:36] + data[40:]) != crc:
+        raise ValueError(f"{path}: corrupt: checksum mismatch")
+    sections, at = {}, 40
+    while at < len(data):
+        tag = data[at:at + 4].decode("ascii")
+        size, = struct.unpack_from("<Q", data, at + 4)
+        sections[tag] = (at + 12, size)
+        at += 12 + size
+    conf_at, conf_size = sections["CONF"]
+    config = tomllib.loads(data[conf_at:conf_at + conf_size].decode())
+    box_at, _ = sections["BOX "]
+    length_x, length_y = struct.unpack_from("<dd", data, box_at)
+    resu_at, _ = sections["RESU"]
+    step, = struct.unpack_from("<Q", data, resu_at)
+    drvr_at, drvr_size = sections["DRVR"]
+    driver = data[drvr_at:drvr_at + drvr_size].decode(errors="replace").splitlines()
+    words = driver[0].split()  # phase P steady_at S averaging_from A flux n ...
+    phase = PHASES[int(words[1])]
+    steady_at, averaging_from = int(words[3]), int(words[5])
+    detector = driver[1].split() if len(driver) > 1 else []
+    state, windows = "developing", np.zeros((0, 4))
+    if detector and detector[0] == "detector":
+        state = FLOW_STATES[int(float.fromhex(detector[4]) if "x" in detector[4] else int(detector[4]))]
+        count = int(detector[5])
+        values = [float.fromhex(w) for w in detector[7:7 + 4 * count]]
+        windows = np.array(values, float).reshape(count, 4)
+    columns = {}
+    if particles:
+        part_at, _ = sections["PART"]
+        count, = struct.unpack_from("<I", data, part_at)
+        at = part_at + 4
+        for name in _COLUMNS[:count]:
+            size, n = struct.unpack_from("<IQ", data, at)
+            at += 12
+            columns[name] = np.frombuffer(data, dtype=_DTYPES[size], count=n, offset=at)
+            at += size * n
+    return Checkpoint(int(dimension), int(step), config, phase, steady_at, averaging_from, state, windows, columns,
+                      length_x, length_y)
+
+
+def layer_packing(c: Checkpoint, width: float = 2.0) -> tuple[float, float, float]:
+    """(base top, packing fraction of the layer `width` thick above the base top, bulk packing
+    fraction) of a checkpoint's particles, each counted with its volume (area in 2D) inside the
+    layer. The bulk is the driver's: 4 d above the base top to 6 d below the top of the pile."""
+    col = c.columns
+    z, r, frozen = col["pos_z"], col["radius"], col["frozen"].astype(bool)
+    base_top = float(np.max(z[frozen] + r[frozen])) if frozen.any() else float(np.min(z - r))
+    top = float(np.max(z[~frozen] + r[~frozen]))
+    mobile = ~frozen
+
+    def fraction(lo: float, hi: float) -> float:
+        if hi <= lo:
+            return math.nan
+        a, b = np.clip(lo - z[mobile], -r[mobile], r[mobile]), np.clip(hi - z[mobile], -r[mobile], r[mobile])
+        rr = r[mobile]
+        if c.dimension == 3:  # volume of a sphere slice: pi (r^2 h - h^3/3) between the two planes
+            part = np.pi * ((rr**2 * b - b**3 / 3) - (rr**2 * a - a**3 / 3))
+            return float(np.sum(part) / (c.length_x * c.length_y * (hi - lo)))
+        # area of a disk between two lines: the integral of 2 sqrt(r^2 - h^2)
+        def integral(h):
+            return h * np.sqrt(np.maximum(rr**2 - h**2, 0)) + rr**2 * np.arcsin(np.clip(h / rr, -1, 1))
+        return float(np.sum(integral(b) - integral(a)) / (c.length_x * (hi - lo)))
+
+    return base_top, fraction(base_top, base_top + width), fraction(base_top + 4.0, top - 6.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Drift after the steady verdict, and lift-off
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """The driver's timeseries.csv as columns (step, time, ke_translational, ...)."""
+    import lzma
+    path = Path(path)
+    opener = lzma.open if path.suffix == ".xz" else open
+    with opener(path, "rt") as f:
+        header = f.readline().strip().split(",")
+        rows = [line.split(",") for line in f if line.strip()]
+    table = np.array([[float(v) for v in row] for row in rows if len(row) == len(header)], float)
+    table = table.reshape(len(table), len(header))
+    return {name: table[:, k] for k, name in enumerate(header)}
+
+
+def window_means(step: np.ndarray, value: np.ndarray, window_steps: int, first_step: int = 0,
+                 blocks: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Means of `value` over consecutive complete windows of `window_steps` from `first_step`, with
+    block standard errors (`blocks` blocks per window): (window end steps, means, errors)."""
+    ends, means, errors = [], [], []
+    start = first_step
+    while True:
+        use = (step > start) & (step <= start + window_steps)
+        if step.size == 0 or step.max() < start + window_steps or use.sum() < blocks:
+            break
+        v = value[use]
+        parts = np.array([p.mean() for p in np.array_split(v, blocks)])
+        ends.append(start + window_steps)
+        means.append(v.mean())
+        errors.append(parts.std(ddof=1) / math.sqrt(blocks))
+        start += window_steps
+    return np.array(ends, float), np.array(means, float), np.array(errors, float)
+
+
+@dataclass(frozen=True)
+class Drift:
+    """The trend of the window means after the steady verdict: relative change per window, its
+    error (from the residuals, or the block errors when larger), and whether it is significant."""
+
+    windows: int
+    slope: float          # relative change of the mean per window
+    slope_error: float
+    drifting: bool
+
+
+def drift_after(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, from_step: float,
+                tolerance: float = 0.002, sigmas: float = 3.0) -> Drift:
+    """Trend of the window means whose windows end after `from_step`: a least-squares line through
+    them; drifting when the slope exceeds `sigmas` errors and `tolerance` (relative, per window).
+    The slope's error is the larger of the residuals' and the block errors' estimate, so neither
+    a noiseless series nor scatter far above the block errors makes a drift out of nothing."""
+    use = ends > from_step
+    y, e = means[use], errors[use]
+    n = int(use.sum())
+    if n < 3:
+        return Drift(n, math.nan, math.nan, False)
+    x = np.arange(n, dtype=float)
+    scale = abs(float(np.mean(y))) or 1.0
+    slope, intercept = np.polyfit(x, y, 1)
+    residual = y - (slope * x + intercept)
+    sxx = float(np.sum((x - x.mean()) ** 2))
+    from_residuals = math.sqrt(float(np.sum(residual**2)) / (n - 2) / sxx) if n > 2 else math.inf
+    from_blocks = math.sqrt(float(np.mean(e**2)) / sxx)
+    err = max(from_residuals, from_blocks) / scale
+    rel = float(slope) / scale
+    return Drift(n, rel, err, abs(rel) > sigmas * err and abs(rel) > tolerance)
+
+
+def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: np.ndarray,
+             dilation: float = 0.05) -> tuple[bool, str]:
+    """The paper's theta_max criterion, read from the samples of a run: the layer next to the base
+    dilates (its packing fraction falls by more than `dilation` relative to its own early level and
+    below the bulk's) while the kinetic energy keeps growing (each half of the run's second half
+    rises over the one before). Returns (lifted off, why)."""
+    ok = np.isfinite(base_phi) & np.isfinite(ke)
+    step, ke, base_phi, bulk_phi = step[ok], ke[ok], base_phi[ok], bulk_phi[ok]
+    if len(step) < 8:
+        return False, f"{len(step)} samples: too few to say"
+    quarter = len(step) // 4
+    early = float(np.mean(base_phi[quarter:2 * quarter]))
+    late = float(np.mean(base_phi[-quarter:]))
+    late_bulk = float(np.nanmean(bulk_phi[-quarter:]))
+    k2, k3, k4 = (float(np.mean(ke[i * quarter:(i + 1) * quarter])) for i in (1, 2, 3))
+    growing = k4 > k3 > k2 and (k4 - k3) >= 0.9 * (k3 - k2)
+    dilated = late < (1 - dilation) * early and late < late_bulk
+    why = (f"base-layer phi {early:.3f} -> {late:.3f} (bulk {late_bulk:.3f}); KE/N {k2:.3g}, {k3:.3g}, {k4:.3g} "
+           f"over the last three quarters")
+    return bool(growing and dilated), why

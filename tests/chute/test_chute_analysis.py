@@ -302,12 +302,51 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
 
 
 def test_flow_state_of_a_run_that_drifted_after_steady():
+    # The driver's own detector saw the flow drift again by the end of the run it judged steady
+    # (flow_state developing, steady_at_step set): the label is revoked, not kept.
     def run(summary):
-        return ca.Run(Path("."), "finished", 3, 24.0, {}, summary, None)
-    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "steady"
+        return ca.Run(Path("/nonexistent"), "finished", 3, 24.0, {}, summary, None)
+    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "developing"
     assert run({"flow_state": "developing", "steady_at_step": 0}).flow_state == "developing"
     assert run({"flow_state": "stopped", "steady_at_step": 500}).flow_state == "stopped"
+    assert run({"flow_state": "steady", "steady_at_step": 500}).flow_state == "steady"  # no series: as judged
     assert run({}).flow_state == "developing"
+
+
+def series_run(directory: Path, trend_per_window: float, scatter: float, seed: int = 5) -> ca.Run:
+    """A run the driver judged steady at step 20 000 (windows of 1000 steps, 10 samples each),
+    whose KE/N after the verdict changes by `trend_per_window` (relative) per window, with
+    window-to-window scatter `scatter` (relative) on top of sample noise of 1 %."""
+    rng = np.random.default_rng(seed)
+    directory.mkdir(parents=True)
+    steady_at, window = 20000, 1000
+    steps = np.arange(100, 26001, 100)
+    level = np.where(steps > steady_at, 1.0 + trend_per_window * (steps - steady_at) / window, 1.0)
+    window_offset = rng.normal(0, scatter, size=int(steps.max() // window) + 2)
+    ke = 150.0 * (level + window_offset[(steps - 1) // window]) * (1 + rng.normal(0, 0.01, steps.size))
+    rows = ["step,time,ke_translational,ke_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+    rows += [f"{s},{s * 1e-4:g},{k:.8g},1,700,30000,0.01,2000" for s, k in zip(steps, ke)]
+    (directory / "timeseries.csv").write_text("\n".join(rows) + "\n")
+    config = {"scene": {"flowing": 1}, "run": {"window_steps": window}}
+    return ca.Run(directory, "finished", 3, 24.0, config, {"flow_state": "steady", "steady_at_step": steady_at},
+                  None)
+
+
+def test_steady_label_revoked_when_a_later_window_drifts():
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        drifting = series_run(root / "drift", trend_per_window=0.01, scatter=0.0)
+        assert drifting.drift.windows == 6 and drifting.drift.drifting, drifting.drift
+        assert close(drifting.drift.slope, 0.01 / 1.03, 0.002), drifting.drift  # relative to the mean level
+        assert drifting.flow_state == "developing"
+        assert series_run(root / "flat", 0.0, 0.0).flow_state == "steady"
+        # Window means scattering far beyond their block errors, without a trend: no drift.
+        scattered = series_run(root / "scatter", 0.0, 0.02)
+        assert scattered.flow_state == "steady", scattered.drift
+        # A trend well inside the scatter is not called a drift either ...
+        assert series_run(root / "hidden", 0.002, 0.03).flow_state == "steady"
+        # ... nor a slow one (0.1 % per window) inside the sample noise.
+        assert series_run(root / "slow", 0.001, 0.0).flow_state == "steady"
 
 
 def test_synthetic_run_end_to_end():
