@@ -165,7 +165,7 @@ class Run:
         series = read_timeseries(path)
         window = int(self.config.get("run", {}).get("window_steps", 500000))
         mobile = float(self.config.get("scene", {}).get("flowing", 1) or 1)
-        ends, means, errors = window_means(series["step"], series["ke_translational"] / mobile, window, steady_at)
+        ends, means, errors = window_means(series["step"], series["kinetic_translational"] / mobile, window, steady_at)
         return drift_after(ends, means, errors, steady_at)
 
     def number(self, key: str) -> float:
@@ -329,6 +329,7 @@ class Fit:
     model: Callable = field(repr=False)
     fixed: dict = field(default_factory=dict)
     at_bounds: tuple[str, ...] = ()  # parameters the fit pinned to a bound: their errors mean little
+    correlation: float = 0.0         # neighbouring points' error correlation the fit assumed (AR(1))
 
     def __getitem__(self, name: str) -> Measured:
         if name in self.fixed:
@@ -421,11 +422,13 @@ def gap_profile_model(surface: float):
     return model
 
 
-def fit_gap_profile(z, delta, delta_err, surface: float) -> Fit:
+def fit_gap_profile(z, delta, delta_err, surface: float, correlated: bool = True) -> Fit:
     """Exponential approach of the gap angle from its surface value (at z = h) to its bulk value.
 
     The decay length is bounded by the depth of the fitted range: a longer one means the data show
-    no surface layer, and the fit reports it pinned (Fit.at_bounds).
+    no surface layer, and the fit reports it pinned (Fit.at_bounds). Neighbouring slices share
+    particles and contacts, so their errors are correlated; with `correlated` (the default) the
+    fit is redone with an AR(1) covariance estimated from its residuals (`correlated_refit`).
     """
     z, delta = np.asarray(z, float), np.asarray(delta, float)
     depth = max(float(surface - np.min(z)), 0.2) if len(z) else 1.0
@@ -434,8 +437,52 @@ def fit_gap_profile(z, delta, delta_err, surface: float) -> Fit:
     bulk0 = float(np.median(delta[deep])) if deep.any() else float(np.nanmedian(delta))
     top = ok & (z > surface - 1.5)
     surf0 = float(np.median(delta[top])) if top.any() else bulk0
-    return weighted_fit(gap_profile_model(surface), z, delta, delta_err, [bulk0, surf0, min(2.0, 0.5 * depth)],
-                        ("bulk", "surf", "decay"), bounds=([-90, -90, 0.05], [90, 90, depth]))
+    model, names = gap_profile_model(surface), ("bulk", "surf", "decay")
+    bounds = ([-90, -90, 0.05], [90, 90, depth])
+    naive = weighted_fit(model, z, delta, delta_err, [bulk0, surf0, min(2.0, 0.5 * depth)], names, bounds=bounds)
+    if not correlated:
+        return naive
+    return correlated_refit(naive, model, z, delta, delta_err, names, bounds)
+
+
+def residual_correlation(fit: Fit, x, y, y_err) -> tuple[float, np.ndarray]:
+    """Lag-one autocorrelation of the normalised residuals of a fit on evenly spaced points, the
+    AR(1) estimate of the correlation between neighbouring slices; negative values (anti-
+    correlated layers) are taken as 0, which overstates rather than understates the errors."""
+    x, y, y_err = (np.asarray(a, float) for a in (x, y, y_err))
+    use = np.isfinite(x) & np.isfinite(y) & np.isfinite(y_err) & (y_err > 0)
+    x, y, y_err = x[use], y[use], y_err[use]
+    r = (y - fit(x)) / y_err
+    r = r - r.mean()
+    if len(r) < 4 or not np.any(r):
+        return 0.0, use
+    rho = float(np.sum(r[1:] * r[:-1]) / np.sum(r * r))
+    return min(max(rho, 0.0), 0.95), use
+
+
+def correlated_refit(naive: Fit, model, x, y, y_err, names, bounds) -> Fit:
+    """Refits with the covariance C_ij = e_i e_j rho^|i - j| of slices correlated as AR(1), rho from
+    the naive fit's residuals (`residual_correlation`): generalised least squares, whose parameter
+    errors hold for correlated slices where the naive fit's understate them. chi^2 is
+    r^T C^-1 r. The fit keeps rho (Fit.correlation)."""
+    rho, use = residual_correlation(naive, x, y, y_err)
+    if rho == 0.0:
+        naive.correlation = 0.0
+        return naive
+    x, y, e = (np.asarray(a, float)[use] for a in (x, y, y_err))
+    spacing = np.median(np.diff(np.sort(x))) if len(x) > 1 else 1.0
+    lags = np.abs(np.subtract.outer(x, x)) / spacing
+    cov = np.outer(e, e) * rho**lags
+    p, pcov = curve_fit(model, x, y, p0=naive.values, sigma=cov, absolute_sigma=True, bounds=bounds, maxfev=20000)
+    r = y - model(x, *p)
+    chi2 = float(r @ np.linalg.solve(cov, r))
+    dof = len(x) - len(p)
+    scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
+    lo, hi = (np.broadcast_to(np.asarray(b, float), p.shape) for b in bounds)
+    pinned = tuple(n for n, v, a, b in zip(names, p, lo, hi)
+                   if any(math.isfinite(q) and abs(v - q) <= 1e-6 * max(1.0, abs(q)) for q in (a, b)))
+    return Fit(tuple(names), p, np.sqrt(np.diag(pcov)) * scale, pcov * scale**2, chi2, dof, model,
+               at_bounds=pinned, correlation=rho)
 
 
 def bagnold_model(offset: bool):

@@ -794,6 +794,9 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
     elif (saved / "metadata.json").exists():
         s.where, directory = "saved", saved
     else:
+        pid = read_pid(here / "chute.pid")
+        if pid is not None and process_alive(pid, "chute"):
+            s.pid, s.status, s.where = pid, "running", "live"  # still building its scene
         return s
     meta = {}
     try:
@@ -928,8 +931,8 @@ def status(args) -> int:
     alive = scheduler is not None and process_alive(scheduler, "study.py")
     print(f"study plan {plan.path.name}: {len(states)} runs; scheduler "
           f"{'running (pid %d)' % scheduler if alive else 'not running'}; live runs in {live}, saved state in {study}")
-    header = f"{'run':<24} {'tilt':>5} {'status':<12} {'flow':<12} {'steps':>12} {'steady at':>11} {'KE/N':>8} " \
-             f"{'steps/s':>8}  remaining / note"
+    header = f"{'run':<22} {'tilt':>4} {'status':<19} {'flow':<12} {'steps':>11} {'steady at':>11} {'KE/N':>8} " \
+             f"{'steps/s':>7} {'hours':>6}  remaining steps / note"
     print(header)
     print("-" * len(header))
     counts = {}
@@ -946,9 +949,23 @@ def status(args) -> int:
         steady = f"{s.steady_at:,}" if s.steady_at else "-"
         ke = f"{s.ke_per_particle:.4g}" if math.isfinite(s.ke_per_particle) else "-"
         sps = f"{s.steps_per_second:.0f}" if math.isfinite(s.steps_per_second) and s.status == "running" else "-"
-        print(f"{name:<24} {s.unit.tilt:>5g} {label + where:<12} {s.flow_state or '-':<12} {s.steps:>12,} "
-              f"{steady:>11} {ke:>8} {sps:>8}  {note}")
+        hours = "-"
+        if s.status == "running" and math.isfinite(s.steps_per_second) and s.steps_per_second > 0:
+            left = (s.steady_at + s.average_steps - s.steps) if s.phase == "averaging" else (s.max_steps - s.steps)
+            hours = f"{max(left, 0) / s.steps_per_second / 3600:.1f}"
+        print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
+              f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
     print("totals: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    print("hours: at the run's current steps/s, to the end of its averaging window or, before its steady verdict, "
+          "to run.max_steps (an upper bound)")
+    for scene in sorted(EXAMPLES, reverse=True):
+        tilts = {}
+        for s in states.values():
+            if s.unit.scene == scene and s.status != "not started":
+                tilts.setdefault(s.unit.tilt, []).append(f"{s.unit.name}: {s.status}"
+                                                         f"{', ' + s.flow_state if s.flow_state else ''}")
+        done = "; ".join(f"{t:g}: " + ", ".join(v) for t, v in sorted(tilts.items())) or "nothing started"
+        print(f"{scene.upper()} by tilt: {done}")
     return 0
 
 
@@ -1230,7 +1247,7 @@ def window_table(directory: Path, config: dict) -> str:
     window = int(config.get("run", {}).get("window_steps", 500000))
     n = sum(1 for _ in [0])
     mobile = int(config.get("scene", {}).get("flowing", 1)) or 1
-    ends, ke, ke_err = ca.window_means(series["step"], series["ke_translational"] / mobile, window)
+    ends, ke, ke_err = ca.window_means(series["step"], series["kinetic_translational"] / mobile, window)
     _, flux, flux_err = ca.window_means(series["step"], series["mass_flux"], window)
     lines = ["window_end_step,ke_per_particle,ke_err,mass_flux,mass_flux_err"]
     lines += [f"{int(e)},{a:.6g},{b:.3g},{c:.6g},{d:.3g}" for e, a, b, c, d in zip(ends, ke, ke_err, flux, flux_err)]

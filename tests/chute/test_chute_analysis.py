@@ -186,6 +186,33 @@ def test_gap_profile_fit():
     pulls(draw, lambda d: ca.fit_gap_profile(z, d, err, surface), truth, list(truth))
 
 
+def test_gap_profile_fit_with_correlated_slices():
+    # Slice errors correlated as AR(1) with rho = 0.7 (neighbouring 0.5 d slices share particles):
+    # the naive fit, slices taken as independent, understates its errors (pull spread well above
+    # 1); the fit with the covariance estimated from its residuals has unit pulls.
+    surface = 40.0
+    z = np.arange(6.25, 40.0, 0.5)
+    err = np.full(len(z), 0.3)
+    truth = {"bulk": 1.2, "surf": 5.0, "decay": 2.0}
+    model = ca.gap_profile_model(surface)
+    rho = 0.7
+
+    def draw(rng):
+        noise = np.empty(len(z))
+        noise[0] = rng.normal()
+        for k in range(1, len(z)):
+            noise[k] = rho * noise[k - 1] + math.sqrt(1 - rho * rho) * rng.normal()
+        return model(z, *truth.values()) + err * noise
+
+    pulls(draw, lambda d: ca.fit_gap_profile(z, d, err, surface), truth, list(truth), repeats=120)
+    rng = np.random.default_rng(4)
+    naive = [ca.fit_gap_profile(z, draw(rng), err, surface, correlated=False)["bulk"] for _ in range(150)]
+    spread = np.std([(m.value - truth["bulk"]) / m.error for m in naive])
+    assert spread > 1.5, spread  # what the correlated fit corrects
+    fit = ca.fit_gap_profile(z, draw(rng), err, surface)
+    assert 0.45 < fit.correlation < 0.9, fit.correlation
+
+
 def test_fit_flags_a_pinned_parameter():
     z = np.arange(5.0, 20.0, 0.5)
     flat = np.full(len(z), 2.0) + np.random.default_rng(1).normal(0, 0.1, len(z))
@@ -324,7 +351,7 @@ def series_run(directory: Path, trend_per_window: float, scatter: float, seed: i
     level = np.where(steps > steady_at, 1.0 + trend_per_window * (steps - steady_at) / window, 1.0)
     window_offset = rng.normal(0, scatter, size=int(steps.max() // window) + 2)
     ke = 150.0 * (level + window_offset[(steps - 1) // window]) * (1 + rng.normal(0, 0.01, steps.size))
-    rows = ["step,time,ke_translational,ke_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+    rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
     rows += [f"{s},{s * 1e-4:g},{k:.8g},1,700,30000,0.01,2000" for s, k in zip(steps, ke)]
     (directory / "timeseries.csv").write_text("\n".join(rows) + "\n")
     config = {"scene": {"flowing": 1}, "run": {"window_steps": window}}
