@@ -896,3 +896,45 @@ def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: n
     why = (f"base-layer phi {early:.3f} -> {late:.3f} (bulk {late_bulk:.3f}); KE/N {k2:.3g}, {k3:.3g}, {k4:.3g} "
            f"over the last three quarters")
     return bool(growing and dilated), why
+
+
+def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
+    """base_layer.csv of the study (tools/study.py record): step, base_top, phi_base_layer,
+    phi_bulk, ke_per_particle, one row per checkpoint."""
+    return read_timeseries(path)
+
+
+def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[str]]:
+    """theta_r by the paper's definition: the tilt of a flowing state lowered step by step until it
+    stops. `steps` are (tilt, flow state) in the order run. theta_r is in (the tilt where the flow
+    stopped, the lowest tilt above it at which it was steady]; steps still developing (creeping at
+    run.max_steps) decide nothing and are named in the notes."""
+    notes, stopped, flowing = [], math.nan, math.nan
+    for tilt, state in steps:
+        if state == "stopped":
+            stopped = tilt
+            break
+        if state == "steady":
+            flowing = tilt if not math.isfinite(flowing) else min(flowing, tilt)
+        elif state == "developing":
+            notes.append(f"{tilt:g} deg: still developing when it ended (neither steady nor stopped)")
+        elif state == "accelerating":
+            notes.append(f"{tilt:g} deg: accelerating on lowering")
+    if not math.isfinite(stopped):
+        notes.append("the lowered flow has not stopped yet")
+    return Bracket(stopped, flowing), notes
+
+
+def replica_scatter(values: Sequence[Measured]) -> tuple[Measured, float]:
+    """Independent replicas (different seeds) of one measurement: their mean with the standard
+    error from their scatter, and the ratio of that scatter (standard deviation) to the mean of
+    their own block errors (above 1: the block errors understate the run-to-run spread)."""
+    v = np.array([m.value for m in values], float)
+    e = np.array([m.error for m in values], float)
+    ok = np.isfinite(v)
+    v, e = v[ok], e[ok]
+    if len(v) < 2:
+        return NOT_MEASURED, math.nan
+    sd = float(np.std(v, ddof=1))
+    ratio = sd / float(np.mean(e)) if np.all(np.isfinite(e)) and np.mean(e) > 0 else math.nan
+    return Measured(float(np.mean(v)), sd / math.sqrt(len(v))), ratio

@@ -480,7 +480,7 @@ def fit_value(fit: ca.Fit | None, name: str) -> ca.Measured:
 
 RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_height", "bulk_lo", "bulk_hi",
                "phi", "anomaly", "yy_ratio", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
-               "gap_chi2_dof", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
+               "gap_chi2_dof", "gap_rho", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
                "bagnold_pinned", "directory")
 
 
@@ -497,13 +497,14 @@ def run_row(a: ca.RunAnalysis) -> dict:
             "gap_bulk_mean": a.gap_bulk_mean, "gap_bulk_fit": fit_value(a.gap_fit, "bulk"),
             "gap_surf_fit": fit_value(a.gap_fit, "surf"), "gap_decay": fit_value(a.gap_fit, "decay"),
             "gap_chi2_dof": a.gap_fit.reduced_chi2 if a.gap_fit else math.nan,
+            "gap_rho": a.gap_fit.correlation if a.gap_fit else math.nan,
             "gap_pinned": " ".join(a.gap_fit.at_bounds) if a.gap_fit else "", "bagnold_a": a_fit,
             "bagnold_s0": fit_value(a.bagnold, "s0") if r.dimension == 2 else ca.NOT_MEASURED, "bagnold_B": b,
             "bagnold_chi2_dof": a.bagnold.reduced_chi2 if a.bagnold else math.nan,
             "bagnold_pinned": " ".join(a.bagnold.at_bounds) if a.bagnold else "", "directory": str(r.directory)}
 
 
-def write_tables(analyses, fits, brackets, notes, out: Path):
+def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), replicas=()):
     rows = [run_row(a) for a in analyses]
     header = []
     for c in RUN_COLUMNS:
@@ -525,16 +526,18 @@ def write_tables(analyses, fits, brackets, notes, out: Path):
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += [f"## {dim}D runs", "",
-               "| tilt | state | bulk phi | (sxx-szz)/szz | syy/szz | gap bulk (mean) | gap bulk (fit) "
-               "| gap surf (fit) | decay length | Bagnold a | Bagnold s0 |",
-               "|---|---|---|---|---|---|---|---|---|---|---|"]
+               "| tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | gap bulk (mean) | gap bulk (fit) "
+               "| gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 | Bagnold chi2/dof |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in (r for r in rows if r["dimension"] == dim):
             gap = "*" if r["gap_pinned"] else ""
             bag = "*" if r["bagnold_pinned"] else ""
-            md.append(f"| {r['tilt']:g} | {r['flow_state']} | {fmt(r['phi'])} | {fmt(r['anomaly'])} | "
+            md.append(f"| {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
+                      f"{fmt(r['anomaly'])} | "
                       f"{fmt(r['yy_ratio'], 3)} | {fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
                       f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
-                      f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} |")
+                      f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
+                      f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} |")
         md += ["", "\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): "
                "not a measurement.", ""]
     md += ["## Fits of bulk phi against tilt", "", "| dimension | form | phi_max | c | theta_r | chi2/dof | note |",
@@ -548,9 +551,92 @@ def write_tables(analyses, fits, brackets, notes, out: Path):
     for dim, (states, repose, largest) in sorted(brackets.items()):
         listed = ", ".join(f"{t:g}: {s}" for t, s in states)
         md.append(f"| {dim}D | {listed} | {repose.text()} | {largest.text()} |")
+    if definitions:
+        md += ["", "## theta_r and theta_max by the paper's definitions", "",
+               "| dimension | definition | runs | result |", "|---|---|---|---|"]
+        md += [f"| {d} | {what} | {runs} | {result} |" for d, what, runs, result in definitions]
+    if replicas:
+        md += ["", "## Replicas (different seeds)", "",
+               "| dimension | tilt | quantity | seeds | mean (error from the scatter) | scatter / block error |",
+               "|---|---|---|---|---|---|"]
+        md += [f"| {d}D | {t:g} | {q} | {n} | {fmt(m)} | {r:.2f} |" for d, t, q, n, m, r in replicas]
     if notes:
         md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     (out / "derived.md").write_text("\n".join(md) + "\n")
+
+
+def main_series(runs) -> list:
+    """The runs of each dimension's tilt series: from a loose start, seed 1, the default law of
+    the preset, and the most common size; the others (lowered or raised states, replicas,
+    robustness runs) are tabulated but kept out of the fits and brackets."""
+    def size(r):
+        scene = r.config.get("scene", {})
+        return (r.dimension, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"))
+
+    def plain(r):
+        scene, contact = r.config.get("scene", {}), r.config.get("contact", {})
+        return (scene.get("start", "loose") == "loose" and int(scene.get("seed", 1)) == 1
+                and float(contact.get("k_n", 2e5)) == 2e5)
+
+    candidates = [r for r in runs if plain(r)]
+    common = {}
+    for r in candidates:
+        common[size(r)] = common.get(size(r), 0) + 1
+    best = {}
+    for key, n in common.items():
+        if n > best.get(key[0], (None, 0))[1]:
+            best[key[0]] = (key, n)
+    return [r for r in candidates if size(r) == best[r.dimension][0]]
+
+
+def paper_definitions(runs, brackets, plan_path) -> list:
+    """Rows (dimension, definition, runs, result) of theta_r and theta_max: from a loose start (the
+    runs' flow states), by lowering a flowing state (the plan's chains), and by lift-off (the
+    base layer dilating while the energy grows, from each run's base_layer.csv)."""
+    rows = []
+    for dim, (states, repose, largest) in sorted(brackets.items()):
+        rows.append((f"{dim}D", "theta_r, loose start: (highest stopped, lowest steady]",
+                     ", ".join(f"{t:g}" for t, _ in states), repose.text()))
+    if plan_path:
+        plan = read_plan(Path(plan_path))
+        by_name = {r.directory.name: r for r in runs}
+        for item in plan.order:
+            if not isinstance(item, Chain):
+                continue
+            steps = [(u.tilt, by_name[u.name].flow_state) for u in chain_units(item)
+                     if u.role == "lower" and u.name in by_name and by_name[u.name].status == "finished"]
+            bracket, chain_notes = ca.bracket_lowering(steps)
+            listed = ", ".join(f"{t:g}: {st}" for t, st in steps) or "none finished"
+            rows.append((item.scene.upper(), f"theta_r, lowering {item.name} from {item.source}", listed,
+                         bracket.text() + ("; " + "; ".join(chain_notes) if chain_notes else "")))
+    for r in runs:
+        path = r.directory / "base_layer.csv"
+        if not path.exists() or r.tilt < 24:
+            continue
+        b = ca.read_base_layer(path)
+        lifted, why = ca.lift_off(b["step"], b["ke_per_particle"], b["phi_base_layer"], b["phi_bulk"])
+        rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
+                     f"{r.status}, {r.flow_state}", ("lift-off: " if lifted else "no lift-off: ") + why))
+    return rows
+
+
+def replica_rows(analyses) -> list:
+    """Runs that differ only in their seed, grouped: their scatter against their block errors."""
+    groups = {}
+    for a in analyses:
+        c = a.run.config
+        key = (a.run.dimension, a.run.tilt, c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"),
+               c.get("scene", {}).get("flowing"), c.get("scene", {}).get("length_x"))
+        groups.setdefault(key, []).append(a)
+    rows = []
+    for key, members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+        if len({m.run.config.get("scene", {}).get("seed") for m in members}) < 2:
+            continue
+        for q in ("phi", "anomaly", "yy_ratio"):
+            mean, ratio = ca.replica_scatter([getattr(m, q) for m in members])
+            if math.isfinite(mean.value):
+                rows.append((key[0], key[1], q, len(members), mean, ratio))
+    return rows
 
 
 def figures(args) -> int:
@@ -563,10 +649,12 @@ def figures(args) -> int:
     if unknown:
         raise UsageError(f"--states: unknown flow states {sorted(unknown)} (known: {', '.join(ca.FLOW_STATES)})")
     notes = []
-    runs = [r for r in load_runs(roots, notes) if r.status == "finished"]
+    runs_all = load_runs(roots, notes)
+    runs = [r for r in runs_all if r.status == "finished"]
     brackets, theta_r = {}, {}
+    main = main_series(runs)
     for dim in sorted({r.dimension for r in runs}):
-        pairs = [(r.tilt, r.flow_state) for r in runs if r.dimension == dim]
+        pairs = [(r.tilt, r.flow_state) for r in main if r.dimension == dim]
         repose, largest, bracket_notes = ca.bracket_angles(pairs)
         brackets[dim] = (pairs, repose, largest)
         theta_r[dim] = repose.estimate()
@@ -588,8 +676,14 @@ def figures(args) -> int:
               file=sys.stderr)
         return 1
     by_dim = {}
+    main_ids = {id(r) for r in main}
     for a in analyses:
-        by_dim.setdefault(a.run.dimension, []).append(a)
+        if id(a.run) in main_ids:
+            by_dim.setdefault(a.run.dimension, []).append(a)
+    others = [a for a in analyses if id(a.run) not in main_ids]
+    if others:
+        notes.append("not in the figures, the tilt fits or the loose-start brackets (other start, seed, contact "
+                     "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in others))
     fits = tilt_fits(by_dim, theta_r)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -597,7 +691,8 @@ def figures(args) -> int:
     figure_tilt_dependence(by_dim, fits, out)
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
-    write_tables(analyses, fits, brackets, notes, out)
+    definitions = paper_definitions(runs_all, brackets, args.plan)
+    write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses))
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {len(analyses)} runs' figures and tables to {out}: fig1_profiles.png fig2_tilt_dependence.png "
@@ -1327,6 +1422,7 @@ def main(argv=None) -> int:
     f.add_argument("--base-margin", type=float, default=4.0, help="bulk starts this far above the base top (d)")
     f.add_argument("--surface-margin", type=float, default=6.0, help="bulk ends this far below the surface (d)")
     f.add_argument("--theta-r3d", help="3D angle of repose DEG[,ERR] for the phi fit (default: bracketed)")
+    f.add_argument("--plan", help="a study plan (study/plan.toml): its chains give theta_r by lowering")
     f.add_argument("--states", default="steady,developing",
                    help="flow states whose profiles are analysed (developing: fixed-length runs)")
     for name, text in (("status", "what is done, running and left, from the live runs and the saved state"),

@@ -300,6 +300,40 @@ def test_brackets():
     assert math.isnan(repose.estimate().value) and len(notes) == 1 and "22" in notes[0]
 
 
+def test_theta_r_by_lowering():
+    bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady"), (19, "developing"), (18, "stopped"),
+                                          (17, "stopped")])
+    assert (bracket.lower, bracket.upper) == (18, 20) and len(notes) == 1 and "19" in notes[0], (bracket, notes)
+    bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady")])
+    assert math.isnan(bracket.lower) and bracket.upper == 20 and "not stopped" in notes[-1]
+
+
+def lift_off_series(dilate: bool, accelerate: bool, n=40):
+    step = np.arange(1, n + 1) * 1e5
+    t = np.arange(n, dtype=float)
+    ke = 50 + (0.5 * t * t if accelerate else 30 * (1 - np.exp(-t / 5)))
+    base = 0.58 - (0.002 * np.maximum(t - 10, 0) if dilate else 0.0) + 0.002 * np.sin(t)
+    bulk = np.full(n, 0.57)
+    return step, ke, base, bulk
+
+
+def test_lift_off():
+    # The paper's theta_max criterion: the layer at the base dilates while the energy keeps growing.
+    assert ca.lift_off(*lift_off_series(True, True))[0]
+    assert not ca.lift_off(*lift_off_series(False, True))[0]   # accelerating, base not dilated
+    assert not ca.lift_off(*lift_off_series(True, False))[0]   # dilating, energy levelling off
+    assert not ca.lift_off(*lift_off_series(True, True, n=6))[0]  # too few samples to say
+
+
+def test_replica_scatter():
+    # Three seeds scattering by 3 times their block errors: the mean's error comes from the scatter.
+    values = [ca.Measured(0.565, 0.0001), ca.Measured(0.5656, 0.0001), ca.Measured(0.5644, 0.0001)]
+    mean, ratio = ca.replica_scatter(values)
+    assert close(mean.value, 0.565, 1e-12) and close(mean.error, 0.0006 / math.sqrt(3), 1e-9), mean
+    assert close(ratio, 6.0, 1e-6), ratio
+    assert math.isnan(ca.replica_scatter(values[:1])[0].value)
+
+
 # ---------------------------------------------------------------------------------------------
 # A synthetic steady run, end to end
 
