@@ -1,5 +1,17 @@
 #!/usr/bin/env python3
-"""The tilt study (issue 6): runs the chute driver over a set of tilts, then draws the paper's figures.
+"""The tilt study: the committed paper-size study, tilt sweeps, and the paper's figures.
+
+  study.py status | resume | stop | save [--plan study/plan.toml] [--runs runs/study] [--study study]
+
+status: every run of the plan (study/plan.toml), from the live run directories (runs/study/<name>)
+and the committed state (study/runs/<name>): done, running, waiting (and for what), steps, steady
+step, the last window's KE/N, steps/s and the hours left at that rate, per tilt. resume: restores
+each saved checkpoint whose live copy is missing or older, then starts the scheduler, a detached
+process (own session, nice 19) that keeps `slots` runs going with `threads` threads each, in the
+plan's order, and records each run's checkpoints (study.json, base_layer.csv). stop: SIGTERM to
+the scheduler and every live chute (each writes a checkpoint and exits), then waits. save: copies
+each run's checkpoint (xz), its time series (1 row per 1000 steps, xz), window means, base-layer
+series, metadata, config and profiles into study/runs/<name>; commit study/ to carry the study.
 
   study.py sweep --scene 3d|2d --tilts 20,22,24,26 --root runs/study-3d [--set key=value]...
                  [--chute PATH] [--hysteresis] [--dry-run]
@@ -936,12 +948,31 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
     elif s.status == "running":
         s.status = "interrupted"
     if s.status == "finished" and s.flow_state:
-        try:
-            run = ca.read_run(directory)
-            s.flow_state = run.flow_state
-        except (OSError, ValueError, KeyError):
-            pass
+        s.flow_state = judged_state(directory, s.steps)
     return s
+
+
+def judged_state(directory: Path, steps: int) -> str:
+    """The finished run's flow state after the drift check (chute_analysis.Run.flow_state), kept in
+    study.json so that the time series is read once, not at every look."""
+    info_path = directory / "study.json"
+    info = {}
+    try:
+        info = json.loads(info_path.read_text()) if info_path.exists() else {}
+    except (OSError, json.JSONDecodeError):
+        info = {}
+    if info.get("judged_at_step") == steps and info.get("judged_state"):
+        return info["judged_state"]
+    try:
+        state = ca.read_run(directory).flow_state
+    except (OSError, ValueError, KeyError) as e:
+        return f"unreadable ({type(e).__name__})"
+    info.update({"judged_state": state, "judged_at_step": steps})
+    try:
+        write_json_atomically(info_path, info)
+    except OSError:
+        pass  # a read-only checkout: judged again next time
+    return state
 
 
 def source_ready(name: str, states: dict) -> tuple[bool, str]:
@@ -1087,6 +1118,11 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
             "averaging_from_step": c.averaging_from_step, "detector_state": c.detector_state,
             "windows": len(c.windows), "last_window_ke": float(c.windows[-1, 0]) if len(c.windows) else math.nan,
             "last_window_flux": float(c.windows[-1, 2]) if len(c.windows) else math.nan}
+    try:
+        previous = json.loads((directory / "study.json").read_text())
+        info.update({k: previous[k] for k in ("judged_state", "judged_at_step") if k in previous})
+    except (OSError, json.JSONDecodeError):
+        pass
     write_json_atomically(directory / "study.json", info)
     series = directory / "base_layer.csv"
     last = last_series_row_simple(series)

@@ -2,7 +2,7 @@
 """Unit tests of tools/chute_analysis.py (and the tables of tools/study.py figures).
 
 Plain asserts, no test framework: each test_* function runs, failures are listed, and the exit
-status is 1 if any failed. Runs in about a second. Checked:
+status is 1 if any failed. Runs in a few seconds. Checked:
   - the Mohr-Coulomb gap angle on analytic stress states: the circle tangent at A (sigma_xx =
     sigma_zz (1 + 2 tan^2 theta)) gives delta = 0; isotropic normal stresses give
     sin(theta_MC) = tan(theta); random states agree with a brute-force maximum of tau/sigma over
@@ -14,6 +14,15 @@ status is 1 if any failed. Runs in about a second. Checked:
   - the bulk selection (the driver's margins and its thin-pile fallback) and the surface height;
   - the flow-state brackets of the angle of repose and the largest stable tilt;
   - a synthetic steady run directory analysed end to end, and the derived-number tables;
+  - the steady label revoked when the driver's detector or the window means after the verdict
+    show a drift (and kept for scatter without a trend);
+  - the gap-angle fit with correlated (AR(1)) slice errors: unit pulls, where the fit that takes
+    the slices as independent has a spread near 2;
+  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating while the
+    energy grows), replica scatter against block errors;
+  - a checkpoint written byte by byte as docs/checkpoint.md describes: the reader's step, phase,
+    detector windows, and the packing fraction of a lattice (pi/6, pi/4); a flipped byte and a
+    short file refused; the study's chains (lower until stopped, then raise from the stop);
   - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
     reader, and its error naming the line of a short atom line.
 Units d = m = g = 1, angles in degrees.
@@ -332,6 +341,99 @@ def test_replica_scatter():
     assert close(mean.value, 0.565, 1e-12) and close(mean.error, 0.0006 / math.sqrt(3), 1e-9), mean
     assert close(ratio, 6.0, 1e-6), ratio
     assert math.isnan(ca.replica_scatter(values[:1])[0].value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints read without the driver, and the study's chains
+
+
+def checkpoint_bytes(dimension, step, columns, driver, length_x, length_y, config="[run]\ntilt = 24.0\n"):
+    """A version-1 checkpoint laid out as docs/checkpoint.md describes it."""
+    import struct
+    import zlib
+
+    def section(tag, body):
+        return tag.encode() + struct.pack("<Q", len(body)) + body
+    part = struct.pack("<I", len(ca._COLUMNS))
+    for name in ca._COLUMNS:
+        v = columns[name]
+        part += struct.pack("<IQ", v.dtype.itemsize, len(v)) + v.tobytes()
+    gear = struct.pack("<I", 12) + b"".join(struct.pack("<IQ", 8, 0) for _ in range(12))
+    payload = (section("CONF", config.encode()) + section("BOX ", struct.pack("<dd", length_x, length_y)) +
+               section("PART", part) + section("RESU", struct.pack("<QQQ", step, 7, 0)) + section("GEAR", gear) +
+               section("DRVR", driver.encode()) + section("RNG ", b"state"))
+    head = b"DEM-CKPT" + struct.pack("<IId", 0x01020304, 1, 1.0) + struct.pack("<IQ", dimension, len(payload))
+    return head + struct.pack("<I", zlib.crc32(head + payload)) + payload
+
+
+def lattice_columns(dimension, side=4, layers=20):
+    """Spheres (disks) of diameter 1 on a simple cubic (square) lattice of spacing 1, the lowest
+    row frozen with its top at z = 0: packing fraction pi/6 (pi/4) over any whole number of
+    periods."""
+    k, i, j = np.meshgrid(np.arange(-1, layers), np.arange(side), np.arange(side if dimension == 3 else 1),
+                          indexing="ij")
+    k, i, j = k.ravel(), i.ravel(), j.ravel()
+    n = k.size
+    cols = {name: np.zeros(n) for name in ca._F64_COLUMNS}
+    cols["pos_x"], cols["pos_z"] = i + 0.5, k + 0.5
+    cols["pos_y"] = j + 0.5 if dimension == 3 else np.zeros(n)
+    cols["radius"], cols["mass"] = np.full(n, 0.5), np.full(n, 1.0)
+    cols["id"] = np.arange(n, dtype="<i4")
+    cols["image_x"] = cols["image_y"] = np.zeros(n, dtype="<i4")
+    cols["frozen"] = (k < 0).astype("<u1")
+    return cols
+
+
+def test_checkpoint_reader_and_layer_packing():
+    windows = [(146.7, 0.05, 716.0, 0.4), (147.1, 0.06, 717.5, 0.5)]
+    detector = "detector 500 10 0x1.9p+5 1 2 0 " + " ".join(float(v).hex() for w in windows for v in w)
+    driver = f"phase 1 steady_at 5000 averaging_from 5000 flux 0\n{detector}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        for dimension, expected in ((3, math.pi / 6), (2, math.pi / 4)):
+            path = Path(tmp) / f"c{dimension}.bin"
+            data = checkpoint_bytes(dimension, 123400, lattice_columns(dimension), driver, 4.0, 4.0)
+            path.write_bytes(data)
+            c = ca.read_checkpoint(path)
+            assert (c.dimension, c.step, c.phase, c.steady_at_step, c.detector_state) == (
+                dimension, 123400, "averaging", 5000, "steady"), c
+            assert np.array_equal(c.windows, np.array(windows)) and c.config["run"]["tilt"] == 24.0
+            base_top, layer, bulk = ca.layer_packing(c)
+            assert close(base_top, 0.0, 1e-12) and close(layer, expected, 1e-12) and close(bulk, expected, 1e-12), (
+                dimension, base_top, layer, bulk)
+            damaged = bytearray(data)
+            damaged[-3] ^= 1
+            path.write_bytes(bytes(damaged))
+            refused(lambda: ca.read_checkpoint(path), "a flipped byte must fail the checksum", "checksum")
+            path.write_bytes(data[:-10])
+            refused(lambda: ca.read_checkpoint(path), "a short file must be refused", "truncated")
+
+
+def test_chain_lowers_until_stopped_then_raises():
+    chain = study.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "")
+    source = study.Unit("src", "3d", 22.0, [], "")
+    plan = study.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, chain], Path("plan.toml"))
+    units = {u.name: u for u in plan.units()}
+
+    def states(**given):
+        out = {name: study.RunState(u) for name, u in units.items()}
+        for name, (status, flow) in given.items():
+            out[name].status, out[name].flow_state = status, flow
+        return out
+    names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0
+    r = study.resolve(plan, states(src=("running", "developing")))
+    assert not r[names[1]][0] and "waits for src" in r[names[1]][2]
+    r = study.resolve(plan, states(src=("finished", "steady")))
+    assert r[names[1]] == (True, "src", "") and not r[names[2]][0]
+    r = study.resolve(plan, states(src=("finished", "accelerating")))
+    assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
+    # 21 steady, 20 stopped: 19 and 18 are not needed; the raise starts from the stopped state at 20.
+    r = study.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
+                                                                   names[2]: ("finished", "stopped")}))
+    assert r[names[3]][2].startswith("not needed") and r[names[4]][2].startswith("not needed")
+    assert r[names[5]] == (True, names[2], "") and not r[names[6]][0]
+    # Nothing stopped yet: no raise.
+    r = study.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
+    assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2]
 
 
 # ---------------------------------------------------------------------------------------------
