@@ -742,7 +742,7 @@ class Unit:
     purpose: str
     source: str | None = None        # the run whose final state it starts from
     chain: str | None = None
-    role: str = "run"                # run | lower | raise
+    role: str = "run"                # run | lower | raise | hold
     index: int = 0
 
 
@@ -756,6 +756,8 @@ class Chain:
     sets: list
     purpose: str
     until: str = "stopped"
+    hold_tilt: float | None = None   # a fixed-length run from the stopped state at this tilt
+    hold_steps: int = 0
 
 
 @dataclass
@@ -779,6 +781,10 @@ def chain_units(c: Chain) -> list:
            for k, t in enumerate(c.lower)]
     out += [Unit(f"{c.name}-up-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "raise",
                  k) for k, t in enumerate(c.raise_)]
+    if c.hold_tilt is not None:
+        held = [f'run.mode="fixed"', f"run.steps={c.hold_steps}", "run.average_steps=2000000"]
+        out.append(Unit(f"{c.name}-hold-t{c.hold_tilt:04.1f}", c.scene, float(c.hold_tilt), c.sets + held, c.purpose,
+                        None, c.name, "hold", 0))
     return out
 
 
@@ -817,8 +823,12 @@ def read_plan(path: Path) -> Plan:
         elif kind == "chain":
             e = next(chains)
             name, sets = named(e, "chain")
+            hold = e.get("hold", {})
+            if hold and (int(hold.get("steps", 0)) <= 0 or int(hold["steps"]) % 2000000):
+                raise UsageError(f"{path}: {name}: hold needs steps, a positive multiple of 2000000")
             c = Chain(name, e["scene"], e["from"], [float(t) for t in e.get("tilts", [])],
-                      [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"))
+                      [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"),
+                      float(hold["tilt"]) if hold else None, int(hold.get("steps", 0)) if hold else 0)
             if c.until != "stopped":
                 raise UsageError(f"{path}: {name}: until must be \"stopped\"")
             order.append(c)
@@ -938,6 +948,9 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
         if row is not None:
             s.steps = max(s.steps, int(row[0]))
             s.steps_per_second = float(row[7])
+            flowing = int(config.get("scene", {}).get("flowing", 0) or 0)
+            if flowing > 0:
+                s.ke_per_particle = float(row[2]) / flowing  # the latest sample, not a window mean
         pid = read_pid(here / "chute.pid")
         if pid is not None and process_alive(pid, "chute"):
             s.pid, s.status = pid, "running"
@@ -945,8 +958,8 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
             s.status = "interrupted"   # killed without a word: the last checkpoint continues it
         if (here / "study-failed").exists():
             s.status, s.note = "failed", (here / "study-failed").read_text().strip()
-    elif s.status == "running":
-        s.status = "interrupted"
+    elif s.status in ("running", "interrupted"):
+        s.status = "resumable"     # a saved state in mid-run: `resume` continues it
     if s.status == "finished" and s.flow_state:
         s.flow_state = judged_state(directory, s.steps)
     return s
@@ -1000,6 +1013,7 @@ def resolve(plan: Plan, states: dict) -> dict:
         steps = chain_units(item)
         lowering = [u for u in steps if u.role == "lower"]
         raising = [u for u in steps if u.role == "raise"]
+        holding = [u for u in steps if u.role == "hold"]
         stopped_at = None
         previous = item.source
         for u in lowering:
@@ -1028,6 +1042,11 @@ def resolve(plan: Plan, states: dict) -> dict:
             ok = p.status == "finished"
             out[u.name] = (ok, previous if ok else None, "" if ok else f"waits for {previous} ({p.status})")
             previous = u.name
+        for u in holding:
+            if stopped_at is None:
+                out[u.name] = (False, None, "waits for a lowering step that stops")
+            else:
+                out[u.name] = (True, stopped_at, "")
     return out
 
 
@@ -1082,8 +1101,9 @@ def status(args) -> int:
         print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
               f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
     print("totals: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
-    print("hours: at the run's current steps/s, to the end of its averaging window or, before its steady verdict, "
-          "to run.max_steps (an upper bound)")
+    print("KE/N: translational kinetic energy per flowing particle (m g d), the latest sample of a live run, else "
+          "the last detector window; hours: at the run's current steps/s, to the end of its averaging window or, "
+          "before its steady verdict, to run.max_steps (an upper bound)")
     for scene in sorted(EXAMPLES, reverse=True):
         tilts = {}
         for s in states.values():

@@ -409,7 +409,7 @@ def test_checkpoint_reader_and_layer_packing():
 
 
 def test_chain_lowers_until_stopped_then_raises():
-    chain = study.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "")
+    chain = study.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "", "stopped", 16.0, 2000000)
     source = study.Unit("src", "3d", 22.0, [], "")
     plan = study.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, chain], Path("plan.toml"))
     units = {u.name: u for u in plan.units()}
@@ -419,7 +419,8 @@ def test_chain_lowers_until_stopped_then_raises():
         for name, (status, flow) in given.items():
             out[name].status, out[name].flow_state = status, flow
         return out
-    names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0
+    names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0, low-hold-t16.0
+    assert names[7] == "low-hold-t16.0" and 'run.mode="fixed"' in units[names[7]].sets
     r = study.resolve(plan, states(src=("running", "developing")))
     assert not r[names[1]][0] and "waits for src" in r[names[1]][2]
     r = study.resolve(plan, states(src=("finished", "steady")))
@@ -431,9 +432,10 @@ def test_chain_lowers_until_stopped_then_raises():
                                                                    names[2]: ("finished", "stopped")}))
     assert r[names[3]][2].startswith("not needed") and r[names[4]][2].startswith("not needed")
     assert r[names[5]] == (True, names[2], "") and not r[names[6]][0]
+    assert r[names[7]] == (True, names[2], "")  # the hold follows the stopped state's compaction
     # Nothing stopped yet: no raise.
     r = study.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
-    assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2]
+    assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
 
 
 # ---------------------------------------------------------------------------------------------
