@@ -621,6 +621,7 @@ def paper_definitions(runs, brackets, plan_path) -> list:
             listed = ", ".join(f"{t:g}: {st}" for t, st in steps) or "none finished"
             rows.append((item.scene.upper(), f"theta_r, lowering {item.name} from {item.source}", listed,
                          bracket.text() + ("; " + "; ".join(chain_notes) if chain_notes else "")))
+            rows += restart_rows(item, by_name)
     for r in runs:
         path = r.directory / "base_layer.csv"
         if not path.exists() or r.tilt < 24:
@@ -629,6 +630,32 @@ def paper_definitions(runs, brackets, plan_path) -> list:
         lifted, why = ca.lift_off(b["step"], b["ke_per_particle"], b["phi_base_layer"], b["phi_bulk"])
         rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
                      f"{r.status}, {r.flow_state}", ("lift-off: " if lifted else "no lift-off: ") + why))
+    return rows
+
+
+def restart_rows(chain: Chain, by_name: dict) -> list:
+    """The packing fraction across a stop and a restart: the bulk phi of the stopped state's last
+    checkpoint against the first and last checkpoints of each step started from it (the raised
+    steps and the hold), from their base_layer.csv (the 3D phi jump on restart; the 2D
+    compaction)."""
+    rows, steps = [], chain_units(chain)
+    stopped = next((u for u in steps if u.role == "lower" and u.name in by_name
+                    and by_name[u.name].status == "finished" and by_name[u.name].flow_state == "stopped"), None)
+    if stopped is None or not (by_name[stopped.name].directory / "base_layer.csv").exists():
+        return rows
+    before = ca.read_base_layer(by_name[stopped.name].directory / "base_layer.csv")
+    phi_stop = float(before["phi_bulk"][-1])
+    for u in steps:
+        if u.role not in ("raise", "hold") or u.name not in by_name:
+            continue
+        path = by_name[u.name].directory / "base_layer.csv"
+        if not path.exists():
+            continue
+        after = ca.read_base_layer(path)
+        rows.append((chain.scene.upper(), f"bulk phi: stopped at {stopped.tilt:g}, then {u.role} at {u.tilt:g}",
+                     f"{by_name[u.name].status}, {by_name[u.name].flow_state}",
+                     f"{phi_stop:.4f} at the stop; {after['phi_bulk'][0]:.4f} at step {int(after['step'][0]):,}, "
+                     f"{after['phi_bulk'][-1]:.4f} at step {int(after['step'][-1]):,}"))
     return rows
 
 
@@ -1459,6 +1486,52 @@ def save(args) -> int:
     return 0
 
 
+def progress(args) -> int:
+    """A figure of every started run's KE/N and mass flux against steps (live runs, else the saved
+    state), one row per dimension: how far each run is on its way to steady state."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    series = {}
+    for u in plan.units():
+        for d, name in ((live_dir(u, live), "timeseries.csv"), (saved_dir(u, study), "timeseries.csv.xz")):
+            if (d / name).exists():
+                try:
+                    config = tomllib.loads((d / "config.toml").read_text())
+                    t = ca.read_timeseries(d / name)
+                except (OSError, ValueError, KeyError):
+                    continue
+                flowing = float(config.get("scene", {}).get("flowing", 1) or 1)
+                series[u.name] = (u, t["step"], t["kinetic_translational"] / flowing, t["mass_flux"])
+                break
+    if not series:
+        print("study: no started run to plot", file=sys.stderr)
+        return 1
+    scenes = sorted({u.scene for u, *_ in series.values()}, reverse=True)
+    fig, axes = plt.subplots(len(scenes), 2, figsize=(10, 3.8 * len(scenes)), squeeze=False)
+    for row, scene in enumerate(scenes):
+        for name, (u, step, ke, flux) in series.items():
+            if u.scene != scene:
+                continue
+            axes[row, 0].plot(step / 1e6, ke, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
+            axes[row, 1].plot(step / 1e6, flux, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
+        axes[row, 0].set_ylabel("KE / N (m g d)")
+        axes[row, 1].set_ylabel("mass flux per unit width")
+        for ax in axes[row]:
+            ax.set_xlabel("steps (millions)")
+            ax.set_title(f"{scene.upper()} at the paper's size")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    print(f"wrote {out}: {len(series)} runs")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -1485,16 +1558,19 @@ def main(argv=None) -> int:
                        ("resume", "restore saved checkpoints and start the background scheduler"),
                        ("stop", "SIGTERM the scheduler and every live run (each checkpoints), and wait"),
                        ("save", "copy each run's state into the study folder for a commit"),
-                       ("scheduler", "the background scheduler itself (started by resume)")):
+                       ("scheduler", "the background scheduler itself (started by resume)"),
+                       ("progress", "plot every started run's KE/N and flux against steps")):
         c = sub.add_parser(name, help=text)
         c.add_argument("--plan", default=str(STUDY / "plan.toml"), help="the study plan (default: study/plan.toml)")
         c.add_argument("--runs", default=str(LIVE), help="live run directories (default: runs/study)")
         c.add_argument("--study", default=str(STUDY), help="the committed state (default: study/)")
         if name in ("resume", "scheduler"):
             c.add_argument("--chute", help="the chute binary (default: $CHUTE, build/tools/chute/chute, PATH)")
+        if name == "progress":
+            c.add_argument("--out", default="docs/figures/paper-size/progress.png", help="the PNG to write")
     args = parser.parse_args(argv)
     commands = {"sweep": sweep, "figures": figures, "status": status, "resume": resume, "stop": stop, "save": save,
-                "scheduler": scheduler}
+                "scheduler": scheduler, "progress": progress}
     try:
         return commands[args.command](args)
     except UsageError as e:
