@@ -795,6 +795,7 @@ class Plan:
     checkpoint_every: dict
     order: list                      # Unit or Chain, in the plan's order
     path: Path
+    max_steps: dict | None = None    # per scene, for fresh runs (a unit's own sets override it)
 
     def units(self) -> list:
         out = []
@@ -864,9 +865,10 @@ def read_plan(path: Path) -> Plan:
     for item in order:
         if isinstance(item, Chain) and item.source not in names:
             raise UsageError(f"{path}: chain {item.name}: from {item.source!r} is not a run of the plan")
-    every = head.get("checkpoint_every", {})
+    every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
     return Plan(int(head.get("slots", 2)), int(head.get("threads", 1)), int(head.get("nice", 19)),
-                {"3d": int(every.get("3d", 200000)), "2d": int(every.get("2d", 200000))}, order, path)
+                {"3d": int(every.get("3d", 200000)), "2d": int(every.get("2d", 200000))}, order, path,
+                {k: int(v) for k, v in longest.items()})
 
 
 # --- what each run's directory says
@@ -1207,6 +1209,8 @@ def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute:
         return [chute, "resume", f"{rel}/checkpoint.bin"] + threads + every
     command = [chute, "run", os.path.relpath(EXAMPLES[unit.scene], REPO), "--set", f"run.tilt={unit.tilt:g}",
                "--set", f"output.directory={rel}"] + threads + every
+    if plan.max_steps and unit.scene in plan.max_steps:
+        command += ["--set", f"run.max_steps={plan.max_steps[unit.scene]}"]
     if source is not None:
         src = os.path.relpath(live_dir(Unit(source, unit.scene, 0, [], ""), live) / "checkpoint.bin", REPO)
         command += ["--set", 'scene.start="checkpoint"', "--set", f'scene.checkpoint="{src}"']
