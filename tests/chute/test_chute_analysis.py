@@ -438,6 +438,50 @@ def test_chain_lowers_until_stopped_then_raises():
     assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
 
 
+def test_save_and_restore_carry_a_run():
+    # A live run saved into the study folder and restored on a "new machine" (an empty live root)
+    # comes back with the same checkpoint, bit for bit, and its time series thinned to 1 row per
+    # 1000 steps up to the end; a saved state older than the live one never replaces it.
+    import argparse
+    driver = "phase 0 steady_at 0 averaging_from 0 flux 0\ndetector 500 10 0x1.9p+5 0 0 0\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text('[study]\nslots = 1\n\n[[run]]\nname = "r"\nscene = "3d"\ntilt = 24\n')
+        live, saved = root / "live", root / "study"
+        here = live / "r"
+        here.mkdir(parents=True)
+        data = checkpoint_bytes(3, 123400, lattice_columns(3), driver, 4.0, 4.0)
+        (here / "checkpoint.bin").write_bytes(data)
+        (here / "config.toml").write_text("[scene]\nflowing = 320\n[run]\ntilt = 24.0\nwindow_steps = 2000\n")
+        meta = {"status": "running", "dimension": 3, "summary": {"flow_state": "developing", "steps": 0},
+                "config": (here / "config.toml").read_text()}
+        (here / "metadata.json").write_text(json.dumps(meta))
+        rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+        rows += [f"{k},{k * 1e-4:g},{k / 100:g},0,1,0,0,1000" for k in range(100, 124001, 100)]
+        (here / "timeseries.csv").write_text("\n".join(rows) + "\n")
+        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved))
+        assert study.save(args) == 0
+        kept = saved / "runs" / "r"
+        assert {"checkpoint.bin.xz", "timeseries.csv.xz", "windows.csv", "study.json", "metadata.json",
+                "config.toml", "base_layer.csv"} <= {f.name for f in kept.iterdir()}
+        assert json.loads((kept / "study.json").read_text())["step"] == 123400
+        fresh = root / "new-machine"
+        assert "restored step 123400" in study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert (fresh / "r" / "checkpoint.bin").read_bytes() == data
+        series = ca.read_timeseries(fresh / "r" / "timeseries.csv")
+        assert np.array_equal(series["step"], np.arange(1000, 124001, 1000)), series["step"][:3]
+        windows = (kept / "windows.csv").read_text().splitlines()
+        assert len(windows) == 1 + 62 and windows[1].startswith("2000,"), windows[:2]
+        # The live copy is now as new as the saved one: a second restore leaves it alone.
+        assert study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
+        # An older live state is moved aside, not lost, when the saved one is newer.
+        older = checkpoint_bytes(3, 100000, lattice_columns(3), driver, 4.0, 4.0)
+        (fresh / "r" / "checkpoint.bin").write_bytes(older)
+        assert "restored" in study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert (fresh / "r.older-100000" / "checkpoint.bin").read_bytes() == older
+
+
 # ---------------------------------------------------------------------------------------------
 # A synthetic steady run, end to end
 
