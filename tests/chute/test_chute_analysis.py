@@ -461,7 +461,10 @@ def test_save_and_restore_carry_a_run():
         rows += [f"{k},{k * 1e-4:g},{k / 100:g},0,1,0,0,1000" for k in range(100, 124001, 100)]
         (here / "timeseries.csv").write_text("\n".join(rows) + "\n")
         args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved))
-        assert study.save(args) == 0
+        import contextlib
+        import io
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert study.save(args) == 0
         kept = saved / "runs" / "r"
         assert {"checkpoint.bin.xz", "timeseries.csv.xz", "windows.csv", "study.json", "metadata.json",
                 "config.toml", "base_layer.csv"} <= {f.name for f in kept.iterdir()}
