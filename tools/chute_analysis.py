@@ -762,7 +762,7 @@ def read_checkpoint(path: str | Path, particles: bool = True) -> Checkpoint:
     detector = driver[1].split() if len(driver) > 1 else []
     state, windows = "developing", np.zeros((0, 4))
     if detector and detector[0] == "detector":
-        state = FLOW_STATES[int(float.fromhex(detector[4]) if "x" in detector[4] else int(detector[4]))]
+        state = FLOW_STATES[int(detector[4])]  # the C++ FlowState, in FLOW_STATES' order
         count = int(detector[5])
         values = [float.fromhex(w) for w in detector[7:7 + 4 * count]]
         windows = np.array(values, float).reshape(count, 4)

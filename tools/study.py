@@ -1200,7 +1200,7 @@ def write_json_atomically(path: Path, value) -> None:
 # --- the scheduler
 
 
-def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute: str, state: RunState) -> list:
+def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute: str) -> list:
     here = live_dir(unit, live)
     rel = os.path.relpath(here, REPO)
     threads = ["--set", f"run.threads={plan.threads}"]
@@ -1246,7 +1246,7 @@ class Scheduler:
                 n += 1
             here.rename(here.with_name(f"{here.name}.stale-{n}"))
             self.log(f"{unit.name}: no checkpoint (killed before its first); moved aside, started again")
-        command = chute_command(self.plan, unit, source, self.live, self.chute, state)
+        command = chute_command(self.plan, unit, source, self.live, self.chute)
         self.log(f"{unit.name}: $ {' '.join(command)}")
         here.mkdir(parents=True, exist_ok=True)
         out = (here / "chute.log").open("a")
@@ -1427,13 +1427,11 @@ def window_table(directory: Path, config: dict) -> str:
     errors, from the time series."""
     series = ca.read_timeseries(directory / "timeseries.csv")
     window = int(config.get("run", {}).get("window_steps", 500000))
-    n = sum(1 for _ in [0])
     mobile = int(config.get("scene", {}).get("flowing", 1)) or 1
     ends, ke, ke_err = ca.window_means(series["step"], series["kinetic_translational"] / mobile, window)
     _, flux, flux_err = ca.window_means(series["step"], series["mass_flux"], window)
     lines = ["window_end_step,ke_per_particle,ke_err,mass_flux,mass_flux_err"]
     lines += [f"{int(e)},{a:.6g},{b:.3g},{c:.6g},{d:.3g}" for e, a, b, c, d in zip(ends, ke, ke_err, flux, flux_err)]
-    del n
     return "\n".join(lines) + "\n"
 
 
