@@ -1096,6 +1096,19 @@ def remaining_text(s: RunState) -> str:
     return "?"
 
 
+def base_layer_text(directory: Path) -> str:
+    """The last checkpoint's packing fraction next to the base and in the bulk (lift-off shows as
+    the first falling below the second)."""
+    path = directory / "base_layer.csv"
+    if not path.exists():
+        return ""
+    lines = path.read_text().splitlines()
+    if len(lines) < 2:
+        return ""
+    cells = lines[-1].split(",")
+    return f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
+
+
 def status(args) -> int:
     plan = read_plan(Path(args.plan))
     live, study = Path(args.runs), Path(args.study)
@@ -1117,6 +1130,9 @@ def status(args) -> int:
             label = "not needed" if why.startswith("not needed") else ("ready" if ok else "waiting")
         counts[label] = counts.get(label, 0) + 1
         note = s.note or (why if s.status == "not started" else remaining_text(s))
+        layer = base_layer_text(live_dir(s.unit, live) if s.where == "live" else saved_dir(s.unit, study))
+        if layer and s.status != "not started":
+            note += f"; {layer}"
         if s.status == "not started" and ok and source:
             note = f"starts from {source}"
         where = "" if s.where in ("", "live") else " [saved]"
