@@ -150,7 +150,8 @@ class Run:
 
     @property
     def drift(self) -> "Drift | None":
-        """The trend of KE/N over the detector windows after the steady verdict, or None when the
+        """The trend of KE/N (or, when that one drifts and KE/N does not, of the mass flux) over
+        the detector windows after the steady verdict, the detector's two series; None when the
         run has no time series or no verdict."""
         if "_drift" not in self.__dict__:
             self.__dict__["_drift"] = self._find_drift()
@@ -165,8 +166,11 @@ class Run:
         series = read_timeseries(path)
         window = int(self.config.get("run", {}).get("window_steps", 500000))
         mobile = float(self.config.get("scene", {}).get("flowing", 1) or 1)
-        ends, means, errors = window_means(series["step"], series["kinetic_translational"] / mobile, window, steady_at)
-        return drift_after(ends, means, errors, steady_at)
+        found = []
+        for values in (series["kinetic_translational"] / mobile, series["mass_flux"]):
+            ends, means, errors = window_means(series["step"], values, window, steady_at)
+            found.append(drift_after(ends, means, errors, steady_at))
+        return next((d for d in found if d.drifting), found[0])
 
     def number(self, key: str) -> float:
         """A summary number; nan when missing or null (JSON has no nan)."""

@@ -525,7 +525,8 @@ def test_flow_state_of_a_run_that_drifted_after_steady():
     assert run({}).flow_state == "developing"
 
 
-def series_run(directory: Path, trend_per_window: float, scatter: float, seed: int = 5) -> ca.Run:
+def series_run(directory: Path, trend_per_window: float, scatter: float, seed: int = 5,
+               flux_trend: float = 0.0) -> ca.Run:
     """A run the driver judged steady at step 20 000 (windows of 1000 steps, 10 samples each),
     whose KE/N after the verdict changes by `trend_per_window` (relative) per window, with
     window-to-window scatter `scatter` (relative) on top of sample noise of 1 %."""
@@ -537,7 +538,9 @@ def series_run(directory: Path, trend_per_window: float, scatter: float, seed: i
     window_offset = rng.normal(0, scatter, size=int(steps.max() // window) + 2)
     ke = 150.0 * (level + window_offset[(steps - 1) // window]) * (1 + rng.normal(0, 0.01, steps.size))
     rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
-    rows += [f"{s},{s * 1e-4:g},{k:.8g},1,700,30000,0.01,2000" for s, k in zip(steps, ke)]
+    flux = 700.0 * np.where(steps > steady_at, 1.0 + flux_trend * (steps - steady_at) / window, 1.0)
+    flux *= 1 + rng.normal(0, 0.01, steps.size)
+    rows += [f"{s},{s * 1e-4:g},{k:.8g},1,{f:.8g},30000,0.01,2000" for s, k, f in zip(steps, ke, flux)]
     (directory / "timeseries.csv").write_text("\n".join(rows) + "\n")
     config = {"scene": {"flowing": 1}, "run": {"window_steps": window}}
     return ca.Run(directory, "finished", 3, 24.0, config, {"flow_state": "steady", "steady_at_step": steady_at},
@@ -552,6 +555,7 @@ def test_steady_label_revoked_when_a_later_window_drifts():
         assert close(drifting.drift.slope, 0.01 / 1.03, 0.002), drifting.drift  # relative to the mean level
         assert drifting.flow_state == "developing"
         assert series_run(root / "flat", 0.0, 0.0).flow_state == "steady"
+        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "developing"  # the flux drifts
         # Window means scattering far beyond their block errors, without a trend: no drift.
         scattered = series_run(root / "scatter", 0.0, 0.02)
         assert scattered.flow_state == "steady", scattered.drift
