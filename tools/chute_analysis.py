@@ -456,7 +456,8 @@ def residual_correlation(fit: Fit, x, y, y_err) -> tuple[float, np.ndarray]:
     x, y, y_err = (np.asarray(a, float) for a in (x, y, y_err))
     use = np.isfinite(x) & np.isfinite(y) & np.isfinite(y_err) & (y_err > 0)
     x, y, y_err = x[use], y[use], y_err[use]
-    r = (y - fit(x)) / y_err
+    order = np.argsort(x)
+    r = ((y - fit(x)) / y_err)[order]
     r = r - r.mean()
     if len(r) < 4 or not np.any(r):
         return 0.0, use
@@ -474,8 +475,8 @@ def correlated_refit(naive: Fit, model, x, y, y_err, names, bounds) -> Fit:
         naive.correlation = 0.0
         return naive
     x, y, e = (np.asarray(a, float)[use] for a in (x, y, y_err))
-    spacing = np.median(np.diff(np.sort(x))) if len(x) > 1 else 1.0
-    lags = np.abs(np.subtract.outer(x, x)) / spacing
+    rank = np.argsort(np.argsort(x))  # neighbours in x are neighbouring slices (z or sigma_xz order)
+    lags = np.abs(np.subtract.outer(rank, rank))
     cov = np.outer(e, e) * rho**lags
     p, pcov = curve_fit(model, x, y, p0=naive.values, sigma=cov, absolute_sigma=True, bounds=bounds, maxfev=20000)
     r = y - model(x, *p)
@@ -496,21 +497,41 @@ def bagnold_model(offset: bool):
     return lambda s, a: a * np.sqrt(np.clip(s, 0.0, None))
 
 
-def fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool) -> Fit:
-    """Bagnold fit of the shear rate against the shear stress, x errors folded in."""
+def fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool, correlated: bool = True) -> Fit:
+    """Bagnold fit of the shear rate against the shear stress, x errors folded in. With
+    `correlated` (the default) it is redone with the slices' AR(1) covariance from its residuals
+    (`correlated_refit`, on the effective errors): neighbouring slices share particles, and the
+    shear rate is a central difference of two slices' velocities."""
+    naive = _fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset)
+    if not correlated:
+        return naive
+    s, g = np.asarray(sigma_xz, float), np.asarray(shear_rate, float)
+    h = 1e-6 * np.maximum(np.abs(s), 1.0)
+    slope = (naive(s + h) - naive(s - h)) / (2 * h)
+    effective = np.sqrt(np.asarray(shear_rate_err, float) ** 2 + (slope * np.asarray(sigma_xz_err, float)) ** 2)
+    return correlated_refit(naive, naive.model, s, g, effective, naive.names, bagnold_bounds(s, g, offset))
+
+
+def bagnold_bounds(s, g, offset: bool):
+    """a >= 0; with an offset, s0 below the smallest stress fitted (the root must be real) and above
+    minus the largest: without a lower bound a flat profile runs off to a -> 0, s0 -> -infinity."""
+    ok = np.isfinite(s) & np.isfinite(g) & (s > 0)
+    if not offset:
+        return [0.0], [np.inf]
+    smin = float(np.min(s[ok])) if ok.any() else 1.0
+    smax = float(np.max(s[ok])) if ok.any() else 1.0
+    return [0.0, -smax], [np.inf, smin]
+
+
+def _fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool) -> Fit:
+    """The fit with independent slices."""
     s, g = np.asarray(sigma_xz, float), np.asarray(shear_rate, float)
     ok = np.isfinite(s) & np.isfinite(g) & (s > 0)
     a0 = float(np.median(g[ok] / np.sqrt(s[ok]))) if ok.any() else 1.0
     a0 = a0 if a0 > 0 else 1.0  # the fit is bounded to a >= 0; a noisy profile may start outside
-    if offset:
-        # s0 below the smallest stress fitted (the root must be real) and above minus the largest:
-        # without a lower bound a flat profile runs off to a -> 0, s0 -> -infinity.
-        smin = float(np.min(s[ok])) if ok.any() else 1.0
-        smax = float(np.max(s[ok])) if ok.any() else 1.0
-        return weighted_fit(bagnold_model(True), s, g, shear_rate_err, [a0, 0.0], ("a", "s0"), x_err=sigma_xz_err,
-                            bounds=([0.0, -smax], [np.inf, smin]))
-    return weighted_fit(bagnold_model(False), s, g, shear_rate_err, [a0], ("a",), x_err=sigma_xz_err,
-                        bounds=([0.0], [np.inf]))
+    p0, names = ([a0, 0.0], ("a", "s0")) if offset else ([a0], ("a",))
+    return weighted_fit(bagnold_model(offset), s, g, shear_rate_err, p0, names, x_err=sigma_xz_err,
+                        bounds=bagnold_bounds(s, g, offset))
 
 
 # ---------------------------------------------------------------------------------------------

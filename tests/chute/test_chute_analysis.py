@@ -16,8 +16,8 @@ status is 1 if any failed. Runs in a few seconds. Checked:
   - a synthetic steady run directory analysed end to end, and the derived-number tables;
   - the steady label revoked when the driver's detector or the window means after the verdict
     show a drift (and kept for scatter without a trend);
-  - the gap-angle fit with correlated (AR(1)) slice errors: unit pulls, where the fit that takes
-    the slices as independent has a spread near 2;
+  - the gap-angle and Bagnold fits with correlated (AR(1)) slice errors: unit pulls, where the
+    fits that take the slices as independent have a spread near 2;
   - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating while the
     energy grows), replica scatter against block errors;
   - a checkpoint written byte by byte as docs/checkpoint.md describes: the reader's step, phase,
@@ -158,6 +158,34 @@ def test_bagnold_2d_with_offset_and_x_errors():
     pulls(draw, lambda d: ca.fit_bagnold(d[0], s_err, d[1], g_err, offset=True), truth, ["a", "s0"])
 
 
+def ar1_noise(rng, n, rho):
+    noise = np.empty(n)
+    noise[0] = rng.normal()
+    for k in range(1, n):
+        noise[k] = rho * noise[k - 1] + math.sqrt(1 - rho * rho) * rng.normal()
+    return noise
+
+
+def test_bagnold_with_correlated_slices():
+    # Shear-rate errors correlated from slice to slice (rho = 0.7): unit pulls with the correlated
+    # fit, a spread near 2 when the slices are taken as independent.
+    s = np.linspace(1.0, 25.0, 60)
+    err = np.full_like(s, 0.01)
+    truth = {"a": 0.085}
+
+    def draw(rng):
+        return s, truth["a"] * np.sqrt(s) + err * ar1_noise(rng, len(s), 0.7)
+
+    pulls(draw, lambda d: ca.fit_bagnold(d[0], np.zeros_like(s), d[1], err, offset=False), truth, ["a"])
+    rng = np.random.default_rng(8)
+    naive = []
+    for _ in range(120):
+        x, y = draw(rng)
+        naive.append(ca.fit_bagnold(x, np.zeros_like(s), y, err, offset=False, correlated=False)["a"])
+    spread = np.std([(m.value - truth["a"]) / m.error for m in naive])
+    assert spread > 1.5, spread
+
+
 def test_phi_tilt_2d():
     tilts = np.arange(18.0, 29.0)
     err = np.full(len(tilts), 0.001)
@@ -207,11 +235,7 @@ def test_gap_profile_fit_with_correlated_slices():
     rho = 0.7
 
     def draw(rng):
-        noise = np.empty(len(z))
-        noise[0] = rng.normal()
-        for k in range(1, len(z)):
-            noise[k] = rho * noise[k - 1] + math.sqrt(1 - rho * rho) * rng.normal()
-        return model(z, *truth.values()) + err * noise
+        return model(z, *truth.values()) + err * ar1_noise(rng, len(z), rho)
 
     pulls(draw, lambda d: ca.fit_gap_profile(z, d, err, surface), truth, list(truth), repeats=120)
     rng = np.random.default_rng(4)
