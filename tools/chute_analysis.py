@@ -25,10 +25,16 @@ slices would give a sqrt(n) smaller one). Neighbouring phi slices are anti-corre
 shift), and the driver's block error of bulk phi is smaller still, so bulk phi over the driver's
 slices is the driver's summary value and error; so are the normal stress anomaly and
 sigma_yy/sigma_zz there, which the driver forms from the bulk's sums block by block (a ratio of
-sums, where the profiles would give a mean of slice ratios). Derived slice values (ratios, the gap angle)
-propagate the column errors to first order as if independent. Fits weight each point by its error (x errors folded in as an effective
-variance), take parameter errors from the covariance, and scale them by sqrt(chi^2/dof) when that
-exceeds 1, so that scatter beyond the quoted errors widens the result rather than being ignored.
+sums, where the profiles would give a mean of slice ratios). Derived slice values (ratios, the
+gap angle) propagate the column errors to first order as if independent. Fits weight each point
+by its error (x errors folded in as an effective variance), take parameter errors from the
+covariance, and scale them by sqrt(chi^2/dof) when that exceeds 1, so that scatter beyond the
+quoted errors widens the result rather than being ignored. The gap-angle and Bagnold fits run
+over neighbouring slices, which share particles: they are redone with an AR(1) covariance whose
+correlation is estimated from the first fit's residuals (`correlated_refit`).
+
+Also here: a checkpoint reader (the study's status and its base-layer record), the drift check
+that revokes a steady label, theta_r by lowering, lift-off (theta_max), replica scatter.
 """
 
 from __future__ import annotations

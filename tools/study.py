@@ -810,7 +810,7 @@ def chain_units(c: Chain) -> list:
     out += [Unit(f"{c.name}-up-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "raise",
                  k) for k, t in enumerate(c.raise_)]
     if c.hold_tilt is not None:
-        held = [f'run.mode="fixed"', f"run.steps={c.hold_steps}", "run.average_steps=2000000"]
+        held = ['run.mode="fixed"', f"run.steps={c.hold_steps}", "run.average_steps=2000000"]
         out.append(Unit(f"{c.name}-hold-t{c.hold_tilt:04.1f}", c.scene, float(c.hold_tilt), c.sets + held, c.purpose,
                         None, c.name, "hold", 0))
     return out
@@ -1326,7 +1326,8 @@ def scheduler(args) -> int:
     runner = Scheduler(plan, live, study, find_chute(args.chute))
     signal.signal(signal.SIGTERM, runner.on_signal)
     signal.signal(signal.SIGINT, runner.on_signal)
-    runner.log(f"scheduler {os.getpid()} started: {plan.slots} slots, {plan.threads} thread(s) per run, nice {plan.nice}")
+    runner.log(f"scheduler {os.getpid()} started: {plan.slots} slots, {plan.threads} thread(s) per run, "
+               f"nice {plan.nice}")
     runner.loop()
     runner.log(f"scheduler {os.getpid()} {'stopped' if runner.stopping else 'done'}")
     return 0
