@@ -462,6 +462,57 @@ def test_chain_lowers_until_stopped_then_raises():
     assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
 
 
+def test_plan_and_its_chute_commands():
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text("""[study]
+max_steps = { 3d = 30000000, 2d = 100000000 }
+checkpoint_every = { 3d = 50000, 2d = 70000 }
+
+[[run]]
+name = "flat"
+scene = "2d"
+tilt = 22
+sets = ["scene.seed=2"]
+
+[[chain]]
+name = "down"
+scene = "2d"
+from = "flat"
+tilts = [20]
+sets = ["run.max_steps=4000"]
+""")
+        plan = study.read_plan(plan_path)
+        units = plan.units()
+        assert [u.name for u in units] == ["flat", "down-01-t20.0"]
+        live = root / "live"
+        first = study.chute_command(plan, units[0], None, live, "chute")
+        assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
+        text = " ".join(first)
+        assert "run.tilt=22" in text and "output.checkpoint_every=70000" in text and "run.threads=1" in text
+        # The plan's max_steps first, the run's own sets last (the driver takes the last value).
+        assert text.index("run.max_steps=100000000") < text.index("scene.seed=2"), text
+        step = " ".join(study.chute_command(plan, units[1], "flat", live, "chute"))
+        assert 'scene.start="checkpoint"' in step and "flat/checkpoint.bin" in step, step
+        assert step.index("run.max_steps=100000000") < step.index("run.max_steps=4000")
+        (live / "flat").mkdir(parents=True)
+        (live / "flat" / "checkpoint.bin").write_bytes(b"")
+        assert study.chute_command(plan, units[0], None, live, "chute")[1] == "resume"
+        for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
+                          "unique"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
+                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody")):
+            plan_path.write_text(bad)
+            try:
+                study.read_plan(plan_path)
+            except study.UsageError as e:
+                assert why in str(e), (why, e)
+            else:
+                raise AssertionError(f"a plan with a bad {why} was accepted")
+
+
 def test_save_and_restore_carry_a_run():
     # A live run saved into the study folder and restored on a "new machine" (an empty live root)
     # comes back with the same checkpoint, bit for bit, and its time series thinned to 1 row per
