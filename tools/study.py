@@ -1452,10 +1452,21 @@ def window_table(directory: Path, config: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def checkpoint_sources(plan: Plan) -> set:
+    """The runs whose final state another run starts from: each chain's source and its steps."""
+    names = set()
+    for item in plan.order:
+        if isinstance(item, Chain):
+            names.add(item.source)
+            names.update(u.name for u in chain_units(item))
+    return names
+
+
 def save(args) -> int:
     plan = read_plan(Path(args.plan))
     live, study = Path(args.runs), Path(args.study)
     total, report = 0, []
+    sources = checkpoint_sources(plan)
     for unit in plan.units():
         here, saved = live_dir(unit, live), saved_dir(unit, study)
         if not (here / "checkpoint.bin").exists():
@@ -1476,7 +1487,14 @@ def save(args) -> int:
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
         info = record(tmp) or info
         (tmp / "base_layer.csv").unlink(missing_ok=True)
-        xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
+        try:
+            finished = json.loads((here / "metadata.json").read_text()).get("status") == "finished"
+        except (OSError, json.JSONDecodeError):
+            finished = False
+        if args.all_checkpoints or not finished or unit.name in sources:
+            xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
+        else:
+            info["checkpoint"] = "not kept: the run is finished and no run starts from it"
         (tmp / "checkpoint.bin").unlink()
         for name in ("metadata.json", "config.toml", "profiles.csv", "base_layer.csv", "study.json"):
             if (here / name).exists() and not (name == "study.json"):
@@ -1585,6 +1603,9 @@ def main(argv=None) -> int:
         c.add_argument("--study", default=str(STUDY), help="the committed state (default: study/)")
         if name in ("resume", "scheduler"):
             c.add_argument("--chute", help="the chute binary (default: $CHUTE, build/tools/chute/chute, PATH)")
+        if name == "save":
+            c.add_argument("--all-checkpoints", action="store_true",
+                           help="keep the checkpoints of finished runs that no run starts from, too")
         if name == "progress":
             c.add_argument("--out", default="docs/figures/paper-size/progress.png", help="the PNG to write")
     args = parser.parse_args(argv)

@@ -535,7 +535,7 @@ def test_save_and_restore_carry_a_run():
         rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
         rows += [f"{k},{k * 1e-4:g},{k / 100:g},0,1,0,0,1000" for k in range(100, 124001, 100)]
         (here / "timeseries.csv").write_text("\n".join(rows) + "\n")
-        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved))
+        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved), all_checkpoints=False)
         import contextlib
         import io
         with contextlib.redirect_stdout(io.StringIO()):
@@ -558,6 +558,13 @@ def test_save_and_restore_carry_a_run():
         (fresh / "r" / "checkpoint.bin").write_bytes(older)
         assert "restored" in study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved)
         assert (fresh / "r.older-100000" / "checkpoint.bin").read_bytes() == older
+        # Finished, and no run starts from it: its tables are kept, its checkpoint is not.
+        meta["status"] = "finished"
+        (here / "metadata.json").write_text(json.dumps(meta))
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert study.save(args) == 0
+        assert not (kept / "checkpoint.bin.xz").exists() and (kept / "windows.csv").exists()
+        assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
 
 
 # ---------------------------------------------------------------------------------------------
