@@ -910,15 +910,16 @@ def drift_after(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, from_st
 def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: np.ndarray,
              dilation: float = 0.05) -> tuple[bool, str]:
     """The paper's theta_max criterion, read from the samples of a run: the layer next to the base
-    dilates (its packing fraction falls by more than `dilation` relative to its own early level and
-    below the bulk's) while the kinetic energy keeps growing (each half of the run's second half
-    rises over the one before). Returns (lifted off, why)."""
+    dilates (its packing fraction in the last quarter falls by more than `dilation`, relative, below
+    its densest sample of the first half, the landed pile, and below the bulk's) while the kinetic
+    energy keeps growing (the means of the last three quarters rise, each rise at least 0.9 of the
+    one before: not the levelling-off of a flow spinning up to steady). Returns (lifted off, why)."""
     ok = np.isfinite(base_phi) & np.isfinite(ke)
     step, ke, base_phi, bulk_phi = step[ok], ke[ok], base_phi[ok], bulk_phi[ok]
     if len(step) < 8:
         return False, f"{len(step)} samples: too few to say"
     quarter = len(step) // 4
-    early = float(np.mean(base_phi[quarter:2 * quarter]))
+    early = float(np.max(base_phi[:2 * quarter]))
     late = float(np.mean(base_phi[-quarter:]))
     late_bulk = float(np.nanmean(bulk_phi[-quarter:]))
     k2, k3, k4 = (float(np.mean(ke[i * quarter:(i + 1) * quarter])) for i in (1, 2, 3))
