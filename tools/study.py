@@ -1096,6 +1096,21 @@ def remaining_text(s: RunState) -> str:
     return "?"
 
 
+def machine_hours(series: Path) -> float:
+    """Hours of running behind a time series: the sum over its rows of the steps since the row
+    before over the row's steps/s (the driver's rate of the last progress interval)."""
+    if not series.exists():
+        return 0.0
+    try:
+        t = ca.read_timeseries(series)
+    except (OSError, ValueError):
+        return 0.0
+    step, rate = t["step"], t["steps_per_second"]
+    gaps = np.diff(np.concatenate([[0.0], step]))
+    use = rate > 0
+    return float(np.sum(gaps[use] / rate[use]) / 3600.0)
+
+
 def base_layer_text(directory: Path) -> str:
     """The last checkpoint's packing fraction next to the base and in the bulk (lift-off shows as
     the first falling below the second)."""
@@ -1146,6 +1161,20 @@ def status(args) -> int:
         print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
               f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
     print("totals: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    hours = {}
+    for name, s in states.items():
+        if s.where == "live":
+            hours[name] = machine_hours(live_dir(s.unit, live) / "timeseries.csv")
+        elif s.where == "saved":
+            try:
+                hours[name] = float(json.loads((saved_dir(s.unit, study) / "study.json").read_text())
+                                    .get("machine_hours", 0.0))
+            except (OSError, ValueError):
+                hours[name] = 0.0
+    if hours:
+        listed = ", ".join(f"{n} {h:.2f}" for n, h in hours.items() if h > 0)
+        print(f"run-hours so far (wall clock of each run, summed; a loaded machine gives each run a fraction of a "
+              f"core): {sum(hours.values()):.2f} ({listed})")
     print("KE/N: translational kinetic energy per flowing particle (m g d), the latest sample of a live run, else "
           "the last detector window; hours: at the run's current steps/s, to the end of its averaging window or, "
           "before its steady verdict, to run.max_steps (an upper bound)")
@@ -1499,6 +1528,7 @@ def save(args) -> int:
         for name in ("metadata.json", "config.toml", "profiles.csv", "base_layer.csv", "study.json"):
             if (here / name).exists() and not (name == "study.json"):
                 shutil.copy2(here / name, tmp / name)
+        info["machine_hours"] = machine_hours(here / "timeseries.csv")
         write_json_atomically(tmp / "study.json", info)
         if (here / "timeseries.csv").exists():
             thinned_series(here / "timeseries.csv", tmp / "timeseries.csv", SAVED_SERIES_EVERY)
