@@ -1294,11 +1294,18 @@ class Scheduler:
         command = chute_command(self.plan, unit, source, self.live, self.chute)
         self.log(f"{unit.name}: $ {' '.join(command)}")
         here.mkdir(parents=True, exist_ok=True)
-        out = (here / "chute.log").open("a")
         env = dict(os.environ, OMP_NUM_THREADS=str(self.plan.threads))
-        child = subprocess.Popen(command, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env)
+        with (here / "chute.log").open("a") as out:
+            child = subprocess.Popen(command, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env)
         (here / "chute.pid").write_text(f"{child.pid}\n")
         self.children[unit.name] = child
+
+    def record(self, name: str):
+        """The run's derived record; a failure is logged, never allowed to stop the scheduler."""
+        try:
+            record(self.live / name)
+        except Exception as e:  # noqa: BLE001 - the scheduler must outlive any one bad file
+            self.log(f"{name}: record failed ({type(e).__name__}: {e})")
 
     def reap(self):
         for name, child in list(self.children.items()):
@@ -1307,7 +1314,7 @@ class Scheduler:
                 continue
             del self.children[name]
             here = self.live / name
-            record(here)
+            self.record(name)
             self.log(f"{name}: chute exited with {rc}")
             if rc not in (0, 130):
                 (here / "study-failed").write_text(f"chute exited with {rc} (see chute.log)\n")
@@ -1316,7 +1323,7 @@ class Scheduler:
         while True:
             self.reap()
             for name in self.children:
-                record(self.live / name)
+                self.record(name)
             if self.stopping:
                 if not self.children:
                     return
@@ -1330,7 +1337,13 @@ class Scheduler:
                 ok, source, _ = ready[name]
                 if name in self.children or not ok or s.status in ("finished", "failed", "running"):
                     continue
-                self.start(s.unit, source, s)
+                try:
+                    self.start(s.unit, source, s)
+                except (OSError, subprocess.SubprocessError, ValueError) as e:
+                    self.log(f"{name}: could not start ({type(e).__name__}: {e})")
+                    here = live_dir(s.unit, self.live)
+                    here.mkdir(parents=True, exist_ok=True)
+                    (here / "study-failed").write_text(f"could not start: {e}\n")
             if not self.children:
                 self.log("nothing left to run")
                 return
