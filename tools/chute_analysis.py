@@ -921,7 +921,8 @@ def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: n
     quarter = len(step) // 4
     early = float(np.max(base_phi[:2 * quarter]))
     late = float(np.mean(base_phi[-quarter:]))
-    late_bulk = float(np.nanmean(bulk_phi[-quarter:]))
+    tail = bulk_phi[-quarter:][np.isfinite(bulk_phi[-quarter:])]
+    late_bulk = float(np.mean(tail)) if tail.size else math.nan  # nan: a pile too thin for a bulk
     k2, k3, k4 = (float(np.mean(ke[i * quarter:(i + 1) * quarter])) for i in (1, 2, 3))
     growing = k4 > k3 > k2 and (k4 - k3) >= 0.9 * (k3 - k2)
     dilated = late < (1 - dilation) * early and late < late_bulk

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Unit tests of tools/chute_analysis.py (and the tables of tools/study.py figures).
+"""Unit tests of tools/chute_analysis.py, of tools/study_state.py (the committed study) and of the tables of tools/study.py.
 
 Plain asserts, no test framework: each test_* function runs, failures are listed, and the exit
 status is 1 if any failed. Runs in a few seconds. Checked:
@@ -40,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import chute_analysis as ca  # noqa: E402
 import study  # noqa: E402
+import study_state  # noqa: E402
 
 
 def close(a, b, tol):
@@ -433,32 +434,32 @@ def test_checkpoint_reader_and_layer_packing():
 
 
 def test_chain_lowers_until_stopped_then_raises():
-    chain = study.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "", "stopped", 16.0, 2000000)
-    source = study.Unit("src", "3d", 22.0, [], "")
-    plan = study.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, chain], Path("plan.toml"))
+    chain = study_state.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "", "stopped", 16.0, 2000000)
+    source = study_state.Unit("src", "3d", 22.0, [], "")
+    plan = study_state.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, chain], Path("plan.toml"))
     units = {u.name: u for u in plan.units()}
 
     def states(**given):
-        out = {name: study.RunState(u) for name, u in units.items()}
+        out = {name: study_state.RunState(u) for name, u in units.items()}
         for name, (status, flow) in given.items():
             out[name].status, out[name].flow_state = status, flow
         return out
     names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0, low-hold-t16.0
     assert names[7] == "low-hold-t16.0" and 'run.mode="fixed"' in units[names[7]].sets
-    r = study.resolve(plan, states(src=("running", "developing")))
+    r = study_state.resolve(plan, states(src=("running", "developing")))
     assert not r[names[1]][0] and "waits for src" in r[names[1]][2]
-    r = study.resolve(plan, states(src=("finished", "steady")))
+    r = study_state.resolve(plan, states(src=("finished", "steady")))
     assert r[names[1]] == (True, "src", "") and not r[names[2]][0]
-    r = study.resolve(plan, states(src=("finished", "accelerating")))
+    r = study_state.resolve(plan, states(src=("finished", "accelerating")))
     assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
     # 21 steady, 20 stopped: 19 and 18 are not needed; the raise starts from the stopped state at 20.
-    r = study.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
                                                                    names[2]: ("finished", "stopped")}))
     assert r[names[3]][2].startswith("not needed") and r[names[4]][2].startswith("not needed")
     assert r[names[5]] == (True, names[2], "") and not r[names[6]][0]
     assert r[names[7]] == (True, names[2], "")  # the hold follows the stopped state's compaction
     # Nothing stopped yet: no raise.
-    r = study.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
     assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
 
 
@@ -483,22 +484,22 @@ from = "flat"
 tilts = [20]
 sets = ["run.max_steps=4000"]
 """)
-        plan = study.read_plan(plan_path)
+        plan = study_state.read_plan(plan_path)
         units = plan.units()
         assert [u.name for u in units] == ["flat", "down-01-t20.0"]
         live = root / "live"
-        first = study.chute_command(plan, units[0], None, live, "chute")
+        first = study_state.chute_command(plan, units[0], None, live, "chute")
         assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
         text = " ".join(first)
         assert "run.tilt=22" in text and "output.checkpoint_every=70000" in text and "run.threads=1" in text
         # The plan's max_steps first, the run's own sets last (the driver takes the last value).
         assert text.index("run.max_steps=100000000") < text.index("scene.seed=2"), text
-        step = " ".join(study.chute_command(plan, units[1], "flat", live, "chute"))
+        step = " ".join(study_state.chute_command(plan, units[1], "flat", live, "chute"))
         assert 'scene.start="checkpoint"' in step and "flat/checkpoint.bin" in step, step
         assert step.index("run.max_steps=100000000") < step.index("run.max_steps=4000")
         (live / "flat").mkdir(parents=True)
         (live / "flat" / "checkpoint.bin").write_bytes(b"")
-        assert study.chute_command(plan, units[0], None, live, "chute")[1] == "resume"
+        assert study_state.chute_command(plan, units[0], None, live, "chute")[1] == "resume"
         for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
                           "unique"),
@@ -506,8 +507,8 @@ sets = ["run.max_steps=4000"]
                          ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody")):
             plan_path.write_text(bad)
             try:
-                study.read_plan(plan_path)
-            except study.UsageError as e:
+                study_state.read_plan(plan_path)
+            except study_state.UsageError as e:
                 assert why in str(e), (why, e)
             else:
                 raise AssertionError(f"a plan with a bad {why} was accepted")
@@ -539,30 +540,30 @@ def test_save_and_restore_carry_a_run():
         import contextlib
         import io
         with contextlib.redirect_stdout(io.StringIO()):
-            assert study.save(args) == 0
+            assert study_state.save(args) == 0
         kept = saved / "runs" / "r"
         assert {"checkpoint.bin.xz", "timeseries.csv.xz", "windows.csv", "study.json", "metadata.json",
                 "config.toml", "base_layer.csv"} <= {f.name for f in kept.iterdir()}
         assert json.loads((kept / "study.json").read_text())["step"] == 123400
         fresh = root / "new-machine"
-        assert "restored step 123400" in study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert "restored step 123400" in study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved)
         assert (fresh / "r" / "checkpoint.bin").read_bytes() == data
         series = ca.read_timeseries(fresh / "r" / "timeseries.csv")
         assert np.array_equal(series["step"], np.arange(1000, 124001, 1000)), series["step"][:3]
         windows = (kept / "windows.csv").read_text().splitlines()
         assert len(windows) == 1 + 62 and windows[1].startswith("2000,"), windows[:2]
         # The live copy is now as new as the saved one: a second restore leaves it alone.
-        assert study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
+        assert study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
         # An older live state is moved aside, not lost, when the saved one is newer.
         older = checkpoint_bytes(3, 100000, lattice_columns(3), driver, 4.0, 4.0)
         (fresh / "r" / "checkpoint.bin").write_bytes(older)
-        assert "restored" in study.restore_one(study.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert "restored" in study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved)
         assert (fresh / "r.older-100000" / "checkpoint.bin").read_bytes() == older
         # Finished, and no run starts from it: its tables are kept, its checkpoint is not.
         meta["status"] = "finished"
         (here / "metadata.json").write_text(json.dumps(meta))
         with contextlib.redirect_stdout(io.StringIO()):
-            assert study.save(args) == 0
+            assert study_state.save(args) == 0
         assert not (kept / "checkpoint.bin.xz").exists() and (kept / "windows.csv").exists()
         assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
 

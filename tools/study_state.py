@@ -1,0 +1,925 @@
+"""The paper-size study carried from machine to machine: its plan, the state of each run, the
+background scheduler, and saving and restoring the state in the repository (tools/study.py's
+status, resume, stop, save, progress and scheduler commands; docs/results.md).
+
+study/plan.toml lists the runs and chains in the order they start. Live run directories are
+runs/study/<name> (not committed); `save` copies each run's checkpoint (xz), thinned time series
+(xz), metadata, config, profiles and derived tables into study/runs/<name>, so that a commit
+carries the state. `resume` restores a saved checkpoint into runs/study/<name> when the live one
+is missing or older, and starts the scheduler: a detached process (its own session, nice 19) that
+keeps `slots` chute runs going, `threads` threads each, and forwards SIGTERM to them (each
+checkpoints and exits). All chute commands run in the repository with relative paths, so that no
+machine's paths end up in the saved configs.
+
+Units: the paper's (d = m = g = 1); steps of dt.
+"""
+
+from __future__ import annotations
+
+import datetime
+import fcntl
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import chute_analysis as ca  # noqa: E402
+
+np = ca.np
+
+REPO = Path(__file__).resolve().parent.parent
+EXAMPLES = {"3d": REPO / "examples" / "paper-3d-hertz.toml", "2d": REPO / "examples" / "paper-2d-linear.toml"}
+SWEEP_OWNED = ("run.tilt=", "output.directory=", "scene.start=", "scene.data_file=")
+
+
+class UsageError(Exception):
+    pass
+
+
+def find_chute(given: str | None) -> str:
+    """--chute, then $CHUTE, then the in-tree build, then `chute` on PATH."""
+    for candidate in (given, os.environ.get("CHUTE"), str(REPO / "build" / "tools" / "chute" / "chute")):
+        if candidate and Path(candidate).is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    if given:
+        raise UsageError(f"--chute {given}: not an executable file")
+    found = shutil.which("chute")
+    if not found:
+        raise UsageError("no chute binary: build it (cmake --build BUILD --target chute) and pass --chute PATH")
+    return found
+
+
+def with_sets(sets: list[str]) -> list[str]:
+    out = []
+    for s in sets:
+        out += ["--set", s]
+    return out
+
+
+STUDY = REPO / "study"
+LIVE = REPO / "runs" / "study"
+SAVED_SERIES_EVERY = 1000   # steps between the rows of the committed time series (1 in 10 samples)
+STOP_WAIT_SECONDS = 300
+
+
+@dataclass
+class Unit:
+    """One chute run of the study: a plan run or one step of a chain."""
+
+    name: str
+    scene: str
+    tilt: float
+    sets: list
+    purpose: str
+    source: str | None = None        # the run whose final state it starts from
+    chain: str | None = None
+    role: str = "run"                # run | lower | raise | hold
+    index: int = 0
+
+
+@dataclass
+class Chain:
+    name: str
+    scene: str
+    source: str
+    lower: list
+    raise_: list
+    sets: list
+    purpose: str
+    until: str = "stopped"
+    hold_tilt: float | None = None   # a fixed-length run from the stopped state at this tilt
+    hold_steps: int = 0
+
+
+@dataclass
+class Plan:
+    slots: int
+    threads: int
+    nice: int
+    checkpoint_every: dict
+    order: list                      # Unit or Chain, in the plan's order
+    path: Path
+    max_steps: dict | None = None    # per scene, for fresh runs (a unit's own sets override it)
+
+    def units(self) -> list:
+        out = []
+        for item in self.order:
+            out += chain_units(item) if isinstance(item, Chain) else [item]
+        return out
+
+
+def chain_units(c: Chain) -> list:
+    out = [Unit(f"{c.name}-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "lower", k)
+           for k, t in enumerate(c.lower)]
+    out += [Unit(f"{c.name}-up-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "raise",
+                 k) for k, t in enumerate(c.raise_)]
+    if c.hold_tilt is not None:
+        held = ['run.mode="fixed"', f"run.steps={c.hold_steps}", "run.average_steps=2000000"]
+        out.append(Unit(f"{c.name}-hold-t{c.hold_tilt:04.1f}", c.scene, float(c.hold_tilt), c.sets + held, c.purpose,
+                        None, c.name, "hold", 0))
+    return out
+
+
+def read_plan(path: Path) -> Plan:
+    if not path.is_file():
+        raise UsageError(f"{path}: no study plan")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise UsageError(f"{path}: {e}") from None
+    head = doc.get("study", {})
+    order, names = [], set()
+
+    def named(entry, kind):
+        name = entry.get("name")
+        if not name or "/" in name or name in names:
+            raise UsageError(f"{path}: a {kind} needs a unique name without '/', found {name!r}")
+        if entry.get("scene") not in EXAMPLES:
+            raise UsageError(f"{path}: {name}: scene must be one of {sorted(EXAMPLES)}")
+        sets = entry.get("sets", [])
+        for s in sets:
+            if "=" not in s or s.startswith(SWEEP_OWNED):
+                raise UsageError(f"{path}: {name}: set {s!r}: expected table.key=value, not one the study sets")
+        names.add(name)
+        return name, sets
+
+    # TOML keeps [[run]] and [[chain]] in separate arrays; the plan's order is the file's order.
+    text_order = [line.split("]]")[0].strip("[ ") for line in path.read_text().splitlines()
+                  if line.startswith("[[")]
+    runs, chains = iter(doc.get("run", [])), iter(doc.get("chain", []))
+    for kind in text_order:
+        if kind == "run":
+            e = next(runs)
+            name, sets = named(e, "run")
+            order.append(Unit(name, e["scene"], float(e["tilt"]), sets, e.get("purpose", "")))
+        elif kind == "chain":
+            e = next(chains)
+            name, sets = named(e, "chain")
+            hold = e.get("hold", {})
+            if hold and (int(hold.get("steps", 0)) <= 0 or int(hold["steps"]) % 2000000):
+                raise UsageError(f"{path}: {name}: hold needs steps, a positive multiple of 2000000")
+            c = Chain(name, e["scene"], e["from"], [float(t) for t in e.get("tilts", [])],
+                      [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"),
+                      float(hold["tilt"]) if hold else None, int(hold.get("steps", 0)) if hold else 0)
+            if c.until != "stopped":
+                raise UsageError(f"{path}: {name}: until must be \"stopped\"")
+            order.append(c)
+            for u in chain_units(c):
+                names.add(u.name)
+    for item in order:
+        if isinstance(item, Chain) and item.source not in names:
+            raise UsageError(f"{path}: chain {item.name}: from {item.source!r} is not a run of the plan")
+    every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
+    return Plan(int(head.get("slots", 2)), int(head.get("threads", 1)), int(head.get("nice", 19)),
+                {"3d": int(every.get("3d", 200000)), "2d": int(every.get("2d", 200000))}, order, path,
+                {k: int(v) for k, v in longest.items()})
+
+
+# --- what each run's directory says
+
+
+@dataclass
+class RunState:
+    unit: Unit
+    where: str = ""                  # live | saved | ""
+    status: str = "not started"      # not started | running | interrupted | finished | failed
+    flow_state: str = ""
+    steps: int = 0
+    phase: str = ""
+    steady_at: int = 0
+    max_steps: int = 0
+    average_steps: int = 0
+    steps_per_second: float = math.nan
+    ke_per_particle: float = math.nan
+    pid: int | None = None
+    note: str = ""
+
+
+def live_dir(unit: Unit, live: Path) -> Path:
+    return live / unit.name
+
+
+def saved_dir(unit: Unit, study: Path) -> Path:
+    return study / "runs" / unit.name
+
+
+def process_alive(pid: int, word: str) -> bool:
+    """True when pid is a live process whose command line contains `word`."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return False
+    return word in cmdline
+
+
+def read_pid(path: Path) -> int | None:
+    try:
+        return int(path.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def last_series_row(path: Path) -> list[str] | None:
+    """The last complete line of a time series, read from its end."""
+    try:
+        with path.open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            size = f.tell()
+            f.seek(max(0, size - 4096))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines[:-1] if lines and not lines[-1].endswith("\n") else lines):
+        cells = line.split(",")
+        if len(cells) >= 8 and cells[0].isdigit():
+            return cells
+    return None
+
+
+def run_state(unit: Unit, live: Path, study: Path) -> RunState:
+    s = RunState(unit)
+    here, saved = live_dir(unit, live), saved_dir(unit, study)
+    if (here / "metadata.json").exists() or (here / "checkpoint.bin").exists():
+        s.where, directory = "live", here
+    elif (saved / "metadata.json").exists():
+        s.where, directory = "saved", saved
+    else:
+        pid = read_pid(here / "chute.pid")
+        if pid is not None and process_alive(pid, "chute"):
+            s.pid, s.status, s.where = pid, "running", "live"  # still building its scene
+        return s
+    meta = {}
+    try:
+        meta = json.loads((directory / "metadata.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        pass
+    summary = meta.get("summary", {})
+    config = {}
+    try:
+        config = tomllib.loads(meta.get("config", "")) if meta.get("config") else {}
+    except tomllib.TOMLDecodeError:
+        pass
+    s.max_steps = int(config.get("run", {}).get("max_steps", 0))
+    s.average_steps = int(config.get("run", {}).get("average_steps", 0))
+    s.status = meta.get("status", "unknown")
+    s.flow_state = summary.get("flow_state", "")
+    s.steps = int(summary.get("steps") or 0)
+    s.steady_at = int(summary.get("steady_at_step") or 0)
+    info = directory / "study.json"
+    if info.exists():
+        try:
+            extra = json.loads(info.read_text())
+            s.phase = extra.get("phase", "")
+            s.steps = max(s.steps, int(extra.get("step", 0)))
+            s.steady_at = s.steady_at or int(extra.get("steady_at_step", 0))
+            s.flow_state = s.flow_state if s.status == "finished" else extra.get("detector_state", s.flow_state)
+            s.ke_per_particle = float(extra.get("last_window_ke", math.nan))
+        except (OSError, ValueError, json.JSONDecodeError):
+            pass
+    if s.where == "live":
+        row = last_series_row(here / "timeseries.csv")
+        if row is not None:
+            s.steps = max(s.steps, int(row[0]))
+            s.steps_per_second = float(row[7])
+            flowing = int(config.get("scene", {}).get("flowing", 0) or 0)
+            if flowing > 0:
+                s.ke_per_particle = float(row[2]) / flowing  # the latest sample, not a window mean
+        pid = read_pid(here / "chute.pid")
+        if pid is not None and process_alive(pid, "chute"):
+            s.pid, s.status = pid, "running"
+        elif s.status == "running":
+            s.status = "interrupted"   # killed without a word: the last checkpoint continues it
+        if (here / "study-failed").exists():
+            s.status, s.note = "failed", (here / "study-failed").read_text().strip()
+    elif s.status in ("running", "interrupted"):
+        s.status = "resumable"     # a saved state in mid-run: `resume` continues it
+    if s.status == "finished" and s.flow_state:
+        s.flow_state = judged_state(directory, s.steps)
+    return s
+
+
+def judged_state(directory: Path, steps: int) -> str:
+    """The finished run's flow state after the drift check (chute_analysis.Run.flow_state), kept in
+    study.json so that the time series is read once, not at every look."""
+    info_path = directory / "study.json"
+    info = {}
+    try:
+        info = json.loads(info_path.read_text()) if info_path.exists() else {}
+    except (OSError, json.JSONDecodeError):
+        info = {}
+    if info.get("judged_at_step") == steps and info.get("judged_state"):
+        return info["judged_state"]
+    try:
+        state = ca.read_run(directory).flow_state
+    except (OSError, ValueError, KeyError) as e:
+        return f"unreadable ({type(e).__name__})"
+    info.update({"judged_state": state, "judged_at_step": steps})
+    try:
+        write_json_atomically(info_path, info)
+    except OSError:
+        pass  # a read-only checkout: judged again next time
+    return state
+
+
+def source_ready(name: str, states: dict) -> tuple[bool, str]:
+    """Whether run `name` has finished flowing (its final state can start a lowered run)."""
+    s = states.get(name)
+    if s is None:
+        return False, f"{name}: not in the plan"
+    if s.status != "finished":
+        return False, f"waits for {name} ({s.status})"
+    if s.flow_state in ("stopped", "accelerating"):
+        return False, f"{name} ended {s.flow_state}: no flowing state to start from"
+    return True, ""
+
+
+def resolve(plan: Plan, states: dict) -> dict:
+    """For each unit not yet started: (runnable, source run or None, why not). Chains: a lowering
+    step starts from the step before (the first from the chain's source) unless that one stopped;
+    once a step stops, the lowering steps after it are not needed and the raising steps start from
+    the stopped state, each from the one before."""
+    out = {}
+    for item in plan.order:
+        if not isinstance(item, Chain):
+            out[item.name] = (True, None, "")
+            continue
+        steps = chain_units(item)
+        lowering = [u for u in steps if u.role == "lower"]
+        raising = [u for u in steps if u.role == "raise"]
+        holding = [u for u in steps if u.role == "hold"]
+        stopped_at = None
+        previous = item.source
+        for u in lowering:
+            if stopped_at is not None:
+                out[u.name] = (False, None, f"not needed: the chain stopped at {stopped_at}")
+                continue
+            if previous == item.source:
+                ok, why = source_ready(previous, states)
+            else:
+                p = states[previous]
+                ok = p.status == "finished"
+                why = "" if ok else f"waits for {previous} ({p.status})"
+                if ok and p.flow_state == "accelerating":
+                    ok, why = False, f"{previous} accelerated"
+            out[u.name] = (ok, previous if ok else None, why)
+            s = states[u.name]
+            if s.status == "finished" and s.flow_state == "stopped":
+                stopped_at = u.name
+            previous = u.name
+        previous = stopped_at
+        for u in raising:
+            if previous is None:
+                out[u.name] = (False, None, "waits for a lowering step that stops")
+                continue
+            p = states[previous]
+            ok = p.status == "finished"
+            out[u.name] = (ok, previous if ok else None, "" if ok else f"waits for {previous} ({p.status})")
+            previous = u.name
+        for u in holding:
+            if stopped_at is None:
+                out[u.name] = (False, None, "waits for a lowering step that stops")
+            else:
+                out[u.name] = (True, stopped_at, "")
+    return out
+
+
+def all_states(plan: Plan, live: Path, study: Path) -> dict:
+    return {u.name: run_state(u, live, study) for u in plan.units()}
+
+
+# --- status
+
+
+def remaining_text(s: RunState) -> str:
+    if s.status == "finished":
+        return "0"
+    if s.phase == "averaging" and s.steady_at:
+        return f"{max(0, s.steady_at + s.average_steps - s.steps):,} (averaging)"
+    if s.max_steps:
+        return f"<= {max(0, s.max_steps - s.steps):,} (to max_steps; steady then +{s.average_steps:,} averaged)"
+    return "?"
+
+
+def machine_hours(series: Path) -> float:
+    """Hours of running behind a time series: the sum over its rows of the steps since the row
+    before over the row's steps/s (the driver's rate of the last progress interval)."""
+    if not series.exists():
+        return 0.0
+    try:
+        t = ca.read_timeseries(series)
+    except (OSError, ValueError):
+        return 0.0
+    step, rate = t["step"], t["steps_per_second"]
+    gaps = np.diff(np.concatenate([[0.0], step]))
+    use = rate > 0
+    return float(np.sum(gaps[use] / rate[use]) / 3600.0)
+
+
+def base_layer_text(directory: Path) -> str:
+    """The last checkpoint's packing fraction next to the base and in the bulk (lift-off shows as
+    the first falling below the second)."""
+    path = directory / "base_layer.csv"
+    if not path.exists():
+        return ""
+    lines = path.read_text().splitlines()
+    if len(lines) < 2:
+        return ""
+    cells = lines[-1].split(",")
+    return f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
+
+
+def status(args) -> int:
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    states = all_states(plan, live, study)
+    ready = resolve(plan, states)
+    scheduler = read_pid(live / "scheduler.pid")
+    alive = scheduler is not None and process_alive(scheduler, "study.py")
+    print(f"study plan {plan.path.name}: {len(states)} runs; scheduler "
+          f"{'running (pid %d)' % scheduler if alive else 'not running'}; live runs in {live}, saved state in {study}")
+    header = f"{'run':<22} {'tilt':>4} {'status':<19} {'flow':<12} {'steps':>11} {'steady at':>11} {'KE/N':>8} " \
+             f"{'steps/s':>7} {'hours':>6}  remaining steps / note"
+    print(header)
+    print("-" * len(header))
+    counts = {}
+    for name, s in states.items():
+        ok, source, why = ready.get(name, (True, None, ""))
+        label = s.status
+        if s.status == "not started":
+            label = "not needed" if why.startswith("not needed") else ("ready" if ok else "waiting")
+        counts[label] = counts.get(label, 0) + 1
+        note = s.note or (why if s.status == "not started" else remaining_text(s))
+        layer = base_layer_text(live_dir(s.unit, live) if s.where == "live" else saved_dir(s.unit, study))
+        if layer and s.status != "not started":
+            note += f"; {layer}"
+        if s.status == "not started" and ok and source:
+            note = f"starts from {source}"
+        where = "" if s.where in ("", "live") else " [saved]"
+        steady = f"{s.steady_at:,}" if s.steady_at else "-"
+        ke = f"{s.ke_per_particle:.4g}" if math.isfinite(s.ke_per_particle) else "-"
+        sps = f"{s.steps_per_second:.0f}" if math.isfinite(s.steps_per_second) and s.status == "running" else "-"
+        hours = "-"
+        if s.status == "running" and math.isfinite(s.steps_per_second) and s.steps_per_second > 0:
+            left = (s.steady_at + s.average_steps - s.steps) if s.phase == "averaging" else (s.max_steps - s.steps)
+            hours = f"{max(left, 0) / s.steps_per_second / 3600:.1f}"
+        print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
+              f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
+    print("totals: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    hours = {}
+    for name, s in states.items():
+        if s.where == "live":
+            hours[name] = machine_hours(live_dir(s.unit, live) / "timeseries.csv")
+        elif s.where == "saved":
+            try:
+                hours[name] = float(json.loads((saved_dir(s.unit, study) / "study.json").read_text())
+                                    .get("machine_hours", 0.0))
+            except (OSError, ValueError):
+                hours[name] = 0.0
+    if hours:
+        listed = ", ".join(f"{n} {h:.2f}" for n, h in hours.items() if h > 0)
+        print(f"run-hours so far (wall clock of each run, summed; a loaded machine gives each run a fraction of a "
+              f"core): {sum(hours.values()):.2f} ({listed})")
+    print("KE/N: translational kinetic energy per flowing particle (m g d), the latest sample of a live run, else "
+          "the last detector window; hours: at the run's current steps/s, to the end of its averaging window or, "
+          "before its steady verdict, to run.max_steps (an upper bound)")
+    for scene in sorted(EXAMPLES, reverse=True):
+        tilts = {}
+        for s in states.values():
+            if s.unit.scene == scene and s.status != "not started":
+                tilts.setdefault(s.unit.tilt, []).append(f"{s.unit.name}: {s.status}"
+                                                         f"{', ' + s.flow_state if s.flow_state else ''}")
+        done = "; ".join(f"{t:g}: " + ", ".join(v) for t, v in sorted(tilts.items())) or "nothing started"
+        print(f"{scene.upper()} by tilt: {done}")
+    return 0
+
+
+# --- the derived record of a run (study.json, base_layer.csv)
+
+
+def record(directory: Path, window_steps: int | None = None) -> dict | None:
+    """Reads the run's checkpoint and writes study.json (step, phase, detector verdict and window
+    means) and appends one row to base_layer.csv (the packing fraction of the 2 d next to the base,
+    for lift-off) when the checkpoint's step is new. Returns the record, or None without a
+    checkpoint."""
+    path = directory / "checkpoint.bin"
+    if not path.exists():
+        return None
+    try:
+        c = ca.read_checkpoint(path)
+    except (OSError, ValueError, KeyError) as e:
+        return {"error": str(e)}
+    base_top, base_phi, bulk_phi = ca.layer_packing(c)
+    vel = [c.columns[f"vel_{a}"] for a in "xyz"]
+    mobile = ~c.columns["frozen"].astype(bool)
+    ke = float(0.5 * sum(float(np.sum(c.columns["mass"][mobile] * v[mobile] ** 2)) for v in vel) / mobile.sum())
+    info = {"step": c.step, "phase": c.phase, "steady_at_step": c.steady_at_step,
+            "averaging_from_step": c.averaging_from_step, "detector_state": c.detector_state,
+            "windows": len(c.windows), "last_window_ke": float(c.windows[-1, 0]) if len(c.windows) else math.nan,
+            "last_window_flux": float(c.windows[-1, 2]) if len(c.windows) else math.nan}
+    try:
+        previous = json.loads((directory / "study.json").read_text())
+        info.update({k: previous[k] for k in ("judged_state", "judged_at_step") if k in previous})
+    except (OSError, json.JSONDecodeError):
+        pass
+    write_json_atomically(directory / "study.json", info)
+    series = directory / "base_layer.csv"
+    last = last_series_row_simple(series)
+    if last is None or c.step > last:
+        new = not series.exists()
+        with series.open("a") as f:
+            if new:
+                f.write("step,base_top,phi_base_layer,phi_bulk,ke_per_particle\n")
+            f.write(f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}\n")
+    return info
+
+
+def last_series_row_simple(path: Path) -> int | None:
+    if not path.exists():
+        return None
+    lines = path.read_text().splitlines()
+    return int(lines[-1].split(",")[0]) if len(lines) > 1 else None
+
+
+def write_json_atomically(path: Path, value) -> None:
+    tmp = path.with_name(path.name + f".tmp.{os.getpid()}")
+    tmp.write_text(json.dumps(value, indent=1, allow_nan=True) + "\n")
+    os.replace(tmp, path)
+
+
+# --- the scheduler
+
+
+def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute: str) -> list:
+    here = live_dir(unit, live)
+    rel = os.path.relpath(here, REPO)
+    threads = ["--set", f"run.threads={plan.threads}"]
+    every = ["--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
+    if (here / "checkpoint.bin").exists():
+        return [chute, "resume", f"{rel}/checkpoint.bin"] + threads + every
+    command = [chute, "run", os.path.relpath(EXAMPLES[unit.scene], REPO), "--set", f"run.tilt={unit.tilt:g}",
+               "--set", f"output.directory={rel}"] + threads + every
+    if plan.max_steps and unit.scene in plan.max_steps:
+        command += ["--set", f"run.max_steps={plan.max_steps[unit.scene]}"]
+    if source is not None:
+        src = os.path.relpath(live_dir(Unit(source, unit.scene, 0, [], ""), live) / "checkpoint.bin", REPO)
+        command += ["--set", 'scene.start="checkpoint"', "--set", f'scene.checkpoint="{src}"']
+    return command + with_sets(unit.sets)
+
+
+class Scheduler:
+    def __init__(self, plan: Plan, live: Path, study: Path, chute: str):
+        self.plan, self.live, self.study, self.chute = plan, live, study, chute
+        self.children: dict[str, subprocess.Popen] = {}
+        self.stopping = False
+
+    def log(self, text: str):
+        line = f"{datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')} {text}"
+        with (self.live / "study.log").open("a") as f:
+            f.write(line + "\n")
+
+    def on_signal(self, signum, _frame):
+        self.stopping = True
+        for child in self.children.values():
+            if child.poll() is None:
+                child.send_signal(signal.SIGTERM)
+
+    def start(self, unit: Unit, source: str | None, state: RunState):
+        here = live_dir(unit, self.live)
+        if source is not None and not (here / "checkpoint.bin").exists():
+            src = live_dir(Unit(source, unit.scene, 0, [], ""), self.live) / "checkpoint.bin"
+            if not src.exists():
+                restore_one(Unit(source, unit.scene, 0, [], ""), self.live, self.study)
+        if state.status == "interrupted" and not (here / "checkpoint.bin").exists():
+            n = 1
+            while here.with_name(f"{here.name}.stale-{n}").exists():
+                n += 1
+            here.rename(here.with_name(f"{here.name}.stale-{n}"))
+            self.log(f"{unit.name}: no checkpoint (killed before its first); moved aside, started again")
+        command = chute_command(self.plan, unit, source, self.live, self.chute)
+        self.log(f"{unit.name}: $ {' '.join(command)}")
+        here.mkdir(parents=True, exist_ok=True)
+        env = dict(os.environ, OMP_NUM_THREADS=str(self.plan.threads))
+        with (here / "chute.log").open("a") as out:
+            child = subprocess.Popen(command, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env)
+        (here / "chute.pid").write_text(f"{child.pid}\n")
+        self.children[unit.name] = child
+
+    def record(self, name: str):
+        """The run's derived record; a failure is logged, never allowed to stop the scheduler."""
+        try:
+            record(self.live / name)
+        except Exception as e:  # noqa: BLE001 - the scheduler must outlive any one bad file
+            self.log(f"{name}: record failed ({type(e).__name__}: {e})")
+
+    def reap(self):
+        for name, child in list(self.children.items()):
+            rc = child.poll()
+            if rc is None:
+                continue
+            del self.children[name]
+            here = self.live / name
+            self.record(name)
+            self.log(f"{name}: chute exited with {rc}")
+            if rc not in (0, 130):
+                (here / "study-failed").write_text(f"chute exited with {rc} (see chute.log)\n")
+
+    def loop(self):
+        while True:
+            self.reap()
+            for name in self.children:
+                self.record(name)
+            if self.stopping:
+                if not self.children:
+                    return
+                time.sleep(1)
+                continue
+            states = all_states(self.plan, self.live, self.study)
+            ready = resolve(self.plan, states)
+            for name, s in states.items():
+                if len(self.children) >= self.plan.slots:
+                    break
+                ok, source, _ = ready[name]
+                if name in self.children or not ok or s.status in ("finished", "failed", "running"):
+                    continue
+                try:
+                    self.start(s.unit, source, s)
+                except (OSError, subprocess.SubprocessError, ValueError) as e:
+                    self.log(f"{name}: could not start ({type(e).__name__}: {e})")
+                    here = live_dir(s.unit, self.live)
+                    here.mkdir(parents=True, exist_ok=True)
+                    (here / "study-failed").write_text(f"could not start: {e}\n")
+            if not self.children:
+                self.log("nothing left to run")
+                return
+            for _ in range(60):
+                if self.stopping or any(c.poll() is not None for c in self.children.values()):
+                    break
+                time.sleep(1)
+
+
+def scheduler(args) -> int:
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    live.mkdir(parents=True, exist_ok=True)
+    lock = (live / ".scheduler.lock").open("w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        print("study: a scheduler is already running", file=sys.stderr)
+        return 2
+    os.nice(max(0, plan.nice - os.nice(0)))
+    (live / "scheduler.pid").write_text(f"{os.getpid()}\n")
+    runner = Scheduler(plan, live, study, find_chute(args.chute))
+    signal.signal(signal.SIGTERM, runner.on_signal)
+    signal.signal(signal.SIGINT, runner.on_signal)
+    runner.log(f"scheduler {os.getpid()} started: {plan.slots} slots, {plan.threads} thread(s) per run, "
+               f"nice {plan.nice}")
+    runner.loop()
+    runner.log(f"scheduler {os.getpid()} {'stopped' if runner.stopping else 'done'}")
+    return 0
+
+
+# --- resume, stop, save
+
+
+def restore_one(unit: Unit, live: Path, study: Path) -> str:
+    """Copies a saved run into its live directory when the live one has no checkpoint or an older
+    one. Returns what was done."""
+    saved, here = saved_dir(unit, study), live_dir(unit, live)
+    packed = saved / "checkpoint.bin.xz"
+    if not packed.exists():
+        return ""
+    saved_step = json.loads((saved / "study.json").read_text()).get("step", 0) if (saved / "study.json").exists() else 0
+    if (here / "checkpoint.bin").exists():
+        try:
+            live_step = ca.read_checkpoint(here / "checkpoint.bin", particles=False).step
+        except (OSError, ValueError):
+            live_step = -1
+        if live_step >= saved_step:
+            return ""
+        aside = here.with_name(f"{here.name}.older-{live_step}")
+        here.rename(aside)
+    tmp = here.with_name(here.name + ".restoring")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for f in saved.iterdir():
+        if f.name == "checkpoint.bin.xz":
+            data = subprocess.run(["xz", "-dc", str(f)], check=True, capture_output=True).stdout
+            (tmp / "checkpoint.bin").write_bytes(data)
+        elif f.name == "timeseries.csv.xz":
+            data = subprocess.run(["xz", "-dc", str(f)], check=True, capture_output=True).stdout
+            (tmp / "timeseries.csv").write_bytes(data)
+        elif f.is_file():
+            shutil.copy2(f, tmp / f.name)
+    ca.read_checkpoint(tmp / "checkpoint.bin", particles=False)  # refuse a damaged copy before using it
+    tmp.rename(here)
+    return f"{unit.name}: restored step {saved_step} from {saved}"
+
+
+def resume(args) -> int:
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    live.mkdir(parents=True, exist_ok=True)
+    pid = read_pid(live / "scheduler.pid")
+    if pid is not None and process_alive(pid, "study.py"):
+        print(f"study: the scheduler is already running (pid {pid})")
+        return 0
+    for unit in plan.units():
+        done = restore_one(unit, live, study)
+        if done:
+            print(done)
+    find_chute(args.chute)
+    command = [sys.executable, str(Path(__file__).resolve().with_name("study.py")), "scheduler", "--plan",
+               str(Path(args.plan).resolve()),
+               "--runs", str(live.resolve()), "--study", str(study.resolve())]
+    if args.chute:
+        command += ["--chute", str(Path(args.chute).resolve())]
+    with (live / "scheduler.out").open("a") as out:
+        child = subprocess.Popen(["nice", "-n", str(plan.nice)] + command, stdin=subprocess.DEVNULL, stdout=out,
+                                 stderr=subprocess.STDOUT, start_new_session=True, cwd=REPO)
+    print(f"scheduler started (pid {child.pid}, nice {plan.nice}, {plan.slots} runs at once, "
+          f"{plan.threads} thread(s) each); `study.py status` shows the runs, `study.py stop` stops them")
+    return 0
+
+
+def stop(args) -> int:
+    plan = read_plan(Path(args.plan))
+    live = Path(args.runs)
+    targets = []
+    pid = read_pid(live / "scheduler.pid")
+    if pid is not None and process_alive(pid, "study.py"):
+        os.kill(pid, signal.SIGTERM)
+        targets.append(("scheduler", pid, "study.py"))
+    for unit in plan.units():
+        cp = read_pid(live_dir(unit, live) / "chute.pid")
+        if cp is not None and process_alive(cp, "chute"):
+            os.kill(cp, signal.SIGTERM)
+            targets.append((unit.name, cp, "chute"))
+    if not targets:
+        print("study: nothing running")
+        return 0
+    deadline = time.time() + STOP_WAIT_SECONDS
+    for name, p, word in targets:
+        while process_alive(p, word) and time.time() < deadline:
+            time.sleep(0.5)
+        print(f"{name} (pid {p}): {'still running' if process_alive(p, word) else 'stopped'}")
+    return 1 if any(process_alive(p, w) for _, p, w in targets) else 0
+
+
+def xz_file(source: Path, target: Path, level: str = "-6") -> None:
+    tmp = target.with_name(target.name + ".tmp")
+    with tmp.open("wb") as out:
+        subprocess.run(["xz", "-c", "-T1", level, str(source)], check=True, stdout=out)
+    os.replace(tmp, target)
+
+
+def thinned_series(source: Path, target: Path, every: int) -> None:
+    """The time series with one row per `every` steps (the header kept), written atomically."""
+    tmp = target.with_name(target.name + ".tmp")
+    with source.open() as f, tmp.open("w") as out:
+        out.write(f.readline())
+        for line in f:
+            head = line.split(",", 1)[0]
+            if head.isdigit() and int(head) % every == 0 and line.endswith("\n"):
+                out.write(line)
+    os.replace(tmp, target)
+
+
+def window_table(directory: Path, config: dict) -> str:
+    """windows.csv: the detector's window means of KE/N and flux over the whole run, with block
+    errors, from the time series."""
+    series = ca.read_timeseries(directory / "timeseries.csv")
+    window = int(config.get("run", {}).get("window_steps", 500000))
+    mobile = int(config.get("scene", {}).get("flowing", 1)) or 1
+    ends, ke, ke_err = ca.window_means(series["step"], series["kinetic_translational"] / mobile, window)
+    _, flux, flux_err = ca.window_means(series["step"], series["mass_flux"], window)
+    lines = ["window_end_step,ke_per_particle,ke_err,mass_flux,mass_flux_err"]
+    lines += [f"{int(e)},{a:.6g},{b:.3g},{c:.6g},{d:.3g}" for e, a, b, c, d in zip(ends, ke, ke_err, flux, flux_err)]
+    return "\n".join(lines) + "\n"
+
+
+def checkpoint_sources(plan: Plan) -> set:
+    """The runs whose final state another run starts from: each chain's source and its steps."""
+    names = set()
+    for item in plan.order:
+        if isinstance(item, Chain):
+            names.add(item.source)
+            names.update(u.name for u in chain_units(item))
+    return names
+
+
+def save(args) -> int:
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    total, report = 0, []
+    sources = checkpoint_sources(plan)
+    for unit in plan.units():
+        here, saved = live_dir(unit, live), saved_dir(unit, study)
+        if not (here / "checkpoint.bin").exists():
+            continue
+        info = record(here) or {}
+        if "error" in info:
+            report.append(f"{unit.name}: checkpoint unreadable ({info['error']}); not saved")
+            continue
+        old = saved / "study.json"
+        if old.exists() and json.loads(old.read_text()).get("step", -1) > info.get("step", 0):
+            report.append(f"{unit.name}: the saved state (step {json.loads(old.read_text())['step']}) is newer; kept")
+            continue
+        tmp = saved.with_name(saved.name + ".saving")
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True)
+        # The checkpoint is replaced by rename, so a copy is always one whole checkpoint.
+        shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
+        info = record(tmp) or info
+        (tmp / "base_layer.csv").unlink(missing_ok=True)
+        try:
+            finished = json.loads((here / "metadata.json").read_text()).get("status") == "finished"
+        except (OSError, json.JSONDecodeError):
+            finished = False
+        if args.all_checkpoints or not finished or unit.name in sources:
+            xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
+        else:
+            info["checkpoint"] = "not kept: the run is finished and no run starts from it"
+        (tmp / "checkpoint.bin").unlink()
+        for name in ("metadata.json", "config.toml", "profiles.csv", "base_layer.csv", "study.json"):
+            if (here / name).exists() and not (name == "study.json"):
+                shutil.copy2(here / name, tmp / name)
+        info["machine_hours"] = machine_hours(here / "timeseries.csv")
+        write_json_atomically(tmp / "study.json", info)
+        if (here / "timeseries.csv").exists():
+            thinned_series(here / "timeseries.csv", tmp / "timeseries.csv", SAVED_SERIES_EVERY)
+            config = {}
+            try:
+                config = tomllib.loads(json.loads((here / "metadata.json").read_text()).get("config", ""))
+            except (OSError, ValueError):
+                pass
+            (tmp / "windows.csv").write_text(window_table(here, config))
+            xz_file(tmp / "timeseries.csv", tmp / "timeseries.csv.xz", "-9")
+            (tmp / "timeseries.csv").unlink()
+        if saved.exists():
+            shutil.rmtree(saved)
+        tmp.rename(saved)
+        size = sum(f.stat().st_size for f in saved.iterdir())
+        total += size
+        report.append(f"{unit.name}: step {info.get('step', 0):,} saved, {size / 1e6:.2f} MB")
+    for line in report:
+        print(line)
+    everything = sum(f.stat().st_size for f in study.rglob("*") if f.is_file())
+    print(f"saved {total / 1e6:.2f} MB this time; {study} holds {everything / 1e6:.2f} MB")
+    return 0
+
+
+def progress(args) -> int:
+    """A figure of every started run's KE/N and mass flux against steps (live runs, else the saved
+    state), one row per dimension: how far each run is on its way to steady state."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    plan = read_plan(Path(args.plan))
+    live, study = Path(args.runs), Path(args.study)
+    series = {}
+    for u in plan.units():
+        for d, name in ((live_dir(u, live), "timeseries.csv"), (saved_dir(u, study), "timeseries.csv.xz")):
+            if (d / name).exists():
+                try:
+                    config = tomllib.loads((d / "config.toml").read_text())
+                    t = ca.read_timeseries(d / name)
+                except (OSError, ValueError, KeyError):
+                    continue
+                flowing = float(config.get("scene", {}).get("flowing", 1) or 1)
+                series[u.name] = (u, t["step"], t["kinetic_translational"] / flowing, t["mass_flux"])
+                break
+    if not series:
+        print("study: no started run to plot", file=sys.stderr)
+        return 1
+    scenes = sorted({u.scene for u, *_ in series.values()}, reverse=True)
+    fig, axes = plt.subplots(len(scenes), 2, figsize=(10, 3.8 * len(scenes)), squeeze=False)
+    for row, scene in enumerate(scenes):
+        for name, (u, step, ke, flux) in series.items():
+            if u.scene != scene:
+                continue
+            axes[row, 0].plot(step / 1e6, ke, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
+            axes[row, 1].plot(step / 1e6, flux, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
+        axes[row, 0].set_ylabel("KE / N (m g d)")
+        axes[row, 1].set_ylabel("mass flux per unit width")
+        for ax in axes[row]:
+            ax.set_xlabel("steps (millions)")
+            ax.set_title(f"{scene.upper()} at the paper's size")
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    print(f"wrote {out}: {len(series)} runs")
+    return 0
