@@ -58,7 +58,11 @@ import tomllib
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import chute_analysis as ca  # noqa: E402
+try:
+    import chute_analysis as ca  # noqa: E402
+except ModuleNotFoundError as missing:  # numpy and scipy: Debian's python3-numpy, python3-scipy
+    sys.exit(f"study: {missing}; run it with the Python that has numpy and scipy (Debian's /usr/bin/python3, "
+             "tools/install_deps.sh)")
 
 from study_state import (EXAMPLES, LIVE, STUDY, SWEEP_OWNED, Chain, UsageError, chain_units,  # noqa: E402
                          find_chute, read_plan, with_sets)
