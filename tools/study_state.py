@@ -408,6 +408,22 @@ def remaining_text(s: RunState) -> str:
     return "?"
 
 
+# One run on one idle core at the paper's size, the rates docs/results.md estimates from its
+# measurements (3D: half the 2-thread rate once flowing; 2D: one core).
+REFERENCE_RATE = {"3d": 1500, "2d": 1200}
+
+
+def unit_max_steps(plan: Plan, unit: Unit) -> int:
+    """max_steps of a run not started yet: its own set, else the plan's for its scene (30e6)."""
+    value = (plan.max_steps or {}).get(unit.scene, 30000000)
+    for s in unit.sets:
+        if s.startswith("run.max_steps="):
+            value = int(float(s.split("=", 1)[1]))
+        if s.startswith("run.steps=") and 'run.mode="fixed"' in unit.sets:
+            value = int(float(s.split("=", 1)[1]))
+    return value
+
+
 def machine_hours(series: Path) -> float:
     """Hours of running behind a time series: the sum over its rows of the steps since the row
     before over the row's steps/s (the driver's rate of the last progress interval)."""
@@ -483,6 +499,17 @@ def status(args) -> int:
                                     .get("machine_hours", 0.0))
             except (OSError, ValueError):
                 hours[name] = 0.0
+    left = {}
+    for name, st in states.items():
+        ok, _, why = ready.get(name, (True, None, ""))
+        if st.status in ("finished", "failed") or why.startswith("not needed"):
+            continue
+        longest = st.max_steps or unit_max_steps(plan, st.unit)
+        left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + (st.average_steps or 2000000)
+    if left:
+        print("steps left, at most (each run to its max_steps, then averaged; chain steps after a stop not counted): "
+              + "; ".join(f"{k.upper()} {v:.3g} = {v / REFERENCE_RATE[k] / 3600:.0f} run-hours at "
+                          f"{REFERENCE_RATE[k]} steps/s" for k, v in sorted(left.items(), reverse=True)))
     if hours:
         listed = ", ".join(f"{n} {h:.2f}" for n, h in hours.items() if h > 0)
         print(f"run-hours so far (wall clock of each run, summed; a loaded machine gives each run a fraction of a "
