@@ -220,6 +220,18 @@ def process_alive(pid: int, word: str) -> bool:
     return word in cmdline
 
 
+def chute_alive(pid: int, directory: Path) -> bool:
+    """True when pid is a live chute run or resume of this run directory (a pid file outlives a
+    reboot, and the pid may since belong to another process, even another run)."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+    except OSError:
+        return False
+    rel = os.path.relpath(directory, REPO)
+    return (bool(argv) and Path(argv[0]).name == "chute"
+            and any(a in (f"output.directory={rel}", f"{rel}/checkpoint.bin") for a in argv))
+
+
 def read_pid(path: Path) -> int | None:
     try:
         return int(path.read_text().split()[0])
@@ -253,7 +265,7 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
         s.where, directory = "saved", saved
     else:
         pid = read_pid(here / "chute.pid")
-        if pid is not None and process_alive(pid, "chute"):
+        if pid is not None and chute_alive(pid, here):
             s.pid, s.status, s.where = pid, "running", "live"  # still building its scene
         return s
     meta = {}
@@ -293,7 +305,7 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
             if flowing > 0:
                 s.ke_per_particle = float(row[2]) / flowing  # the latest sample, not a window mean
         pid = read_pid(here / "chute.pid")
-        if pid is not None and process_alive(pid, "chute"):
+        if pid is not None and chute_alive(pid, here):
             s.pid, s.status = pid, "running"
         elif s.status == "running":
             s.status = "interrupted"   # killed without a word: the last checkpoint continues it
@@ -454,7 +466,7 @@ def base_layer_text(directory: Path) -> str:
 
 def status(args) -> int:
     plan = read_plan(Path(args.plan))
-    live, study = Path(args.runs), Path(args.study)
+    live, study = Path(args.runs).resolve(), Path(args.study).resolve()
     states = all_states(plan, live, study)
     ready = resolve(plan, states)
     scheduler = read_pid(live / "scheduler.pid")
@@ -694,7 +706,7 @@ class Scheduler:
 
 def scheduler(args) -> int:
     plan = read_plan(Path(args.plan))
-    live, study = Path(args.runs), Path(args.study)
+    live, study = Path(args.runs).resolve(), Path(args.study).resolve()
     live.mkdir(parents=True, exist_ok=True)
     lock = (live / ".scheduler.lock").open("w")
     try:
@@ -754,7 +766,7 @@ def restore_one(unit: Unit, live: Path, study: Path) -> str:
 
 def resume(args) -> int:
     plan = read_plan(Path(args.plan))
-    live, study = Path(args.runs), Path(args.study)
+    live, study = Path(args.runs).resolve(), Path(args.study).resolve()
     live.mkdir(parents=True, exist_ok=True)
     pid = read_pid(live / "scheduler.pid")
     if pid is not None and process_alive(pid, "study.py"):
@@ -780,7 +792,7 @@ def resume(args) -> int:
 
 def stop(args) -> int:
     plan = read_plan(Path(args.plan))
-    live = Path(args.runs)
+    live = Path(args.runs).resolve()
     targets = []
     pid = read_pid(live / "scheduler.pid")
     if pid is not None and process_alive(pid, "study.py"):
@@ -788,7 +800,7 @@ def stop(args) -> int:
         targets.append(("scheduler", pid, "study.py"))
     for unit in plan.units():
         cp = read_pid(live_dir(unit, live) / "chute.pid")
-        if cp is not None and process_alive(cp, "chute"):
+        if cp is not None and chute_alive(cp, live_dir(unit, live)):
             os.kill(cp, signal.SIGTERM)
             targets.append((unit.name, cp, "chute"))
     if not targets:
@@ -846,7 +858,7 @@ def checkpoint_sources(plan: Plan) -> set:
 
 def save(args) -> int:
     plan = read_plan(Path(args.plan))
-    live, study = Path(args.runs), Path(args.study)
+    live, study = Path(args.runs).resolve(), Path(args.study).resolve()
     total, report = 0, []
     sources = checkpoint_sources(plan)
     for unit in plan.units():
@@ -913,7 +925,7 @@ def progress(args) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     plan = read_plan(Path(args.plan))
-    live, study = Path(args.runs), Path(args.study)
+    live, study = Path(args.runs).resolve(), Path(args.study).resolve()
     series = {}
     for u in plan.units():
         for d, name in ((live_dir(u, live), "timeseries.csv"), (saved_dir(u, study), "timeseries.csv.xz")):
