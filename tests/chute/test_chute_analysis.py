@@ -514,6 +514,32 @@ sets = ["run.max_steps=4000"]
                 raise AssertionError(f"a plan with a bad {why} was accepted")
 
 
+def test_a_pid_is_a_run_only_when_it_names_the_run():
+    # A stand-in "chute" (Python under that name) resuming runs/x/3d-24-seed2: alive for that
+    # directory, not for 3d-24 (a prefix of its name) nor for a pid without such a process.
+    import os
+    import subprocess
+    import time
+    with tempfile.TemporaryDirectory() as tmp:
+        fake = Path(tmp) / "chute"
+        fake.symlink_to(sys.executable)
+        live = study_state.REPO / "runs" / "pid-test"
+        rel = os.path.relpath(live / "3d-24-seed2", study_state.REPO)
+        child = subprocess.Popen([str(fake), "-c", "import time; time.sleep(30)", "resume", f"{rel}/checkpoint.bin"])
+        try:
+            for _ in range(100):  # until the exec has replaced the command line
+                if Path(f"/proc/{child.pid}/cmdline").read_bytes().count(b"checkpoint.bin"):
+                    break
+                time.sleep(0.02)
+            assert study_state.chute_alive(child.pid, live / "3d-24-seed2")
+            assert not study_state.chute_alive(child.pid, live / "3d-24")
+            assert not study_state.chute_alive(os.getpid(), live / "3d-24-seed2")  # not a chute
+        finally:
+            child.kill()
+            child.wait()
+        assert not study_state.chute_alive(child.pid, live / "3d-24-seed2")  # gone
+
+
 def test_save_and_restore_carry_a_run():
     # A live run saved into the study folder and restored on a "new machine" (an empty live root)
     # comes back with the same checkpoint, bit for bit, and its time series thinned to 1 row per
