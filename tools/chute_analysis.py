@@ -25,10 +25,16 @@ slices would give a sqrt(n) smaller one). Neighbouring phi slices are anti-corre
 shift), and the driver's block error of bulk phi is smaller still, so bulk phi over the driver's
 slices is the driver's summary value and error; so are the normal stress anomaly and
 sigma_yy/sigma_zz there, which the driver forms from the bulk's sums block by block (a ratio of
-sums, where the profiles would give a mean of slice ratios). Derived slice values (ratios, the gap angle)
-propagate the column errors to first order as if independent. Fits weight each point by its error (x errors folded in as an effective
-variance), take parameter errors from the covariance, and scale them by sqrt(chi^2/dof) when that
-exceeds 1, so that scatter beyond the quoted errors widens the result rather than being ignored.
+sums, where the profiles would give a mean of slice ratios). Derived slice values (ratios, the
+gap angle) propagate the column errors to first order as if independent. Fits weight each point
+by its error (x errors folded in as an effective variance), take parameter errors from the
+covariance, and scale them by sqrt(chi^2/dof) when that exceeds 1, so that scatter beyond the
+quoted errors widens the result rather than being ignored. The gap-angle and Bagnold fits run
+over neighbouring slices, which share particles: they are redone with an AR(1) covariance whose
+correlation is estimated from the first fit's residuals (`correlated_refit`).
+
+Also here: a checkpoint reader (the study's status and its base-layer record), the drift check
+that revokes a steady label, theta_r by lowering, lift-off (theta_max), replica scatter.
 """
 
 from __future__ import annotations
@@ -138,12 +144,39 @@ class Run:
 
     @property
     def flow_state(self) -> str:
-        """The driver's final state, except that a steady-mode run which was judged steady (and
-        averaged) but drifted again inside its averaging window still counts as steady."""
+        """The driver's final state, with the steady label revoked when the flow drifted after the
+        verdict: the driver's detector says developing at the end of a run it had judged steady,
+        or the window means after the verdict have a significant trend (`drift_after`, from the
+        run's time series when it has one). A revoked run counts as developing: it decides no
+        bracket, and its averages include the drift."""
         state = self.summary.get("flow_state", "developing")
-        if state == "developing" and (self.summary.get("steady_at_step") or 0) > 0:
-            return "steady"
+        if state == "steady" and self.drift is not None and self.drift.drifting:
+            return "developing"
         return state
+
+    @property
+    def drift(self) -> "Drift | None":
+        """The trend of KE/N (or, when that one drifts and KE/N does not, of the mass flux) over
+        the detector windows after the steady verdict, the detector's two series; None when the
+        run has no time series or no verdict."""
+        if "_drift" not in self.__dict__:
+            self.__dict__["_drift"] = self._find_drift()
+        return self.__dict__["_drift"]
+
+    def _find_drift(self) -> "Drift | None":
+        steady_at = int(self.summary.get("steady_at_step") or 0)
+        path = next((self.directory / n for n in ("timeseries.csv", "timeseries.csv.xz")
+                     if (self.directory / n).exists()), None)
+        if steady_at <= 0 or path is None:
+            return None
+        series = read_timeseries(path)
+        window = int(self.config.get("run", {}).get("window_steps", 500000))
+        mobile = float(self.config.get("scene", {}).get("flowing", 1) or 1)
+        found = []
+        for values in (series["kinetic_translational"] / mobile, series["mass_flux"]):
+            ends, means, errors = window_means(series["step"], values, window, steady_at)
+            found.append(drift_after(ends, means, errors, steady_at))
+        return next((d for d in found if d.drifting), found[0])
 
     def number(self, key: str) -> float:
         """A summary number; nan when missing or null (JSON has no nan)."""
@@ -306,6 +339,7 @@ class Fit:
     model: Callable = field(repr=False)
     fixed: dict = field(default_factory=dict)
     at_bounds: tuple[str, ...] = ()  # parameters the fit pinned to a bound: their errors mean little
+    correlation: float = 0.0         # neighbouring points' error correlation the fit assumed (AR(1))
 
     def __getitem__(self, name: str) -> Measured:
         if name in self.fixed:
@@ -398,11 +432,13 @@ def gap_profile_model(surface: float):
     return model
 
 
-def fit_gap_profile(z, delta, delta_err, surface: float) -> Fit:
+def fit_gap_profile(z, delta, delta_err, surface: float, correlated: bool = True) -> Fit:
     """Exponential approach of the gap angle from its surface value (at z = h) to its bulk value.
 
     The decay length is bounded by the depth of the fitted range: a longer one means the data show
-    no surface layer, and the fit reports it pinned (Fit.at_bounds).
+    no surface layer, and the fit reports it pinned (Fit.at_bounds). Neighbouring slices share
+    particles and contacts, so their errors are correlated; with `correlated` (the default) the
+    fit is redone with an AR(1) covariance estimated from its residuals (`correlated_refit`).
     """
     z, delta = np.asarray(z, float), np.asarray(delta, float)
     depth = max(float(surface - np.min(z)), 0.2) if len(z) else 1.0
@@ -411,8 +447,53 @@ def fit_gap_profile(z, delta, delta_err, surface: float) -> Fit:
     bulk0 = float(np.median(delta[deep])) if deep.any() else float(np.nanmedian(delta))
     top = ok & (z > surface - 1.5)
     surf0 = float(np.median(delta[top])) if top.any() else bulk0
-    return weighted_fit(gap_profile_model(surface), z, delta, delta_err, [bulk0, surf0, min(2.0, 0.5 * depth)],
-                        ("bulk", "surf", "decay"), bounds=([-90, -90, 0.05], [90, 90, depth]))
+    model, names = gap_profile_model(surface), ("bulk", "surf", "decay")
+    bounds = ([-90, -90, 0.05], [90, 90, depth])
+    naive = weighted_fit(model, z, delta, delta_err, [bulk0, surf0, min(2.0, 0.5 * depth)], names, bounds=bounds)
+    if not correlated:
+        return naive
+    return correlated_refit(naive, model, z, delta, delta_err, names, bounds)
+
+
+def residual_correlation(fit: Fit, x, y, y_err) -> tuple[float, np.ndarray]:
+    """Lag-one autocorrelation of the normalised residuals of a fit on evenly spaced points, the
+    AR(1) estimate of the correlation between neighbouring slices; negative values (anti-
+    correlated layers) are taken as 0, which overstates rather than understates the errors."""
+    x, y, y_err = (np.asarray(a, float) for a in (x, y, y_err))
+    use = np.isfinite(x) & np.isfinite(y) & np.isfinite(y_err) & (y_err > 0)
+    x, y, y_err = x[use], y[use], y_err[use]
+    order = np.argsort(x)
+    r = ((y - fit(x)) / y_err)[order]
+    r = r - r.mean()
+    if len(r) < 4 or not np.any(r):
+        return 0.0, use
+    rho = float(np.sum(r[1:] * r[:-1]) / np.sum(r * r))
+    return min(max(rho, 0.0), 0.95), use
+
+
+def correlated_refit(naive: Fit, model, x, y, y_err, names, bounds) -> Fit:
+    """Refits with the covariance C_ij = e_i e_j rho^|i - j| of slices correlated as AR(1), rho from
+    the naive fit's residuals (`residual_correlation`): generalised least squares, whose parameter
+    errors hold for correlated slices where the naive fit's understate them. chi^2 is
+    r^T C^-1 r. The fit keeps rho (Fit.correlation)."""
+    rho, use = residual_correlation(naive, x, y, y_err)
+    if rho == 0.0:
+        naive.correlation = 0.0
+        return naive
+    x, y, e = (np.asarray(a, float)[use] for a in (x, y, y_err))
+    rank = np.argsort(np.argsort(x))  # neighbours in x are neighbouring slices (z or sigma_xz order)
+    lags = np.abs(np.subtract.outer(rank, rank))
+    cov = np.outer(e, e) * rho**lags
+    p, pcov = curve_fit(model, x, y, p0=naive.values, sigma=cov, absolute_sigma=True, bounds=bounds, maxfev=20000)
+    r = y - model(x, *p)
+    chi2 = float(r @ np.linalg.solve(cov, r))
+    dof = len(x) - len(p)
+    scale = max(1.0, math.sqrt(chi2 / dof)) if dof > 0 else 1.0
+    lo, hi = (np.broadcast_to(np.asarray(b, float), p.shape) for b in bounds)
+    pinned = tuple(n for n, v, a, b in zip(names, p, lo, hi)
+                   if any(math.isfinite(q) and abs(v - q) <= 1e-6 * max(1.0, abs(q)) for q in (a, b)))
+    return Fit(tuple(names), p, np.sqrt(np.diag(pcov)) * scale, pcov * scale**2, chi2, dof, model,
+               at_bounds=pinned, correlation=rho)
 
 
 def bagnold_model(offset: bool):
@@ -422,21 +503,41 @@ def bagnold_model(offset: bool):
     return lambda s, a: a * np.sqrt(np.clip(s, 0.0, None))
 
 
-def fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool) -> Fit:
-    """Bagnold fit of the shear rate against the shear stress, x errors folded in."""
+def fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool, correlated: bool = True) -> Fit:
+    """Bagnold fit of the shear rate against the shear stress, x errors folded in. With
+    `correlated` (the default) it is redone with the slices' AR(1) covariance from its residuals
+    (`correlated_refit`, on the effective errors): neighbouring slices share particles, and the
+    shear rate is a central difference of two slices' velocities."""
+    naive = _fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset)
+    if not correlated:
+        return naive
+    s, g = np.asarray(sigma_xz, float), np.asarray(shear_rate, float)
+    h = 1e-6 * np.maximum(np.abs(s), 1.0)
+    slope = (naive(s + h) - naive(s - h)) / (2 * h)
+    effective = np.sqrt(np.asarray(shear_rate_err, float) ** 2 + (slope * np.asarray(sigma_xz_err, float)) ** 2)
+    return correlated_refit(naive, naive.model, s, g, effective, naive.names, bagnold_bounds(s, g, offset))
+
+
+def bagnold_bounds(s, g, offset: bool):
+    """a >= 0; with an offset, s0 below the smallest stress fitted (the root must be real) and above
+    minus the largest: without a lower bound a flat profile runs off to a -> 0, s0 -> -infinity."""
+    ok = np.isfinite(s) & np.isfinite(g) & (s > 0)
+    if not offset:
+        return [0.0], [np.inf]
+    smin = float(np.min(s[ok])) if ok.any() else 1.0
+    smax = float(np.max(s[ok])) if ok.any() else 1.0
+    return [0.0, -smax], [np.inf, smin]
+
+
+def _fit_bagnold(sigma_xz, sigma_xz_err, shear_rate, shear_rate_err, offset: bool) -> Fit:
+    """The fit with independent slices."""
     s, g = np.asarray(sigma_xz, float), np.asarray(shear_rate, float)
     ok = np.isfinite(s) & np.isfinite(g) & (s > 0)
     a0 = float(np.median(g[ok] / np.sqrt(s[ok]))) if ok.any() else 1.0
     a0 = a0 if a0 > 0 else 1.0  # the fit is bounded to a >= 0; a noisy profile may start outside
-    if offset:
-        # s0 below the smallest stress fitted (the root must be real) and above minus the largest:
-        # without a lower bound a flat profile runs off to a -> 0, s0 -> -infinity.
-        smin = float(np.min(s[ok])) if ok.any() else 1.0
-        smax = float(np.max(s[ok])) if ok.any() else 1.0
-        return weighted_fit(bagnold_model(True), s, g, shear_rate_err, [a0, 0.0], ("a", "s0"), x_err=sigma_xz_err,
-                            bounds=([0.0, -smax], [np.inf, smin]))
-    return weighted_fit(bagnold_model(False), s, g, shear_rate_err, [a0], ("a",), x_err=sigma_xz_err,
-                        bounds=([0.0], [np.inf]))
+    p0, names = ([a0, 0.0], ("a", "s0")) if offset else ([a0], ("a",))
+    return weighted_fit(bagnold_model(offset), s, g, shear_rate_err, p0, names, x_err=sigma_xz_err,
+                        bounds=bagnold_bounds(s, g, offset))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -623,3 +724,250 @@ def hexatic_order(x: np.ndarray, z: np.ndarray, length_x: float, cutoff: float) 
         count[rows] = near.sum(axis=1)
         psi[rows] = bonds.sum(axis=1) / np.maximum(count[rows], 1)
     return psi, count
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints (docs/checkpoint.md): the step, the driver's phase and detector windows, and the
+# particles, read without the driver (the study's status and the base-layer series)
+
+PHASES = ("developing", "averaging", "done")
+_F64_COLUMNS = ("pos_x", "pos_y", "pos_z", "vel_x", "vel_y", "vel_z", "omega_x", "omega_y", "omega_z", "force_x",
+                "force_y", "force_z", "torque_x", "torque_y", "torque_z", "radius", "mass", "inv_mass", "inv_inertia")
+_COLUMNS = _F64_COLUMNS + ("id", "image_x", "image_y", "frozen")
+_DTYPES = {8: "<f8", 4: "<i4", 1: "<u1"}
+
+
+@dataclass
+class Checkpoint:
+    """What a checkpoint says: step, configuration, driver phase, the detector's window means
+    (KE/N and flux with their block errors) and the particle columns."""
+
+    dimension: int
+    step: int
+    config: dict
+    phase: str
+    steady_at_step: int
+    averaging_from_step: int
+    detector_state: str
+    windows: np.ndarray          # rows: energy, energy_error, flux, flux_error
+    columns: dict[str, np.ndarray]
+    length_x: float
+    length_y: float
+
+
+def read_checkpoint(path: str | Path, particles: bool = True) -> Checkpoint:
+    """Reads a version-1 checkpoint; a ValueError names the file when it is not one or is damaged."""
+    import struct
+    import zlib
+    path = Path(path)
+    data = path.read_bytes()
+    if len(data) < 40 or data[:8] != b"DEM-CKPT":
+        raise ValueError(f"{path}: not a checkpoint")
+    mark, version = struct.unpack_from("<II", data, 8)
+    if mark != 0x01020304 or version != 1:
+        raise ValueError(f"{path}: byte order {mark:#x} or version {version} not supported")
+    dimension, = struct.unpack_from("<I", data, 24)
+    length, = struct.unpack_from("<Q", data, 28)
+    crc, = struct.unpack_from("<I", data, 36)
+    if len(data) != 40 + length:
+        raise ValueError(f"{path}: truncated: expected {40 + length} bytes, found {len(data)}")
+    if zlib.crc32(data[:36] + data[40:]) != crc:
+        raise ValueError(f"{path}: corrupt: checksum mismatch")
+    sections, at = {}, 40
+    while at < len(data):
+        tag = data[at:at + 4].decode("ascii")
+        size, = struct.unpack_from("<Q", data, at + 4)
+        sections[tag] = (at + 12, size)
+        at += 12 + size
+    conf_at, conf_size = sections["CONF"]
+    config = tomllib.loads(data[conf_at:conf_at + conf_size].decode())
+    box_at, _ = sections["BOX "]
+    length_x, length_y = struct.unpack_from("<dd", data, box_at)
+    resu_at, _ = sections["RESU"]
+    step, = struct.unpack_from("<Q", data, resu_at)
+    drvr_at, drvr_size = sections["DRVR"]
+    driver = data[drvr_at:drvr_at + drvr_size].decode(errors="replace").splitlines()
+    words = driver[0].split()  # phase P steady_at S averaging_from A flux n ...
+    phase = PHASES[int(words[1])]
+    steady_at, averaging_from = int(words[3]), int(words[5])
+    detector = driver[1].split() if len(driver) > 1 else []
+    state, windows = "developing", np.zeros((0, 4))
+    if detector and detector[0] == "detector":
+        state = FLOW_STATES[int(detector[4])]  # the C++ FlowState, in FLOW_STATES' order
+        count = int(detector[5])
+        values = [float.fromhex(w) for w in detector[7:7 + 4 * count]]
+        windows = np.array(values, float).reshape(count, 4)
+    columns = {}
+    if particles:
+        part_at, _ = sections["PART"]
+        count, = struct.unpack_from("<I", data, part_at)
+        at = part_at + 4
+        for name in _COLUMNS[:count]:
+            size, n = struct.unpack_from("<IQ", data, at)
+            at += 12
+            columns[name] = np.frombuffer(data, dtype=_DTYPES[size], count=n, offset=at)
+            at += size * n
+    return Checkpoint(int(dimension), int(step), config, phase, steady_at, averaging_from, state, windows, columns,
+                      length_x, length_y)
+
+
+def layer_packing(c: Checkpoint, width: float = 2.0) -> tuple[float, float, float]:
+    """(base top, packing fraction of the layer `width` thick above the base top, bulk packing
+    fraction) of a checkpoint's particles, each counted with its volume (area in 2D) inside the
+    layer. The bulk is the driver's: 4 d above the base top to 6 d below the top of the pile."""
+    col = c.columns
+    z, r, frozen = col["pos_z"], col["radius"], col["frozen"].astype(bool)
+    base_top = float(np.max(z[frozen] + r[frozen])) if frozen.any() else float(np.min(z - r))
+    top = float(np.max(z[~frozen] + r[~frozen]))
+    mobile = ~frozen
+
+    def fraction(lo: float, hi: float) -> float:
+        if hi <= lo:
+            return math.nan
+        a, b = np.clip(lo - z[mobile], -r[mobile], r[mobile]), np.clip(hi - z[mobile], -r[mobile], r[mobile])
+        rr = r[mobile]
+        if c.dimension == 3:  # volume of a sphere slice: pi (r^2 h - h^3/3) between the two planes
+            part = np.pi * ((rr**2 * b - b**3 / 3) - (rr**2 * a - a**3 / 3))
+            return float(np.sum(part) / (c.length_x * c.length_y * (hi - lo)))
+        # area of a disk between two lines: the integral of 2 sqrt(r^2 - h^2)
+        def integral(h):
+            return h * np.sqrt(np.maximum(rr**2 - h**2, 0)) + rr**2 * np.arcsin(np.clip(h / rr, -1, 1))
+        return float(np.sum(integral(b) - integral(a)) / (c.length_x * (hi - lo)))
+
+    return base_top, fraction(base_top, base_top + width), fraction(base_top + 4.0, top - 6.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Drift after the steady verdict, and lift-off
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """The driver's timeseries.csv as columns (step, time, ke_translational, ...)."""
+    import lzma
+    path = Path(path)
+    opener = lzma.open if path.suffix == ".xz" else open
+    with opener(path, "rt") as f:
+        header = f.readline().strip().split(",")
+        rows = [line.split(",") for line in f if line.strip()]
+    table = np.array([[float(v) for v in row] for row in rows if len(row) == len(header)], float)
+    table = table.reshape(len(table), len(header))
+    return {name: table[:, k] for k, name in enumerate(header)}
+
+
+def window_means(step: np.ndarray, value: np.ndarray, window_steps: int, first_step: int = 0,
+                 blocks: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Means of `value` over consecutive complete windows of `window_steps` from `first_step`, with
+    block standard errors (`blocks` blocks per window): (window end steps, means, errors)."""
+    ends, means, errors = [], [], []
+    start = first_step
+    while True:
+        use = (step > start) & (step <= start + window_steps)
+        if step.size == 0 or step.max() < start + window_steps or use.sum() < blocks:
+            break
+        v = value[use]
+        parts = np.array([p.mean() for p in np.array_split(v, blocks)])
+        ends.append(start + window_steps)
+        means.append(v.mean())
+        errors.append(parts.std(ddof=1) / math.sqrt(blocks))
+        start += window_steps
+    return np.array(ends, float), np.array(means, float), np.array(errors, float)
+
+
+@dataclass(frozen=True)
+class Drift:
+    """The trend of the window means after the steady verdict: relative change per window, its
+    error (from the residuals, or the block errors when larger), and whether it is significant."""
+
+    windows: int
+    slope: float          # relative change of the mean per window
+    slope_error: float
+    drifting: bool
+
+
+def drift_after(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, from_step: float,
+                tolerance: float = 0.002, sigmas: float = 3.0) -> Drift:
+    """Trend of the window means whose windows end after `from_step`: a least-squares line through
+    them; drifting when the slope exceeds `sigmas` errors and `tolerance` (relative, per window).
+    The slope's error is the larger of the residuals' and the block errors' estimate, so neither
+    a noiseless series nor scatter far above the block errors makes a drift out of nothing."""
+    use = ends > from_step
+    y, e = means[use], errors[use]
+    n = int(use.sum())
+    if n < 3:
+        return Drift(n, math.nan, math.nan, False)
+    x = np.arange(n, dtype=float)
+    scale = abs(float(np.mean(y))) or 1.0
+    slope, intercept = np.polyfit(x, y, 1)
+    residual = y - (slope * x + intercept)
+    sxx = float(np.sum((x - x.mean()) ** 2))
+    from_residuals = math.sqrt(float(np.sum(residual**2)) / (n - 2) / sxx) if n > 2 else math.inf
+    from_blocks = math.sqrt(float(np.mean(e**2)) / sxx)
+    err = max(from_residuals, from_blocks) / scale
+    rel = float(slope) / scale
+    return Drift(n, rel, err, abs(rel) > sigmas * err and abs(rel) > tolerance)
+
+
+def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: np.ndarray,
+             dilation: float = 0.05) -> tuple[bool, str]:
+    """The paper's theta_max criterion, read from the samples of a run: the layer next to the base
+    dilates (its packing fraction in the last quarter falls by more than `dilation`, relative, below
+    its densest sample of the first half, the landed pile, and below the bulk's) while the kinetic
+    energy keeps growing (the means of the last three quarters rise, each rise at least 0.9 of the
+    one before: not the levelling-off of a flow spinning up to steady). Returns (lifted off, why)."""
+    ok = np.isfinite(base_phi) & np.isfinite(ke)
+    step, ke, base_phi, bulk_phi = step[ok], ke[ok], base_phi[ok], bulk_phi[ok]
+    if len(step) < 8:
+        return False, f"{len(step)} samples: too few to say"
+    quarter = len(step) // 4
+    early = float(np.max(base_phi[:2 * quarter]))
+    late = float(np.mean(base_phi[-quarter:]))
+    tail = bulk_phi[-quarter:][np.isfinite(bulk_phi[-quarter:])]
+    late_bulk = float(np.mean(tail)) if tail.size else math.nan  # nan: a pile too thin for a bulk
+    k2, k3, k4 = (float(np.mean(ke[i * quarter:(i + 1) * quarter])) for i in (1, 2, 3))
+    growing = k4 > k3 > k2 and (k4 - k3) >= 0.9 * (k3 - k2)
+    dilated = late < (1 - dilation) * early and late < late_bulk
+    why = (f"base-layer phi {early:.3f} -> {late:.3f} (bulk {late_bulk:.3f}); KE/N {k2:.3g}, {k3:.3g}, {k4:.3g} "
+           f"over the last three quarters")
+    return bool(growing and dilated), why
+
+
+def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
+    """base_layer.csv of the study (tools/study.py record): step, base_top, phi_base_layer,
+    phi_bulk, ke_per_particle, one row per checkpoint."""
+    return read_timeseries(path)
+
+
+def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[str]]:
+    """theta_r by the paper's definition: the tilt of a flowing state lowered step by step until it
+    stops. `steps` are (tilt, flow state) in the order run. theta_r is in (the tilt where the flow
+    stopped, the lowest tilt above it at which it was steady]; steps still developing (creeping at
+    run.max_steps) decide nothing and are named in the notes."""
+    notes, stopped, flowing = [], math.nan, math.nan
+    for tilt, state in steps:
+        if state == "stopped":
+            stopped = tilt
+            break
+        if state == "steady":
+            flowing = tilt if not math.isfinite(flowing) else min(flowing, tilt)
+        elif state == "developing":
+            notes.append(f"{tilt:g} deg: still developing when it ended (neither steady nor stopped)")
+        elif state == "accelerating":
+            notes.append(f"{tilt:g} deg: accelerating on lowering")
+    if not math.isfinite(stopped):
+        notes.append("the lowered flow has not stopped yet")
+    return Bracket(stopped, flowing), notes
+
+
+def replica_scatter(values: Sequence[Measured]) -> tuple[Measured, float]:
+    """Independent replicas (different seeds) of one measurement: their mean with the standard
+    error from their scatter, and the ratio of that scatter (standard deviation) to the mean of
+    their own block errors (above 1: the block errors understate the run-to-run spread)."""
+    v = np.array([m.value for m in values], float)
+    e = np.array([m.error for m in values], float)
+    ok = np.isfinite(v)
+    v, e = v[ok], e[ok]
+    if len(v) < 2:
+        return NOT_MEASURED, math.nan
+    sd = float(np.std(v, ddof=1))
+    ratio = sd / float(np.mean(e)) if np.all(np.isfinite(e)) and np.mean(e) > 0 else math.nan
+    return Measured(float(np.mean(v)), sd / math.sqrt(len(v))), ratio

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""Unit tests of tools/chute_analysis.py (and the tables of tools/study.py figures).
+"""Unit tests of tools/chute_analysis.py, of tools/study_state.py (the committed study) and of the tables of tools/study.py.
 
 Plain asserts, no test framework: each test_* function runs, failures are listed, and the exit
-status is 1 if any failed. Runs in about a second. Checked:
+status is 1 if any failed. Runs in a few seconds. Checked:
   - the Mohr-Coulomb gap angle on analytic stress states: the circle tangent at A (sigma_xx =
     sigma_zz (1 + 2 tan^2 theta)) gives delta = 0; isotropic normal stresses give
     sin(theta_MC) = tan(theta); random states agree with a brute-force maximum of tau/sigma over
@@ -14,6 +14,15 @@ status is 1 if any failed. Runs in about a second. Checked:
   - the bulk selection (the driver's margins and its thin-pile fallback) and the surface height;
   - the flow-state brackets of the angle of repose and the largest stable tilt;
   - a synthetic steady run directory analysed end to end, and the derived-number tables;
+  - the steady label revoked when the driver's detector or the window means after the verdict
+    show a drift (and kept for scatter without a trend);
+  - the gap-angle and Bagnold fits with correlated (AR(1)) slice errors: unit pulls, where the
+    fits that take the slices as independent have a spread near 2;
+  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating while the
+    energy grows), replica scatter against block errors;
+  - a checkpoint written byte by byte as docs/checkpoint.md describes: the reader's step, phase,
+    detector windows, and the packing fraction of a lattice (pi/6, pi/4); a flipped byte and a
+    short file refused; the study's chains (lower until stopped, then raise from the stop);
   - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
     reader, and its error naming the line of a short atom line.
 Units d = m = g = 1, angles in degrees.
@@ -31,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 import chute_analysis as ca  # noqa: E402
 import study  # noqa: E402
+import study_state  # noqa: E402
 
 
 def close(a, b, tol):
@@ -149,6 +159,34 @@ def test_bagnold_2d_with_offset_and_x_errors():
     pulls(draw, lambda d: ca.fit_bagnold(d[0], s_err, d[1], g_err, offset=True), truth, ["a", "s0"])
 
 
+def ar1_noise(rng, n, rho):
+    noise = np.empty(n)
+    noise[0] = rng.normal()
+    for k in range(1, n):
+        noise[k] = rho * noise[k - 1] + math.sqrt(1 - rho * rho) * rng.normal()
+    return noise
+
+
+def test_bagnold_with_correlated_slices():
+    # Shear-rate errors correlated from slice to slice (rho = 0.7): unit pulls with the correlated
+    # fit, a spread near 2 when the slices are taken as independent.
+    s = np.linspace(1.0, 25.0, 60)
+    err = np.full_like(s, 0.01)
+    truth = {"a": 0.085}
+
+    def draw(rng):
+        return s, truth["a"] * np.sqrt(s) + err * ar1_noise(rng, len(s), 0.7)
+
+    pulls(draw, lambda d: ca.fit_bagnold(d[0], np.zeros_like(s), d[1], err, offset=False), truth, ["a"])
+    rng = np.random.default_rng(8)
+    naive = []
+    for _ in range(120):
+        x, y = draw(rng)
+        naive.append(ca.fit_bagnold(x, np.zeros_like(s), y, err, offset=False, correlated=False)["a"])
+    spread = np.std([(m.value - truth["a"]) / m.error for m in naive])
+    assert spread > 1.5, spread
+
+
 def test_phi_tilt_2d():
     tilts = np.arange(18.0, 29.0)
     err = np.full(len(tilts), 0.001)
@@ -184,6 +222,29 @@ def test_gap_profile_fit():
         return model(z, *truth.values()) + rng.normal(0, err)
 
     pulls(draw, lambda d: ca.fit_gap_profile(z, d, err, surface), truth, list(truth))
+
+
+def test_gap_profile_fit_with_correlated_slices():
+    # Slice errors correlated as AR(1) with rho = 0.7 (neighbouring 0.5 d slices share particles):
+    # the naive fit, slices taken as independent, understates its errors (pull spread well above
+    # 1); the fit with the covariance estimated from its residuals has unit pulls.
+    surface = 40.0
+    z = np.arange(6.25, 40.0, 0.5)
+    err = np.full(len(z), 0.3)
+    truth = {"bulk": 1.2, "surf": 5.0, "decay": 2.0}
+    model = ca.gap_profile_model(surface)
+    rho = 0.7
+
+    def draw(rng):
+        return model(z, *truth.values()) + err * ar1_noise(rng, len(z), rho)
+
+    pulls(draw, lambda d: ca.fit_gap_profile(z, d, err, surface), truth, list(truth), repeats=120)
+    rng = np.random.default_rng(4)
+    naive = [ca.fit_gap_profile(z, draw(rng), err, surface, correlated=False)["bulk"] for _ in range(150)]
+    spread = np.std([(m.value - truth["bulk"]) / m.error for m in naive])
+    assert spread > 1.5, spread  # what the correlated fit corrects
+    fit = ca.fit_gap_profile(z, draw(rng), err, surface)
+    assert 0.45 < fit.correlation < 0.9, fit.correlation
 
 
 def test_fit_flags_a_pinned_parameter():
@@ -273,6 +334,266 @@ def test_brackets():
     assert math.isnan(repose.estimate().value) and len(notes) == 1 and "22" in notes[0]
 
 
+def test_theta_r_by_lowering():
+    bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady"), (19, "developing"), (18, "stopped"),
+                                          (17, "stopped")])
+    assert (bracket.lower, bracket.upper) == (18, 20) and len(notes) == 1 and "19" in notes[0], (bracket, notes)
+    bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady")])
+    assert math.isnan(bracket.lower) and bracket.upper == 20 and "not stopped" in notes[-1]
+
+
+def lift_off_series(dilate: bool, accelerate: bool, n=40):
+    step = np.arange(1, n + 1) * 1e5
+    t = np.arange(n, dtype=float)
+    ke = 50 + (0.5 * t * t if accelerate else 30 * (1 - np.exp(-t / 5)))
+    base = 0.58 - (0.002 * np.maximum(t - 10, 0) if dilate else 0.0) + 0.002 * np.sin(t)
+    bulk = np.full(n, 0.57)
+    return step, ke, base, bulk
+
+
+def test_lift_off():
+    # The paper's theta_max criterion: the layer at the base dilates while the energy keeps growing.
+    assert ca.lift_off(*lift_off_series(True, True))[0]
+    assert not ca.lift_off(*lift_off_series(False, True))[0]   # accelerating, base not dilated
+    assert not ca.lift_off(*lift_off_series(True, False))[0]   # dilating, energy levelling off
+    assert not ca.lift_off(*lift_off_series(True, True, n=6))[0]  # too few samples to say
+
+
+def test_replica_scatter():
+    # Three seeds scattering by 3 times their block errors: the mean's error comes from the scatter.
+    values = [ca.Measured(0.565, 0.0001), ca.Measured(0.5656, 0.0001), ca.Measured(0.5644, 0.0001)]
+    mean, ratio = ca.replica_scatter(values)
+    assert close(mean.value, 0.565, 1e-12) and close(mean.error, 0.0006 / math.sqrt(3), 1e-9), mean
+    assert close(ratio, 6.0, 1e-6), ratio
+    assert math.isnan(ca.replica_scatter(values[:1])[0].value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints read without the driver, and the study's chains
+
+
+def checkpoint_bytes(dimension, step, columns, driver, length_x, length_y, config="[run]\ntilt = 24.0\n"):
+    """A version-1 checkpoint laid out as docs/checkpoint.md describes it."""
+    import struct
+    import zlib
+
+    def section(tag, body):
+        return tag.encode() + struct.pack("<Q", len(body)) + body
+    part = struct.pack("<I", len(ca._COLUMNS))
+    for name in ca._COLUMNS:
+        v = columns[name]
+        part += struct.pack("<IQ", v.dtype.itemsize, len(v)) + v.tobytes()
+    gear = struct.pack("<I", 12) + b"".join(struct.pack("<IQ", 8, 0) for _ in range(12))
+    payload = (section("CONF", config.encode()) + section("BOX ", struct.pack("<dd", length_x, length_y)) +
+               section("PART", part) + section("RESU", struct.pack("<QQQ", step, 7, 0)) + section("GEAR", gear) +
+               section("DRVR", driver.encode()) + section("RNG ", b"state"))
+    head = b"DEM-CKPT" + struct.pack("<IId", 0x01020304, 1, 1.0) + struct.pack("<IQ", dimension, len(payload))
+    return head + struct.pack("<I", zlib.crc32(head + payload)) + payload
+
+
+def lattice_columns(dimension, side=4, layers=20):
+    """Spheres (disks) of diameter 1 on a simple cubic (square) lattice of spacing 1, the lowest
+    row frozen with its top at z = 0: packing fraction pi/6 (pi/4) over any whole number of
+    periods."""
+    k, i, j = np.meshgrid(np.arange(-1, layers), np.arange(side), np.arange(side if dimension == 3 else 1),
+                          indexing="ij")
+    k, i, j = k.ravel(), i.ravel(), j.ravel()
+    n = k.size
+    cols = {name: np.zeros(n) for name in ca._F64_COLUMNS}
+    cols["pos_x"], cols["pos_z"] = i + 0.5, k + 0.5
+    cols["pos_y"] = j + 0.5 if dimension == 3 else np.zeros(n)
+    cols["radius"], cols["mass"] = np.full(n, 0.5), np.full(n, 1.0)
+    cols["id"] = np.arange(n, dtype="<i4")
+    cols["image_x"] = cols["image_y"] = np.zeros(n, dtype="<i4")
+    cols["frozen"] = (k < 0).astype("<u1")
+    return cols
+
+
+def test_checkpoint_reader_and_layer_packing():
+    windows = [(146.7, 0.05, 716.0, 0.4), (147.1, 0.06, 717.5, 0.5)]
+    detector = "detector 500 10 0x1.9p+5 1 2 0 " + " ".join(float(v).hex() for w in windows for v in w)
+    driver = f"phase 1 steady_at 5000 averaging_from 5000 flux 0\n{detector}\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        for dimension, expected in ((3, math.pi / 6), (2, math.pi / 4)):
+            path = Path(tmp) / f"c{dimension}.bin"
+            data = checkpoint_bytes(dimension, 123400, lattice_columns(dimension), driver, 4.0, 4.0)
+            path.write_bytes(data)
+            c = ca.read_checkpoint(path)
+            assert (c.dimension, c.step, c.phase, c.steady_at_step, c.detector_state) == (
+                dimension, 123400, "averaging", 5000, "steady"), c
+            assert np.array_equal(c.windows, np.array(windows)) and c.config["run"]["tilt"] == 24.0
+            base_top, layer, bulk = ca.layer_packing(c)
+            assert close(base_top, 0.0, 1e-12) and close(layer, expected, 1e-12) and close(bulk, expected, 1e-12), (
+                dimension, base_top, layer, bulk)
+            damaged = bytearray(data)
+            damaged[-3] ^= 1
+            path.write_bytes(bytes(damaged))
+            refused(lambda: ca.read_checkpoint(path), "a flipped byte must fail the checksum", "checksum")
+            path.write_bytes(data[:-10])
+            refused(lambda: ca.read_checkpoint(path), "a short file must be refused", "truncated")
+
+
+def test_chain_lowers_until_stopped_then_raises():
+    chain = study_state.Chain("low", "3d", "src", [21.0, 20.0, 19.0, 18.0], [20.0, 22.0], [], "", "stopped", 16.0, 2000000)
+    source = study_state.Unit("src", "3d", 22.0, [], "")
+    plan = study_state.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, chain], Path("plan.toml"))
+    units = {u.name: u for u in plan.units()}
+
+    def states(**given):
+        out = {name: study_state.RunState(u) for name, u in units.items()}
+        for name, (status, flow) in given.items():
+            out[name].status, out[name].flow_state = status, flow
+        return out
+    names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0, low-hold-t16.0
+    assert names[7] == "low-hold-t16.0" and 'run.mode="fixed"' in units[names[7]].sets
+    r = study_state.resolve(plan, states(src=("running", "developing")))
+    assert not r[names[1]][0] and "waits for src" in r[names[1]][2]
+    r = study_state.resolve(plan, states(src=("finished", "steady")))
+    assert r[names[1]] == (True, "src", "") and not r[names[2]][0]
+    r = study_state.resolve(plan, states(src=("finished", "accelerating")))
+    assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
+    # 21 steady, 20 stopped: 19 and 18 are not needed; the raise starts from the stopped state at 20.
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
+                                                                   names[2]: ("finished", "stopped")}))
+    assert r[names[3]][2].startswith("not needed") and r[names[4]][2].startswith("not needed")
+    assert r[names[5]] == (True, names[2], "") and not r[names[6]][0]
+    assert r[names[7]] == (True, names[2], "")  # the hold follows the stopped state's compaction
+    # Nothing stopped yet: no raise.
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
+    assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
+
+
+def test_plan_and_its_chute_commands():
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text("""[study]
+max_steps = { 3d = 30000000, 2d = 100000000 }
+checkpoint_every = { 3d = 50000, 2d = 70000 }
+
+[[run]]
+name = "flat"
+scene = "2d"
+tilt = 22
+sets = ["scene.seed=2"]
+
+[[chain]]
+name = "down"
+scene = "2d"
+from = "flat"
+tilts = [20]
+sets = ["run.max_steps=4000"]
+""")
+        plan = study_state.read_plan(plan_path)
+        units = plan.units()
+        assert [u.name for u in units] == ["flat", "down-01-t20.0"]
+        live = root / "live"
+        first = study_state.chute_command(plan, units[0], None, live, "chute")
+        assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
+        text = " ".join(first)
+        assert "run.tilt=22" in text and "output.checkpoint_every=70000" in text and "run.threads=1" in text
+        # The plan's max_steps first, the run's own sets last (the driver takes the last value).
+        assert text.index("run.max_steps=100000000") < text.index("scene.seed=2"), text
+        step = " ".join(study_state.chute_command(plan, units[1], "flat", live, "chute"))
+        assert 'scene.start="checkpoint"' in step and "flat/checkpoint.bin" in step, step
+        assert step.index("run.max_steps=100000000") < step.index("run.max_steps=4000")
+        (live / "flat").mkdir(parents=True)
+        (live / "flat" / "checkpoint.bin").write_bytes(b"")
+        assert study_state.chute_command(plan, units[0], None, live, "chute")[1] == "resume"
+        for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
+                          "unique"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
+                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody")):
+            plan_path.write_text(bad)
+            try:
+                study_state.read_plan(plan_path)
+            except study_state.UsageError as e:
+                assert why in str(e), (why, e)
+            else:
+                raise AssertionError(f"a plan with a bad {why} was accepted")
+
+
+def test_a_pid_is_a_run_only_when_it_names_the_run():
+    # A stand-in "chute" (Python under that name) resuming runs/x/3d-24-seed2: alive for that
+    # directory, not for 3d-24 (a prefix of its name) nor for a pid without such a process.
+    import os
+    import subprocess
+    import time
+    with tempfile.TemporaryDirectory() as tmp:
+        fake = Path(tmp) / "chute"
+        fake.symlink_to(sys.executable)
+        live = study_state.REPO / "runs" / "pid-test"
+        rel = os.path.relpath(live / "3d-24-seed2", study_state.REPO)
+        child = subprocess.Popen([str(fake), "-c", "import time; time.sleep(30)", "resume", f"{rel}/checkpoint.bin"])
+        try:
+            for _ in range(100):  # until the exec has replaced the command line
+                if Path(f"/proc/{child.pid}/cmdline").read_bytes().count(b"checkpoint.bin"):
+                    break
+                time.sleep(0.02)
+            assert study_state.chute_alive(child.pid, live / "3d-24-seed2")
+            assert not study_state.chute_alive(child.pid, live / "3d-24")
+            assert not study_state.chute_alive(os.getpid(), live / "3d-24-seed2")  # not a chute
+        finally:
+            child.kill()
+            child.wait()
+        assert not study_state.chute_alive(child.pid, live / "3d-24-seed2")  # gone
+
+
+def test_save_and_restore_carry_a_run():
+    # A live run saved into the study folder and restored on a "new machine" (an empty live root)
+    # comes back with the same checkpoint, bit for bit, and its time series thinned to 1 row per
+    # 1000 steps up to the end; a saved state older than the live one never replaces it.
+    import argparse
+    driver = "phase 0 steady_at 0 averaging_from 0 flux 0\ndetector 500 10 0x1.9p+5 0 0 0\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text('[study]\nslots = 1\n\n[[run]]\nname = "r"\nscene = "3d"\ntilt = 24\n')
+        live, saved = root / "live", root / "study"
+        here = live / "r"
+        here.mkdir(parents=True)
+        data = checkpoint_bytes(3, 123400, lattice_columns(3), driver, 4.0, 4.0)
+        (here / "checkpoint.bin").write_bytes(data)
+        (here / "config.toml").write_text("[scene]\nflowing = 320\n[run]\ntilt = 24.0\nwindow_steps = 2000\n")
+        meta = {"status": "running", "dimension": 3, "summary": {"flow_state": "developing", "steps": 0},
+                "config": (here / "config.toml").read_text()}
+        (here / "metadata.json").write_text(json.dumps(meta))
+        rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+        rows += [f"{k},{k * 1e-4:g},{k / 100:g},0,1,0,0,1000" for k in range(100, 124001, 100)]
+        (here / "timeseries.csv").write_text("\n".join(rows) + "\n")
+        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved), all_checkpoints=False)
+        import contextlib
+        import io
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert study_state.save(args) == 0
+        kept = saved / "runs" / "r"
+        assert {"checkpoint.bin.xz", "timeseries.csv.xz", "windows.csv", "study.json", "metadata.json",
+                "config.toml", "base_layer.csv"} <= {f.name for f in kept.iterdir()}
+        assert json.loads((kept / "study.json").read_text())["step"] == 123400
+        fresh = root / "new-machine"
+        assert "restored step 123400" in study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert (fresh / "r" / "checkpoint.bin").read_bytes() == data
+        series = ca.read_timeseries(fresh / "r" / "timeseries.csv")
+        assert np.array_equal(series["step"], np.arange(1000, 124001, 1000)), series["step"][:3]
+        windows = (kept / "windows.csv").read_text().splitlines()
+        assert len(windows) == 1 + 62 and windows[1].startswith("2000,"), windows[:2]
+        # The live copy is now as new as the saved one: a second restore leaves it alone.
+        assert study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
+        # An older live state is moved aside, not lost, when the saved one is newer.
+        older = checkpoint_bytes(3, 100000, lattice_columns(3), driver, 4.0, 4.0)
+        (fresh / "r" / "checkpoint.bin").write_bytes(older)
+        assert "restored" in study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved)
+        assert (fresh / "r.older-100000" / "checkpoint.bin").read_bytes() == older
+        # Finished, and no run starts from it: its tables are kept, its checkpoint is not.
+        meta["status"] = "finished"
+        (here / "metadata.json").write_text(json.dumps(meta))
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert study_state.save(args) == 0
+        assert not (kept / "checkpoint.bin.xz").exists() and (kept / "windows.csv").exists()
+        assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
+
+
 # ---------------------------------------------------------------------------------------------
 # A synthetic steady run, end to end
 
@@ -302,12 +623,55 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
 
 
 def test_flow_state_of_a_run_that_drifted_after_steady():
+    # The driver's own detector saw the flow drift again by the end of the run it judged steady
+    # (flow_state developing, steady_at_step set): the label is revoked, not kept.
     def run(summary):
-        return ca.Run(Path("."), "finished", 3, 24.0, {}, summary, None)
-    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "steady"
+        return ca.Run(Path("/nonexistent"), "finished", 3, 24.0, {}, summary, None)
+    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "developing"
     assert run({"flow_state": "developing", "steady_at_step": 0}).flow_state == "developing"
     assert run({"flow_state": "stopped", "steady_at_step": 500}).flow_state == "stopped"
+    assert run({"flow_state": "steady", "steady_at_step": 500}).flow_state == "steady"  # no series: as judged
     assert run({}).flow_state == "developing"
+
+
+def series_run(directory: Path, trend_per_window: float, scatter: float, seed: int = 5,
+               flux_trend: float = 0.0) -> ca.Run:
+    """A run the driver judged steady at step 20 000 (windows of 1000 steps, 10 samples each),
+    whose KE/N after the verdict changes by `trend_per_window` (relative) per window, with
+    window-to-window scatter `scatter` (relative) on top of sample noise of 1 %."""
+    rng = np.random.default_rng(seed)
+    directory.mkdir(parents=True)
+    steady_at, window = 20000, 1000
+    steps = np.arange(100, 26001, 100)
+    level = np.where(steps > steady_at, 1.0 + trend_per_window * (steps - steady_at) / window, 1.0)
+    window_offset = rng.normal(0, scatter, size=int(steps.max() // window) + 2)
+    ke = 150.0 * (level + window_offset[(steps - 1) // window]) * (1 + rng.normal(0, 0.01, steps.size))
+    rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+    flux = 700.0 * np.where(steps > steady_at, 1.0 + flux_trend * (steps - steady_at) / window, 1.0)
+    flux *= 1 + rng.normal(0, 0.01, steps.size)
+    rows += [f"{s},{s * 1e-4:g},{k:.8g},1,{f:.8g},30000,0.01,2000" for s, k, f in zip(steps, ke, flux)]
+    (directory / "timeseries.csv").write_text("\n".join(rows) + "\n")
+    config = {"scene": {"flowing": 1}, "run": {"window_steps": window}}
+    return ca.Run(directory, "finished", 3, 24.0, config, {"flow_state": "steady", "steady_at_step": steady_at},
+                  None)
+
+
+def test_steady_label_revoked_when_a_later_window_drifts():
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        drifting = series_run(root / "drift", trend_per_window=0.01, scatter=0.0)
+        assert drifting.drift.windows == 6 and drifting.drift.drifting, drifting.drift
+        assert close(drifting.drift.slope, 0.01 / 1.03, 0.002), drifting.drift  # relative to the mean level
+        assert drifting.flow_state == "developing"
+        assert series_run(root / "flat", 0.0, 0.0).flow_state == "steady"
+        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "developing"  # the flux drifts
+        # Window means scattering far beyond their block errors, without a trend: no drift.
+        scattered = series_run(root / "scatter", 0.0, 0.02)
+        assert scattered.flow_state == "steady", scattered.drift
+        # A trend well inside the scatter is not called a drift either ...
+        assert series_run(root / "hidden", 0.002, 0.03).flow_state == "steady"
+        # ... nor a slow one (0.1 % per window) inside the sample noise.
+        assert series_run(root / "slow", 0.001, 0.0).flow_state == "steady"
 
 
 def test_synthetic_run_end_to_end():
