@@ -120,30 +120,198 @@ inline std::size_t keep_close(const ParticleColumns<Dim>& p, std::uint32_t first
 
 }  // namespace
 
+namespace {
+
+// A pair is listed when closer than R_i + R_j + skin, and never for two frozen particles.
+template <int Dim>
+void consider_pair(const ParticleColumns<Dim>& p, const PeriodicBox& box, double skin, ParticleIndex i, ParticleIndex j,
+                   std::vector<ParticleIndex>& out) {
+  if (p.frozen[i] && p.frozen[j]) return;
+  const Vec3 r = box.separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
+  const double reach = p.radius[i] + p.radius[j] + skin;
+  if (dot(r, r) < reach * reach) out.push_back(j);
+}
+
+// The image shift of a neighbour cell index just outside [0, count) along a periodic axis.
+double image_shift(int index, int count, double length) {
+  return index < 0 ? -length : (index >= count ? length : 0.0);
+}
+
+}  // namespace
+
+// Column order: the 3 x 3 columns around `column`, in (dx, dy) order, with their periodic image
+// shifts (the wrap costs integer divisions, so once per column, not per cell). A neighbour
+// column before this one holds only j < i.
+template <int Dim>
+int NeighborList<Dim>::neighbour_columns(std::uint32_t column, const PeriodicBox& box, NeighbourColumn* out) const {
+  const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
+  int count = 0;
+  int cx = 0, cy = 0;
+  grid_.column_coord(column, cx, cy);
+  for (int dx = -1; dx <= 1; ++dx) {
+    const int x = cx + dx;
+    const int wrapped_x = x < 0 ? x + grid_.nx() : (x >= grid_.nx() ? x - grid_.nx() : x);
+    const double shift_x = image_shift(x, grid_.nx(), box.length_x);
+    for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+      const int y = cy + dy;
+      const int wrapped_y = y < 0 ? y + grid_.ny() : (y >= grid_.ny() ? y - grid_.ny() : y);
+      const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
+      const std::uint32_t other = grid_.column_rank(wrapped_x, wrapped_y);
+      out[count++] = {other * nz, shift_x, shift_y,
+                      other < column    ? NeighbourColumn::earlier
+                      : other == column ? NeighbourColumn::own
+                                        : NeighbourColumn::later};
+    }
+  }
+  return count;
+}
+
 template <int Dim>
 void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table) {
+  if (!uses_grid_)
+    find_all_pairs(p, box, table);
+  else if (grid_.slots_in_cell_order())
+    find_pairs_in_cell_order(p, box, table);
+  else
+    find_pairs_by_lookup(p, box, table);
+}
+
+// Boxes narrower than three cells (few-particle tests): every pair is a candidate.
+template <int Dim>
+void NeighborList<Dim>::find_all_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table) {
   const std::size_t n = p.size();
   const int threads = max_threads();
-  // A pair is listed when closer than R_i + R_j + skin, and never for two frozen particles.
-  auto consider = [&](ParticleIndex i, ParticleIndex j, std::vector<ParticleIndex>& out) {
-    if (p.frozen[i] && p.frozen[j]) return;
-    const Vec3 r = box.separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
-    const double reach = p.radius[i] + p.radius[j] + settings_.skin;
-    if (dot(r, r) < reach * reach) out.push_back(j);
-  };
   std::vector<IndexRange> ranges(threads);
-  if (!uses_grid_) {
-    // Boxes narrower than three cells (few-particle tests): every pair is a candidate.
-    for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
-    emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
-      for (std::size_t i = ranges[t].begin; i < ranges[t].end; ++i) {
-        const std::size_t before = out.size();
-        for (std::size_t j = i + 1; j < n; ++j) consider(static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j), out);
-        counts[i] = static_cast<std::uint32_t>(out.size() - before);
-      }
-    });
-    return;
+  for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
+  emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
+    for (std::size_t i = ranges[t].begin; i < ranges[t].end; ++i) {
+      const std::size_t before = out.size();
+      for (std::size_t j = i + 1; j < n; ++j)
+        consider_pair(p, box, settings_.skin, static_cast<ParticleIndex>(i), static_cast<ParticleIndex>(j), out);
+      counts[i] = static_cast<std::uint32_t>(out.size() - before);
+    }
+  });
+}
+
+// Fast path (slots sorted by cell, as after every reorder): walk cell by cell, so the neighbour
+// cells are found once per cell, and a pair (i < j) is only sought in cells of equal or higher
+// rank, since j > i means j's cell does not come before i's along the curve.
+template <int Dim>
+void NeighborList<Dim>::find_pairs_in_cell_order(const ParticleColumns<Dim>& p, const PeriodicBox& box,
+                                                 ContactTable& table) {
+  const std::size_t n = p.size();
+  const int threads = max_threads();
+  const auto& start = grid_.cell_start();
+  const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());
+  std::vector<std::uint32_t> first_cell(threads + 1, cells);
+  for (int t = 0; t < threads; ++t) {
+    const std::size_t b = split_range(n, threads, t).begin;
+    first_cell[t] = static_cast<std::uint32_t>(std::lower_bound(start.begin(), start.end() - 1, b) - start.begin());
   }
+  std::vector<IndexRange> ranges(threads);
+  for (int t = 0; t < threads; ++t) ranges[t] = {start[first_cell[t]], start[first_cell[t + 1]]};
+  emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
+    rows_of_cells(p, box, first_cell[t], first_cell[t + 1], out, counts);
+  });
+}
+
+// The rows of the particles in cells [first, end) (slots in cell order), into out and counts.
+template <int Dim>
+void NeighborList<Dim>::rows_of_cells(const ParticleColumns<Dim>& p, const PeriodicBox& box, std::uint32_t first_cell,
+                                      std::uint32_t end_cell, std::vector<ParticleIndex>& out,
+                                      std::uint32_t* counts) const {
+  const auto& start = grid_.cell_start();
+  const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());
+  // Per cell: the slot ranges of the cell itself and of its forward neighbours (slots are
+  // sorted by cell, so each neighbour cell is one contiguous range), with the periodic image
+  // shift of each. Each i then tests every range with no minimum-image branch.
+  struct SlotRange {
+    std::uint32_t begin, end;
+    double shift_x, shift_y;
+  };
+  SlotRange near[27];
+  NeighbourColumn columns[9];  // column order: found once per column, not once per cell
+  int column_count = 0;
+  std::uint32_t current_column = cells;  // none yet
+  const bool column_order = grid_.order() == CellOrder::columns;
+  const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
+  std::size_t used = 0;
+  for (std::uint32_t r = first_cell; r < end_cell; ++r) {
+    if (start[r] == start[r + 1]) continue;
+    int count = 0;
+    std::size_t candidates = 0;
+    near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
+    // Adds the slots [b, e) with the given image shift; a range that continues the last one
+    // (not the own cell) merges with it: fewer, fuller vector passes.
+    auto add_range = [&](std::uint32_t b, std::uint32_t e, double shift_x, double shift_y) {
+      candidates += e - b;
+      SlotRange& last = near[count - 1];
+      if (count > 1 && last.end == b && last.shift_x == shift_x && last.shift_y == shift_y)
+        last.end = e;
+      else
+        near[count++] = {b, e, shift_x, shift_y};
+    };
+    if (column_order) {
+      const std::uint32_t column = r / nz, z = r - column * nz;
+      if (column != current_column) {
+        current_column = column;
+        column_count = neighbour_columns(column, box, columns);
+      }
+      // Cells z-1..z+1 of a later column are one slot range; of the own column only z+1 is later.
+      for (int k = 0; k < column_count; ++k) {
+        const NeighbourColumn& nc = columns[k];
+        if (nc.kind == NeighbourColumn::earlier) continue;
+        const std::uint32_t z_lo = nc.kind == NeighbourColumn::own ? z + 1 : (z == 0 ? 0 : z - 1);
+        const std::uint32_t z_hi = std::min(z + 1, nz - 1);
+        if (z_lo > z_hi) continue;
+        const std::uint32_t b = start[nc.first_rank + z_lo], e = start[nc.first_rank + z_hi + 1];
+        if (b != e) add_range(b, e, nc.shift_x, nc.shift_y);
+      }
+    } else {
+      // Morton order: the 27 cells around, each looked up by rank.
+      const CellCoord c = grid_.coord_of_rank(r);
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int x = c.x + dx;
+        const double shift_x = image_shift(x, grid_.nx(), box.length_x);
+        for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+          const int y = c.y + dy;
+          const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
+          for (int dz = -1; dz <= 1; ++dz) {
+            const int z = c.z + dz;
+            if (z < 0 || z >= grid_.nz()) continue;
+            const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
+            if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
+            add_range(start[q], start[q + 1], shift_x, shift_y);
+          }
+        }
+      }
+    }
+    candidates += start[r + 1] - start[r];
+    const std::uint32_t own_count = start[r + 1] - start[r];
+    if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
+    for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
+      const std::size_t before = used;
+      const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
+      const std::uint8_t frozen_i = p.frozen[i];
+      for (int k = 0; k < count; ++k) {
+        const std::uint32_t first = k == 0 ? i + 1 : near[k].begin;
+        // The relative margin 1e-12 keeps rounding of the image shift from dropping a pair at
+        // the very edge of the skin.
+        used += keep_close<Dim>(p, first, near[k].end, xi - near[k].shift_x, yi - near[k].shift_y, zi, ri,
+                                frozen_i, out.data() + used);
+      }
+      counts[i] = static_cast<std::uint32_t>(used - before);
+    }
+  }
+  out.resize(used);
+}
+
+// General path (slots not in cell order): each particle looks up its own neighbourhood.
+template <int Dim>
+void NeighborList<Dim>::find_pairs_by_lookup(const ParticleColumns<Dim>& p, const PeriodicBox& box,
+                                             ContactTable& table) {
+  const std::size_t n = p.size();
+  const int threads = max_threads();
   const auto& start = grid_.cell_start();
   const auto& members = grid_.cell_particles();
   // Ranks of the (up to 27) cells around cell c, each periodic image once.
@@ -159,133 +327,7 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
     }
     return count;
   };
-  if (grid_.slots_in_cell_order()) {
-    // Fast path (slots sorted by cell, as after every reorder): walk cell by cell, so the
-    // neighbour cells are found once per cell, and a pair (i < j) is only sought in cells of equal
-    // or higher rank, since j > i means j's cell does not come before i's along the curve.
-    const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());
-    std::vector<std::uint32_t> first_cell(threads + 1, cells);
-    for (int t = 0; t < threads; ++t) {
-      const std::size_t b = split_range(n, threads, t).begin;
-      first_cell[t] = static_cast<std::uint32_t>(std::lower_bound(start.begin(), start.end() - 1, b) - start.begin());
-    }
-    for (int t = 0; t < threads; ++t) ranges[t] = {start[first_cell[t]], start[first_cell[t + 1]]};
-    emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
-      // Per cell: the slot ranges of the cell itself and of its forward neighbours (slots are
-      // sorted by cell, so each neighbour cell is one contiguous range), with the periodic image
-      // shift of each. Each i then tests every range with no minimum-image branch.
-      struct SlotRange {
-        std::uint32_t begin, end;
-        double shift_x, shift_y;
-      };
-      SlotRange near[27];
-      // The image shift of a neighbour cell index just outside [0, count) along a periodic axis.
-      auto image_shift = [](int index, int count, double length) {
-        return index < 0 ? -length : (index >= count ? length : 0.0);
-      };
-      // Column order: the 3 x 3 columns around the current one, in the (dx, dy) order of the
-      // general loop below, found once per column instead of once per cell (the wrap costs
-      // integer divisions). A neighbour column before this one holds only j < i.
-      struct NeighbourColumn {
-        std::uint32_t first_rank;
-        double shift_x, shift_y;
-        enum Kind : std::uint8_t { earlier, own, later } kind;
-      };
-      NeighbourColumn columns[9];
-      int column_count = 0;
-      std::uint32_t current_column = cells;  // none yet
-      const bool column_order = grid_.order() == CellOrder::columns;
-      const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
-      std::size_t used = 0;
-      for (std::uint32_t r = first_cell[t]; r < first_cell[t + 1]; ++r) {
-        if (start[r] == start[r + 1]) continue;
-        int count = 0;
-        std::size_t candidates = 0;
-        near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
-        // Adds the slots [b, e) with the given image shift; a range that continues the last one
-        // (not the own cell) merges with it: fewer, fuller vector passes.
-        auto add_range = [&](std::uint32_t b, std::uint32_t e, double shift_x, double shift_y) {
-          candidates += e - b;
-          SlotRange& last = near[count - 1];
-          if (count > 1 && last.end == b && last.shift_x == shift_x && last.shift_y == shift_y)
-            last.end = e;
-          else
-            near[count++] = {b, e, shift_x, shift_y};
-        };
-        if (column_order) {
-          const std::uint32_t column = r / nz, z = r - column * nz;
-          if (column != current_column) {
-            current_column = column;
-            column_count = 0;
-            int cx = 0, cy = 0;
-            grid_.column_coord(column, cx, cy);
-            for (int dx = -1; dx <= 1; ++dx) {
-              const int x = cx + dx;
-              const int wrapped_x = x < 0 ? x + grid_.nx() : (x >= grid_.nx() ? x - grid_.nx() : x);
-              const double shift_x = image_shift(x, grid_.nx(), box.length_x);
-              for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-                const int y = cy + dy;
-                const int wrapped_y = y < 0 ? y + grid_.ny() : (y >= grid_.ny() ? y - grid_.ny() : y);
-                const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
-                const std::uint32_t other = grid_.column_rank(wrapped_x, wrapped_y);
-                columns[column_count++] = {other * nz, shift_x, shift_y,
-                                           other < column    ? NeighbourColumn::earlier
-                                           : other == column ? NeighbourColumn::own
-                                                             : NeighbourColumn::later};
-              }
-            }
-          }
-          // Cells z-1..z+1 of a later column are one slot range; of the own column only z+1 is later.
-          for (int k = 0; k < column_count; ++k) {
-            const NeighbourColumn& nc = columns[k];
-            if (nc.kind == NeighbourColumn::earlier) continue;
-            const std::uint32_t z_lo = nc.kind == NeighbourColumn::own ? z + 1 : (z == 0 ? 0 : z - 1);
-            const std::uint32_t z_hi = std::min(z + 1, nz - 1);
-            if (z_lo > z_hi) continue;
-            const std::uint32_t b = start[nc.first_rank + z_lo], e = start[nc.first_rank + z_hi + 1];
-            if (b != e) add_range(b, e, nc.shift_x, nc.shift_y);
-          }
-        } else {
-          // Morton order: the 27 cells around, each looked up by rank.
-          const CellCoord c = grid_.coord_of_rank(r);
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int x = c.x + dx;
-            const double shift_x = image_shift(x, grid_.nx(), box.length_x);
-            for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-              const int y = c.y + dy;
-              const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
-              for (int dz = -1; dz <= 1; ++dz) {
-                const int z = c.z + dz;
-                if (z < 0 || z >= grid_.nz()) continue;
-                const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
-                if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
-                add_range(start[q], start[q + 1], shift_x, shift_y);
-              }
-            }
-          }
-        }
-        candidates += start[r + 1] - start[r];
-        const std::uint32_t own_count = start[r + 1] - start[r];
-        if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
-        for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
-          const std::size_t before = used;
-          const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
-          const std::uint8_t frozen_i = p.frozen[i];
-          for (int k = 0; k < count; ++k) {
-            const std::uint32_t first = k == 0 ? i + 1 : near[k].begin;
-            // The relative margin 1e-12 keeps rounding of the image shift from dropping a pair at
-            // the very edge of the skin.
-            used += keep_close<Dim>(p, first, near[k].end, xi - near[k].shift_x, yi - near[k].shift_y, zi, ri,
-                                    frozen_i, out.data() + used);
-          }
-          counts[i] = static_cast<std::uint32_t>(used - before);
-        }
-      }
-      out.resize(used);
-    });
-    return;
-  }
-  // General path (slots not in cell order): each particle looks up its own neighbourhood.
+  std::vector<IndexRange> ranges(threads);
   for (int t = 0; t < threads; ++t) ranges[t] = split_range(n, threads, t);
   emit_rows(n, ranges, table, [&](int t, std::vector<ParticleIndex>& out, std::uint32_t* counts) {
     std::uint32_t near[27];
@@ -294,7 +336,7 @@ void NeighborList<Dim>::find_pairs(const ParticleColumns<Dim>& p, const Periodic
       const int count = neighbour_ranks(grid_.cell_of(p.pos_x[i], p.pos_y[i], p.pos_z[i]), near);
       for (int k = 0; k < count; ++k)
         for (std::uint32_t s = start[near[k]]; s < start[near[k] + 1]; ++s)
-          if (members[s] > i) consider(static_cast<ParticleIndex>(i), members[s], out);
+          if (members[s] > i) consider_pair(p, box, settings_.skin, static_cast<ParticleIndex>(i), members[s], out);
       counts[i] = static_cast<std::uint32_t>(out.size() - before);
     }
   });

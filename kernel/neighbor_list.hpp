@@ -92,6 +92,17 @@ class NeighborList {
 
  private:
   void find_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+  void find_all_pairs(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+  void find_pairs_in_cell_order(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+  void find_pairs_by_lookup(const ParticleColumns<Dim>& p, const PeriodicBox& box, ContactTable& table);
+  void rows_of_cells(const ParticleColumns<Dim>& p, const PeriodicBox& box, std::uint32_t first_cell,
+                     std::uint32_t end_cell, std::vector<ParticleIndex>& out, std::uint32_t* counts) const;
+  struct NeighbourColumn {
+    std::uint32_t first_rank;  // its cell at z = 0
+    double shift_x, shift_y;   // periodic image shift
+    enum Kind : std::uint8_t { earlier, own, later } kind;
+  };
+  int neighbour_columns(std::uint32_t column, const PeriodicBox& box, NeighbourColumn* out) const;
   template <class EmitRange>
   void emit_rows(std::size_t n, const std::vector<IndexRange>& ranges, ContactTable& table, EmitRange&& emit);
 
