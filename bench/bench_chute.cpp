@@ -2,7 +2,7 @@
 // spheres, steady flow at 26 degrees) with the parameters of its in.hooke, Hooke and Hertz, as
 // is and replicated in x and y (2 x 4: 256 000; 5 x 6: 960 000 spheres). The data file is found
 // beside the repository (../shared/reference/lammps-chute/data.chute) or at $DEM_CHUTE_DATA.
-// Counters: atom-steps/s (items/s), pairs per atom, bytes per particle. The *_gather variants run
+// Counters: atom_steps_per_s, pairs per atom, bytes per particle, steps per neighbour build. The *_gather variants run
 // the same steps in gather mode (ForceAccumulation::gather: the same bits for any thread count);
 // the *_flow variants with the rebuild test in the mean flow's frame (NeighborSettings::flow_frame).
 #include <benchmark/benchmark.h>
@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <string>
 
+#include "bench/support/slowdown.hpp"
 #include "kernel/simulation.hpp"
 #include "tools/lammps_data.hpp"
 #include "tools/replicate.hpp"
@@ -41,11 +42,14 @@ void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation a
   sim.run(50);
   const std::uint64_t steps_per_iteration = 10;
   const std::size_t builds_before = sim.neighbors().builds();
-  for (auto _ : state) sim.run(steps_per_iteration);
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    sim.run(steps_per_iteration);
+  }
   const std::size_t builds = sim.neighbors().builds() - builds_before;
   const double n = static_cast<double>(sim.particles().size());
   state.counters["atoms"] = n;
-  state.counters["items/s"] = benchmark::Counter(n * steps_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["atom_steps_per_s"] = benchmark::Counter(n * steps_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["pairs_per_atom"] = static_cast<double>(sim.contacts().size()) / n;
   state.counters["bytes/particle"] = static_cast<double>(sim.bytes()) / n;
   state.counters["steps/build"] =
@@ -66,4 +70,4 @@ BENCHMARK_CAPTURE(BM_ChuteStep, hooke_gather, dem::ForceShape::linear, dem::Forc
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK_CAPTURE(BM_ChuteStep, hertz_gather, dem::ForceShape::hertz, dem::ForceAccumulation::gather)
     ->Arg(1)->Arg(8)->Arg(30)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_MAIN();
+// main() in support/bench_main.cpp adds the build's context to every result.

@@ -90,4 +90,4 @@ BENCHMARK_TEMPLATE(BM_ClockAfter, Burst::zmm_fma)->Name("BM_ClockAfter/zmm_fma")
 }  // namespace
 #endif
 
-BENCHMARK_MAIN();
+// main() in support/bench_main.cpp adds the build's context to every result.

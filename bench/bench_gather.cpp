@@ -46,8 +46,9 @@ void BM_Gather8(benchmark::State& state) {
     benchmark::DoNotOptimize(sy);
     benchmark::DoNotOptimize(sz);
   }
-  // items: one group of eight slots, three columns read
-  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(data.index.size() / 8));
+  // one group: eight slots, three columns read
+  state.counters["groups_per_s"] =
+      benchmark::Counter(static_cast<double>(data.index.size() / 8), benchmark::Counter::kIsIterationInvariantRate);
 }
 
 BENCHMARK_TEMPLATE(BM_Gather8, true)->Name("BM_Gather8/hardware")->Arg(2000)->Arg(30000)->Arg(300000);
@@ -56,4 +57,4 @@ BENCHMARK_TEMPLATE(BM_Gather8, false)->Name("BM_Gather8/load8")->Arg(2000)->Arg(
 }  // namespace
 #endif
 
-BENCHMARK_MAIN();
+// main() in support/bench_main.cpp adds the build's context to every result.

@@ -1,11 +1,13 @@
 // One Google Benchmark per stage of the step, on dense jittered-lattice packings (fixed seed) of
 // N = 8k, 32k, 256k, 1M spheres, Hooke and Hertz (LAMMPS chute parameters). Thread count comes
 // from OMP_NUM_THREADS; bench/run_benchmarks.sh runs 1 and 2 and writes JSON.
-// Counters: atoms/s (atom-steps per second for whole-step stages), pairs/s, bytes/particle.
+// Counters, named for what they count: atom_steps_per_s (whole steps), pairs_per_s (listed pairs
+// of a force evaluation), atoms_per_s (the per-atom stages), pairs_per_atom, bytes/particle.
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 
+#include "bench/support/slowdown.hpp"
 #include "kernel/simulation.hpp"
 #include "tests/support/packings.hpp"
 
@@ -31,10 +33,11 @@ Simulation<3> dense_box(std::int64_t n, ForceShape shape) {
   return Simulation<3>(std::move(p), PeriodicBox(nx * 1.0, ny * 1.0), s);
 }
 
-void set_counters(benchmark::State& state, const Simulation<3>& sim, double items_per_iteration) {
+// rate_name: what one iteration's `per_iteration` items are, e.g. "pairs_per_s".
+void set_counters(benchmark::State& state, const Simulation<3>& sim, const char* rate_name, double per_iteration) {
   const double n = static_cast<double>(sim.particles().size());
   state.counters["atoms"] = n;
-  state.counters["items/s"] = benchmark::Counter(items_per_iteration, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters[rate_name] = benchmark::Counter(per_iteration, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["pairs_per_atom"] = static_cast<double>(sim.contacts().size()) / n;
   state.counters["bytes/particle"] = static_cast<double>(sim.bytes()) / n;
 }
@@ -42,21 +45,30 @@ void set_counters(benchmark::State& state, const Simulation<3>& sim, double item
 void BM_FullStep(benchmark::State& state, ForceShape shape) {
   Simulation<3> sim = dense_box(state.range(0), shape);
   sim.run(200);  // past the start-up transient
-  for (auto _ : state) sim.run(1);
-  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    sim.run(1);
+  }
+  set_counters(state, sim, "atom_steps_per_s", static_cast<double>(sim.particles().size()));
 }
 
 void BM_ForceLoop(benchmark::State& state, ForceShape shape) {
   Simulation<3> sim = dense_box(state.range(0), shape);
   sim.run(200);
-  for (auto _ : state) sim.refresh_forces();
-  set_counters(state, sim, static_cast<double>(sim.contacts().size()));
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    sim.refresh_forces();
+  }
+  set_counters(state, sim, "pairs_per_s", static_cast<double>(sim.contacts().size()));
 }
 
 void BM_PairTableRebuild(benchmark::State& state) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
-  for (auto _ : state) sim.rebuild_neighbors();
-  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    sim.rebuild_neighbors();
+  }
+  set_counters(state, sim, "atoms_per_s", static_cast<double>(sim.particles().size()));
 }
 
 // in_flow_frame: the rebuild test measured in the frame of the mean flow (what chute runs use):
@@ -73,19 +85,23 @@ void BM_Integration(benchmark::State& state, bool in_flow_frame) {
   if (in_flow_frame) ref.flow = FlowFrame{carry_x.data(), carry_y.data(), 1e-3};
   const BodyForce body = BodyForce::chute(26.0);
   for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
     double moved = 0.0;
 #pragma omp parallel reduction(max : moved)
     moved = velocity_verlet_between_steps(p, split_range(p.size(), max_threads(), thread_id()), 1e-4, ref, body);
     benchmark::DoNotOptimize(moved);
   }
-  set_counters(state, sim, static_cast<double>(p.size()));
+  set_counters(state, sim, "atoms_per_s", static_cast<double>(p.size()));
 }
 
 void BM_CellGrid(benchmark::State& state) {
   Simulation<3> sim = dense_box(state.range(0), ForceShape::linear);
   CellGrid<3> grid;
-  for (auto _ : state) benchmark::DoNotOptimize(grid.build(sim.particles(), sim.box(), 1.1));
-  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    benchmark::DoNotOptimize(grid.build(sim.particles(), sim.box(), 1.1));
+  }
+  set_counters(state, sim, "atoms_per_s", static_cast<double>(sim.particles().size()));
 }
 
 void BM_Reorder(benchmark::State& state) {
@@ -96,8 +112,11 @@ void BM_Reorder(benchmark::State& state) {
   std::vector<ParticleIndex> shuffle(n);
   for (std::size_t s = 0; s < n; ++s) shuffle[s] = static_cast<ParticleIndex>(n - 1 - s);
   Column<double> scratch;  // as the neighbour list lends it
-  for (auto _ : state) sim.particles().apply_permutation(shuffle, scratch);
-  set_counters(state, sim, static_cast<double>(sim.particles().size()));
+  for (auto _ : state) {
+    [[maybe_unused]] const bench::SlowdownScope slowdown;
+    sim.particles().apply_permutation(shuffle, scratch);
+  }
+  set_counters(state, sim, "atoms_per_s", static_cast<double>(sim.particles().size()));
 }
 
 const std::vector<std::int64_t> k_sizes{8000, 32000, 256000, 1000000};
@@ -113,4 +132,4 @@ BENCHMARK_CAPTURE(BM_Integration, lab, false)->ArgsProduct({k_sizes})->Unit(benc
 BENCHMARK_CAPTURE(BM_Integration, flow, true)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_CellGrid)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Reorder)->ArgsProduct({k_sizes})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_MAIN();
+// main() in support/bench_main.cpp adds the build's context to every result.

@@ -1,0 +1,18 @@
+# Run at every build (cmake -P): writes OUTPUT with the source tree's commit and whether tracked
+# files differ from it, rewriting the file only when that changed (so nothing rebuilds otherwise).
+#   cmake -DSOURCE_DIR=... -DOUTPUT=... -P git_info.cmake
+execute_process(COMMAND git rev-parse HEAD WORKING_DIRECTORY "${SOURCE_DIR}"
+                OUTPUT_VARIABLE commit OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE commit_status ERROR_QUIET)
+if(NOT commit_status EQUAL 0)
+  set(commit "unknown")
+endif()
+execute_process(COMMAND git status --porcelain --untracked-files=no WORKING_DIRECTORY "${SOURCE_DIR}"
+                OUTPUT_VARIABLE changes RESULT_VARIABLE status_status ERROR_QUIET)
+if(status_status EQUAL 0 AND changes STREQUAL "")
+  set(dirty 0)
+else()
+  set(dirty 1)
+endif()
+file(WRITE "${OUTPUT}.tmp" "#pragma once\n#define DEM_BENCH_GIT_COMMIT \"${commit}\"\n#define DEM_BENCH_GIT_DIRTY ${dirty}\n")
+configure_file("${OUTPUT}.tmp" "${OUTPUT}" COPYONLY)
+file(REMOVE "${OUTPUT}.tmp")
