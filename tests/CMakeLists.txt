@@ -28,6 +28,6 @@ dem_add_suite(test_stability unit unit/test_stability.cpp)
 add_subdirectory(regression)
 add_subdirectory(chute)
 
-# The regression tooling (bench/ab_benchmarks.py, bench/compare_benchmarks.sh) on stand-in data.
+# The regression verdict and bench/regress.py's rounds (bench/verdict.py) on stand-in data.
 add_test(NAME bench_tools_py COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/bench/test_ab_benchmarks.py)
 set_tests_properties(bench_tools_py PROPERTIES LABELS unit)
