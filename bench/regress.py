@@ -287,6 +287,12 @@ def main(argv):
         parser.error("--threads >= 1, --min-time >= 0 and 0.5 < --level < 1")
     if args.lammps and (args.baseline or args.refresh_baseline):
         parser.error("--lammps needs two builds")
+    for ref in (args.base, args.head):
+        if ref:
+            try:
+                worktree_build.resolve_ref(ref)
+            except worktree_build.BuildFailure as e:
+                parser.error(str(e))
     args.benchmark_set = bench_runs.BENCHMARK_SETS[args.set]
     args.clock = args.clock or bench_runs.default_clock(args.threads)
     if "bench_chute" in args.benchmark_set and not os.path.isfile(bench_runs.chute_data_path()):
