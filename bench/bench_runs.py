@@ -27,6 +27,8 @@ BENCHMARK_SETS = {
                         r"|Integration/lab|Integration/flow|CellGrid|Reorder)/32000/",
     },
     "chute": {"bench_chute": r"^BM_ChuteStep/(hooke|hertz|hooke_flow|hertz_flow)/1/"},
+    "stages": {"bench_stages": r"^BM_(FullStep/hooke|FullStep/hertz|ForceLoop/hooke|ForceLoop/hertz|PairTableRebuild"
+                               r"|Integration/lab|Integration/flow|Integration|CellGrid|Reorder)/32000/"},
     "full": {"bench_chute": r".", "bench_stages": r"."},
     # One iteration of the smallest case of each benchmark (CI's smoke run).
     "smoke": {"bench_chute": r"/1/", "bench_stages": r"/8000/"},
