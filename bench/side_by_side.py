@@ -310,8 +310,10 @@ def side_by_side(args, law, workdir):
 
 
 def lammps_configuration(args):
-    best = " (its best here)" if (args.newton, args.lammps_skin) == (LAMMPS_BEST_NEWTON, LAMMPS_BEST_SKIN) else ""
-    return f"{args.lmp_version}, {args.np} MPI processes, newton {args.newton}, skin {args.lammps_skin:g}{best}"
+    best = (" (its best at 2 processes)" if (args.np, args.newton, args.lammps_skin) == (2, LAMMPS_BEST_NEWTON, LAMMPS_BEST_SKIN)
+            else "")
+    processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
+    return f"{args.lmp_version}, {processes}, newton {args.newton}, skin {args.lammps_skin:g}{best}"
 
 
 def our_configuration(args):
@@ -374,7 +376,8 @@ def lammps_sweep(args, laws, workdir):
                 _thermo, (loop, _steps, _atoms) = parse_lammps(out, log)
                 seconds[(c, law)].append(loop)
         print(f"round {k + 1}/{args.repeat} done (load average {os.getloadavg()[0]:.2f})", flush=True)
-    print(f"\n{args.lmp_version}, {args.np} MPI processes, {args.steps} steps, median of {args.repeat} rounds "
+    processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
+    print(f"\n{args.lmp_version}, {processes}, {args.steps} steps, median of {args.repeat} rounds "
           f"(seconds; every run in brackets)")
     best = {law: min(configs, key=lambda c: statistics.median(seconds[(c, law)])) for law in laws}
     for c in configs:
