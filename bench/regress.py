@@ -130,6 +130,7 @@ def write_json_atomically(path, data):
     with tempfile.NamedTemporaryFile("w", dir=directory, delete=False, suffix=".json") as f:
         json.dump(data, f, indent=1, sort_keys=True)
         f.write("\n")
+    os.chmod(f.name, 0o644)
     os.replace(f.name, path)
 
 

@@ -346,6 +346,7 @@ def write_json(path, data):
     os.makedirs(directory, exist_ok=True)
     with tempfile.NamedTemporaryFile("w", dir=directory, delete=False, suffix=".json") as f:
         json.dump(data, f, indent=1)
+    os.chmod(f.name, 0o644)
     os.replace(f.name, path)
 
 
