@@ -194,6 +194,8 @@ def against_baseline(args):
     base_times = {n + "/real_time": ts for n, ts in stored["times_ms"].items()}
     if stored["set"] != args.set:
         log(f"note: the baseline holds the {stored['set']!r} set; only the benchmarks in both are compared")
+    if stored["set"] != args.set:  # a subset on purpose: the baseline's other rows are not missing
+        base_times = {n: ts for n, ts in base_times.items() if n in times["head"]}
     rows, missing = compare(base_times, times["head"], paired=False, args=args)
     ctx = stored["context"]
     base_label = (f"stored baseline {os.path.relpath(path)} (commit {ctx.get('source_commit', ctx.get('git_commit', '?'))[:10]}, "
