@@ -140,7 +140,7 @@ def lammps_ratios(build_dir, args):
         out = os.path.join(scratch, "side_by_side.json")
         cmd = [sys.executable, os.path.join(HERE, "side_by_side.py"), "--dem",
                os.path.join(build_dir, "tools", "dem_lammps_run"), "--steps", str(args.lammps_steps), "--repeat",
-               "3", "--threads", str(args.threads), "--json", out]
+               "3", "--json", out]  # side_by_side's own 2 MPI processes against 2 threads, not --threads
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         if proc.returncode != 0:
             raise bench_runs.RunFailure(f"side_by_side.py exited with {proc.returncode}:\n{proc.stdout[-2000:]}")
