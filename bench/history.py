@@ -14,7 +14,6 @@ Exit status 0 all stored, 2 usage, 3 something failed.
 """
 
 import argparse
-import json
 import os
 import statistics
 import sys

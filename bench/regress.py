@@ -16,9 +16,7 @@ Exit status: 0 nothing slower beyond noise, 1 something slower, 2 usage, 3 a bui
 """
 
 import argparse
-import datetime
 import json
-import math
 import os
 import subprocess
 import sys
