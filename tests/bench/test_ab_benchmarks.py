@@ -11,7 +11,6 @@ Run: python3 tests/bench/test_ab_benchmarks.py (CTest: bench_tools_py).
 """
 
 import io
-import json
 import math
 import os
 import random
