@@ -24,7 +24,7 @@ and checks that both simulated the same thing:
 Also printed, not checked: a per-atom metric max_i |df_i| / max(|f_lammps_i|, mean_j |f_lammps_j|)
 (the floor keeps nearly force-free atoms from dominating), and the rotational kinetic energies.
 
-Our rebuild test runs in the mean flow's frame by default (--frame flow, kernel/flow_profile.hpp):
+Our rebuild test runs in the mean flow's frame by default (--frame flow, kernel/primitives/flow_profile.hpp):
 with the same skin it keeps the same contacts at every step as LAMMPS's lab-frame test, and
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
