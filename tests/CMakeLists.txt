@@ -18,6 +18,7 @@ dem_add_suite(test_kernel_vs_brute_force unit unit/test_kernel_vs_brute_force.cp
 dem_add_suite(test_flow_frame unit unit/test_flow_frame.cpp)
 dem_add_suite(test_energy_conservation unit unit/test_energy_conservation.cpp)
 dem_add_suite(test_friction unit unit/test_friction.cpp)
+dem_add_suite(test_hertz_law unit unit/test_hertz_law.cpp)
 dem_add_suite(test_momentum unit unit/test_momentum.cpp)
 dem_add_suite(test_validation unit unit/test_validation.cpp)
 dem_add_suite(test_morton unit unit/test_morton.cpp)

@@ -183,6 +183,16 @@ TEST_CASE("the pile with the Hertz law stays static for a million steps after se
   CHECK(w.creep < 1e-6);
 }
 
+// Table I's Hertz law as it is (tau_s = 0): nothing damps the tangential springs during the
+// watch, and the spring k_s f(delta) u_t is not conservative under a changing overlap, so this is
+// the case where the law itself could feed energy into a static pile.
+TEST_CASE("the pile with Table I's Hertz law (tau_s = 0) stays static for a million steps after settling") {
+  const PileWatch w = settle_and_watch({"contact.preset=\"3d-hertz\""}, 1000000);
+  CHECK(w.start_speed < 1e-8);
+  CHECK(w.worst_speed < 1e-6);
+  CHECK(w.creep < 1e-6);
+}
+
 // The control: the same preparation without friction cannot hold the slope, so the checks above
 // can fail. (Without the second damping phase: a frictionless pile never comes to rest, so that
 // phase would only run to its cap.)

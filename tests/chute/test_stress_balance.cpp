@@ -32,37 +32,47 @@ Difference difference(const std::vector<double>& a, const std::vector<double>& b
   return {mean, std::sqrt(squares / static_cast<double>(n * (n - 1)))};
 }
 
-}  // namespace
+// A balance is a test only if it can resolve an imbalance: before the comparison, the standard
+// error of each difference must be small enough that 4 of them stay below 5 % of the load for
+// sigma_zz and 10 % for sigma_xz (the bulk stress ratio: 0.05 of tan(theta)). A run too short or
+// too noisy to say that fails here instead of passing on its large error.
+constexpr double k_resolve_zz = 0.05, k_resolve_xz = 0.10, k_resolve_ratio = 0.05;
 
-TEST_CASE("on a short chute run the stress carries the weight above: sigma_zz = cos W, sigma_xz = sin W") {
-  dem::test::ScratchDirectory dir("stress-balance");
-  const double tilt = 24.0;
-  const ChuteConfig config = parse_chute_config(
-      "", "test",
-      {"scene.length_x=6", "scene.length_y=6", "scene.flowing=400", "scene.loose_packing_fraction=0.35",
-       "run.tilt=" + std::to_string(tilt), "run.steps=400000", "run.average_steps=200000", "output.checkpoint_every=0",
-       "output.directory=\"" + dir.path().string() + "\""});
-  auto run = ChuteRun<3>::start(config);
+struct BalanceScene {
+  std::vector<std::string> sets;
+  double tilt;
+  double particle_volume;  // of one particle of mass 1: pi/6 (sphere), pi/4 (disk)
+};
+
+template <int Dim>
+void check_stress_balance(const BalanceScene& scene) {
+  dem::test::ScratchDirectory dir("stress-balance-" + std::to_string(Dim));
+  std::vector<std::string> sets = scene.sets;
+  sets.insert(sets.end(), {"run.tilt=" + std::to_string(scene.tilt), "output.checkpoint_every=0",
+                           "output.directory=\"" + dir.path().string() + "\""});
+  const ChuteConfig config = parse_chute_config("", "test", sets);
+  auto run = ChuteRun<Dim>::start(config);
   const std::atomic<bool> no_stop{false};
   const RunSummary summary = run->run(no_stop);
   REQUIRE(run->averages().complete());
   const Profiles profiles = run->averages().result();
   const std::size_t blocks = profiles.blocks, slices = profiles.z.size();
-  const double width = profiles.z[1] - profiles.z[0], theta = tilt * std::numbers::pi / 180.0;
+  const double width = profiles.z[1] - profiles.z[0], theta = scene.tilt * std::numbers::pi / 180.0;
   const ProfileColumn &phi = profiles.column("phi"), &zz = profiles.column("sigma_zz"), &xz = profiles.column("sigma_xz");
+  const ProfileColumn& zz_kinetic = profiles.column("sigma_zz_kinetic");
   // W(z) at each slice centre, per block: the mass of the slices above plus half of its own
-  // (density = phi / (pi d^3 / 6) for m = 1; the profile is linear across a slice to O(width^2)).
+  // (density = phi / particle volume for m = 1; the profile is linear across a slice to O(width^2)).
   std::vector<std::vector<double>> weight(blocks, std::vector<double>(slices, 0.0));
   for (std::size_t b = 0; b < blocks; ++b) {
     double above = 0.0;
     for (std::size_t s = slices; s-- > 0;) {
-      const double mass = phi.per_block[b][s] / (std::numbers::pi / 6.0) * width;
+      const double mass = phi.per_block[b][s] / scene.particle_volume * width;
       weight[b][s] = above + 0.5 * mass;
       above += mass;
     }
   }
   std::size_t checked = 0;
-  double worst_zz = 0.0, worst_xz = 0.0;
+  double worst_zz = 0.0, worst_xz = 0.0, largest_error_zz = 0.0, largest_error_xz = 0.0, kinetic_share = 0.0;
   for (std::size_t s = 0; s < slices; ++s) {
     // The flowing layer, clear of the base's first layer and of the last slice of the surface.
     if (profiles.z[s] < summary.base_top + 1.0 || profiles.z[s] > summary.surface_height - 1.0) continue;
@@ -74,16 +84,24 @@ TEST_CASE("on a short chute run the stress carries the weight above: sigma_zz = 
       load_x[b] = std::sin(theta) * weight[b][s];
     }
     const Difference dz = difference(stress_zz, load_z), dx = difference(stress_xz, load_x);
-    const double scale = std::cos(theta) * weight[0][s];
+    const double scale = std::cos(theta) * weight[0][s], scale_x = std::tan(theta) * scale;
     MESSAGE("z " << profiles.z[s] << ": sigma_zz - cos W = " << dz.mean << " +- " << dz.error << ", sigma_xz - sin W = "
-                 << dx.mean << " +- " << dx.error << " (cos W = " << scale << ")");
+                 << dx.mean << " +- " << dx.error << " (cos W = " << scale << ", kinetic sigma_zz "
+                 << zz_kinetic.mean[s] << ")");
+    REQUIRE(4.0 * dz.error <= k_resolve_zz * scale);
+    REQUIRE(4.0 * dx.error <= k_resolve_xz * scale_x);
     CHECK(std::abs(dz.mean) <= 4.0 * dz.error);
     CHECK(std::abs(dx.mean) <= 4.0 * dx.error);
     worst_zz = std::max(worst_zz, std::abs(dz.mean) / scale);
-    worst_xz = std::max(worst_xz, std::abs(dx.mean) / (std::tan(theta) * scale));
+    worst_xz = std::max(worst_xz, std::abs(dx.mean) / scale_x);
+    largest_error_zz = std::max(largest_error_zz, dz.error / scale);
+    largest_error_xz = std::max(largest_error_xz, dx.error / scale_x);
+    kinetic_share = std::max(kinetic_share, zz_kinetic.mean[s] / zz.mean[s]);
     ++checked;
   }
-  MESSAGE(checked << " slices; largest relative imbalance: sigma_zz " << worst_zz << ", sigma_xz " << worst_xz);
+  MESSAGE("dim " << Dim << ": " << checked << " slices; largest relative imbalance: sigma_zz " << worst_zz
+                 << ", sigma_xz " << worst_xz << "; largest relative standard error: sigma_zz " << largest_error_zz
+                 << ", sigma_xz " << largest_error_xz << "; largest kinetic share of sigma_zz " << kinetic_share);
   CHECK(checked >= 12);
   // In the bulk, the stress ratio is the tangent of the tilt (block by block, for its error).
   std::vector<double> ratio(blocks), tangent(blocks, std::tan(theta));
@@ -97,6 +115,25 @@ TEST_CASE("on a short chute run the stress carries the weight above: sigma_zz = 
     ratio[b] = sum_xz / sum_zz;
   }
   const Difference r = difference(ratio, tangent);
-  MESSAGE("bulk sigma_xz / sigma_zz - tan(theta) = " << r.mean << " +- " << r.error << " (tan(theta) = " << std::tan(theta) << ")");
+  MESSAGE("dim " << Dim << ": bulk sigma_xz / sigma_zz - tan(theta) = " << r.mean << " +- " << r.error
+                 << " (tan(theta) = " << std::tan(theta) << ")");
+  REQUIRE(4.0 * r.error <= k_resolve_ratio * std::tan(theta));
   CHECK(std::abs(r.mean) <= 4.0 * r.error);
+}
+
+}  // namespace
+
+TEST_CASE("on a short 3D chute run the stress carries the weight above: sigma_zz = cos W, sigma_xz = sin W") {
+  check_stress_balance<3>({{"scene.length_x=6", "scene.length_y=6", "scene.flowing=400",
+                            "scene.loose_packing_fraction=0.35", "run.steps=400000", "run.average_steps=200000"},
+                           24.0,
+                           std::numbers::pi / 6.0});
+}
+
+TEST_CASE("on a short 2D chute run the stress per unit length carries the weight above") {
+  // Disks of mass 1 on a row base, 2d-linear law (Table I), about 10 layers.
+  check_stress_balance<2>({{"scene.dimension=2", "scene.length_x=30", "scene.flowing=300",
+                            "scene.loose_packing_fraction=0.5", "run.steps=400000", "run.average_steps=200000"},
+                           22.0,
+                           std::numbers::pi / 4.0});
 }

@@ -2,7 +2,9 @@
 // tests/unit/test_stability.cpp and bench/work_precision.cpp. Units: d = m = g = 1.
 //   - contact_reference: the 1-D damped contact m_eff x'' = -k f(x) (x + tau x'), f = 1 or
 //     sqrt(x / d), integrated by classical RK4 at a small step: e_n and contact time (the linear
-//     case also has a closed form, linear_contact_exact);
+//     case also has a closed form, linear_contact_exact). It is written from the same reading of
+//     Eq. 5 as the law; the independent Hertz values (tools/references/hertz_contact.py, scipy)
+//     are pinned in tests/unit/test_hertz_law.cpp, which also checks this RK4 against them;
 //   - head_on: two spheres (disks) through the real Simulation, any integrator, with an optional
 //     common drift (a collision that crosses the periodic boundary);
 //   - oblique: the same with a tangential relative velocity: tangential restitution and spin.

@@ -1,6 +1,7 @@
 // Friction against analytic results: a sphere on an incline (rolling, sticking, sliding), the
-// elastic tangential displacement u_t kept in the tangent plane (the paper's Eq. 4), and oblique
-// impacts in the sticking and sliding regimes (Eqs. 3, 4 and 6). Units: d = m = g = 1.
+// elastic tangential displacement u_t turned with a rigidly turning contact (the paper's Eq. 4),
+// the Coulomb force against the slip on a turning normal, and oblique impacts in the sticking and
+// sliding regimes (Eqs. 3, 4 and 6). Units: d = m = g = 1.
 //
 // The incline is the top of a huge frozen sphere (radius 1000) under gravity tilted by theta
 // (Eq. 7): over the short runs here the sphere moves less than 2 d, so the contact normal turns by
@@ -12,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numbers>
+#include <string>
 #include <vector>
 
 #include "kernel/simulation.hpp"
@@ -109,22 +111,16 @@ Pair<3> sphere_on_incline(double theta_degrees, bool rotation, double tau_s) {
 struct Trace {
   std::vector<double> t, v_x, omega_y, x;
   double max_slip = 0.0, max_u_t = 0.0, mean_u_x = 0.0;
-  double max_u_dot_n = 0.0;  // max |u_t . n| / |u_t| over every step
-  std::size_t steps_with_history = 0;
 };
 
-// Steps to t_end, recording each step after t_begin (and checking u_t's plane at every step).
+// Steps to t_end, recording each step after t_begin.
 template <int Dim>
 Trace record(Pair<Dim>& pair, double t_begin, double t_end) {
   Trace tr;
   while (pair.sim.time() < t_end - 0.5 * pair.sim.settings().dt) {
     pair.sim.run(1);
-    const Vec3 u = pair.u_t();
-    if (norm(u) > 0.0) {
-      ++tr.steps_with_history;
-      tr.max_u_dot_n = std::max(tr.max_u_dot_n, std::fabs(dot(u, pair.normal())) / norm(u));
-    }
     if (pair.sim.time() < t_begin) continue;
+    const Vec3 u = pair.u_t();
     tr.t.push_back(pair.sim.time());
     tr.v_x.push_back(pair.velocity().x);
     tr.omega_y.push_back(pair.spin().y);
@@ -255,45 +251,112 @@ TEST_CASE("sphere on an incline with rotation locked: sticks below tan(theta) = 
   }
 }
 
-TEST_CASE("u_t stays in the tangent plane through a long sliding contact") {
-  SUBCASE("sliding down the incline, 2e4 steps") {
-    Pair<3> pair = sphere_on_incline(70.0, true, 0.0);
-    const Trace tr = record(pair, 0.0, 2.0);
-    MESSAGE("incline: max |u.n|/|u| = " << tr.max_u_dot_n << " over " << tr.steps_with_history << " steps");
-    CHECK(tr.steps_with_history == 20000);
-    CHECK(tr.max_u_dot_n < 1e-10);
-  }
-  SUBCASE("sliding off the top of a frozen unit sphere: the normal turns by tens of degrees") {
-    // Vertical gravity; the sphere starts 30 degrees from the top (tan 30 > mu, so it slides from
-    // the start, rotation locked) and slides until the contact opens.
-    const ContactModel model = linear_model(contact_preset("3d-linear").damping_n, 0.0);
-    const double start = radians(30.0), overlap = std::cos(start) / model.k_n, reach = 1.0 - overlap;
-    ParticleColumns<3> p;
-    p.freeze(p.add(ParticleId{0}, 10.0, 10.0, 10.0, 1.0, 1.0));
-    const ParticleIndex s =
-        p.add(ParticleId{1}, 10.0 + reach * std::sin(start), 10.0, 10.0 + reach * std::cos(start), 1.0, 1.0);
-    p.inv_inertia[s] = 0.0;
-    SimulationSettings settings;
-    settings.contact = model;
-    settings.body_force = BodyForce::chute(0.0);
-    Pair<3> pair{Simulation<3>(std::move(p), PeriodicBox(20.0, 20.0), settings)};
-    const Vec3 n0 = pair.normal();
-    double max_u_dot_n = 0.0, turned = 0.0;
-    std::size_t steps = 0;
-    while (pair.overlap() > 0.0 && steps < 200000) {
-      pair.sim.run(1);
-      const Vec3 u = pair.u_t();
-      if (pair.overlap() <= 0.0) break;
-      REQUIRE(norm(u) > 0.0);
-      max_u_dot_n = std::max(max_u_dot_n, std::fabs(dot(u, pair.normal())) / norm(u));
-      turned = std::acos(std::min(1.0, dot(n0, pair.normal())));
-      ++steps;
+TEST_CASE("a stuck contact turned rigidly through 90 degrees carries u_t with it (Eq. 4)") {
+  // Two touching spheres turning together about y at Omega, as one rigid body: v12 = Omega y x r12
+  // and omega_i = omega_j = Omega y, so the contact point does not slip (v_t = 0, Eq. 3) and Eq. 4
+  // reduces to its second term, whose exact solution turns u_t with the pair: u = a t(theta) + b y
+  // with t = (cos theta, 0, -sin theta) the tangent in the plane of the turn. A u_t kept fixed in
+  // space would end along the new normal; projected onto each new tangent plane without that
+  // term's turn it ends along the new normal too. The law is driven directly (positions at the end
+  // of each step, velocities at its middle, as velocity Verlet's force call sees them).
+  // Two discretisation errors shrink the in-plane part, both vanishing with dt: the projection
+  // onto each new tangent plane (which removes the O(d theta^3) normal remainder) acts on the
+  // whole turn, a factor cos(d theta) per step, a relative loss theta d theta / 2; and the
+  // mid-step v12 against the end-of-step r12 makes a slip -Omega |r12| (1 - cos(d theta / 2)) t
+  // per step, an absolute loss theta |r12| d theta^2 / 8. Their sum, with 10 % to spare, bounds
+  // the loss; no loss at all (an exact rotation) would pass too.
+  const double omega = 10.0, dt = 1e-5, d_theta = omega * dt, overlap = 1e-3, dist = 1.0 - overlap;
+  const double a = 2e-5, b = -1e-5;  // below the cap: mu k_n / k_s delta = 1.75e-3 (linear)
+  auto turn = [&](const auto& law, const char* name) {
+    const double f = law.k_shape == ForceShape::hertz ? std::sqrt(overlap) : 1.0;
+    Vec3 u{a, b, 0.0};  // a t(0) + b y
+    const int steps = static_cast<int>(std::lround(0.5 * std::numbers::pi / d_theta));
+    double worst_y = 0.0, worst_force = 0.0;
+    ContactResult r;
+    for (int k = 0; k < steps; ++k) {
+      const double end = (k + 1) * d_theta, mid = (k + 0.5) * d_theta;
+      ContactKinematics c{};
+      c.r12 = {dist * std::sin(end), 0.0, dist * std::cos(end)};
+      c.dist_sq = dist * dist;
+      c.radius_i = c.radius_j = 0.5;
+      c.inv_mass_i = c.inv_mass_j = 1.0;
+      c.v12 = {omega * dist * std::cos(mid), 0.0, -omega * dist * std::sin(mid)};
+      c.omega_i = c.omega_j = {0.0, omega, 0.0};
+      law.template evaluate<true>(c, u, dt, r);
+      worst_y = std::max(worst_y, std::fabs(u.y - b) / std::fabs(b));
+      const Vec3 n{std::sin(end), 0.0, std::cos(end)};
+      const Vec3 force_t = r.force_i - dot(r.force_i, n) * n;
+      worst_force = std::max(worst_force, norm(force_t + (law.k_s * f) * u) / (law.k_s * f * norm(u)));
     }
-    MESSAGE("slide-off: contact lasted " << steps << " steps, normal turned " << turned * 180.0 / std::numbers::pi
-                                         << " degrees, max |u.n|/|u| = " << max_u_dot_n);
-    CHECK(turned > radians(10.0));
-    CHECK(max_u_dot_n < 1e-10);
+    const double theta = steps * d_theta;
+    const Vec3 t{std::cos(theta), 0.0, -std::sin(theta)}, n{std::sin(theta), 0.0, std::cos(theta)};
+    const double along = dot(u, t), loss = 1.0 - along / a;
+    const double expected_loss = 0.5 * theta * d_theta + theta * dist * d_theta * d_theta / (8.0 * a);
+    MESSAGE(std::string(name) << ": after " << steps << " steps (" << theta * 180.0 / std::numbers::pi << " degrees) u . t = "
+                 << along << " (a = " << a << ", relative loss " << loss << ", estimate "
+                 << expected_loss << "), u . n_0 = " << u.x << " of " << a << ", largest |u_y - b| / |b| "
+                 << worst_y << ", largest |F_t + k_s f u| / |k_s f u| " << worst_force);
+    CHECK(loss >= 0.0);
+    CHECK(loss < 1.1 * expected_loss);
+    CHECK(std::fabs(dot(u, n)) < 1e-12 * a);
+    CHECK(worst_y < 1e-12);
+    CHECK(worst_force < 1e-12);
+  };
+  const ContactModel m = linear_model(contact_preset("3d-linear").damping_n, 0.0);
+  turn(PaperLaw<ForceShape::linear, true, false>{m.k_n, m.k_t, m.damping_n, 0.0, m.mu}, "linear");
+  turn(PaperLaw<ForceShape::hertz, true, false>{m.k_n, m.k_t, m.damping_n, 0.0, m.mu}, "hertz");
+}
+
+TEST_CASE("sliding off the top of a frozen sphere: F_t = mu |F_n| against the slip as the normal turns") {
+  // Vertical gravity; the sphere starts 30 degrees from the top (tan 30 > mu, so it slides from
+  // the start, rotation locked) and slides until the contact opens, the normal turning by tens of
+  // degrees. At every step the contact force (the sphere's force less its weight) is split along
+  // the current normal: the tangential part must be mu times the normal part and point against
+  // the slip of the contact point, which is measured from the sphere's motion, not from u_t.
+  const ContactModel model = linear_model(contact_preset("3d-linear").damping_n, 0.0);
+  const double start = radians(30.0), overlap = std::cos(start) / model.k_n, reach = 1.0 - overlap;
+  ParticleColumns<3> p;
+  p.freeze(p.add(ParticleId{0}, 10.0, 10.0, 10.0, 1.0, 1.0));
+  const ParticleIndex s =
+      p.add(ParticleId{1}, 10.0 + reach * std::sin(start), 10.0, 10.0 + reach * std::cos(start), 1.0, 1.0);
+  p.inv_inertia[s] = 0.0;
+  SimulationSettings settings;
+  settings.contact = model;
+  settings.body_force = BodyForce::chute(0.0);
+  Pair<3> pair{Simulation<3>(std::move(p), PeriodicBox(20.0, 20.0), settings)};
+  const Vec3 n0 = pair.normal();
+  // It starts at rest, so the tangential spring first loads (stuck) for a few tens of steps.
+  double worst_cap = 0.0, worst_direction = -1.0, turned = 0.0;
+  std::size_t steps = 0, stuck_first = 0;
+  bool sliding = false;
+  while (pair.overlap() > 0.0 && steps < 200000) {
+    pair.sim.run(1);
+    if (pair.overlap() <= 0.0) break;
+    const auto& q = pair.sim.particles();
+    const ParticleIndex i = pair.mobile();
+    const Vec3 force = Vec3{q.force_x[i], q.force_y[i], q.force_z[i] + 1.0};  // less the weight -m g z
+    const Vec3 n = pair.normal();
+    const Vec3 force_n = dot(force, n) * n, force_t = force - force_n;
+    const Vec3 slip = pair.slip();
+    const double off_cap = std::fabs(norm(force_t) - k_mu * norm(force_n)) / (k_mu * norm(force_n));
+    sliding = sliding || off_cap < 1e-9;
+    ++steps;
+    if (!sliding) {
+      ++stuck_first;
+      continue;
+    }
+    worst_cap = std::max(worst_cap, off_cap);
+    worst_direction = std::max(worst_direction, dot(force_t, slip) / (norm(force_t) * norm(slip)));
+    turned = std::acos(std::min(1.0, dot(n0, n)));
   }
+  MESSAGE("slide-off: contact lasted " << steps << " steps (the first " << stuck_first << " stuck), normal turned "
+                                       << turned * 180.0 / std::numbers::pi
+                                       << " degrees; while sliding, largest | |F_t| / (mu |F_n|) - 1 | " << worst_cap
+                                       << ", largest cos(F_t, slip) " << worst_direction);
+  CHECK(turned > radians(10.0));
+  CHECK(stuck_first < 200);
+  CHECK(worst_cap < 1e-9);
+  CHECK(worst_direction < -0.999999);
 }
 
 namespace {
