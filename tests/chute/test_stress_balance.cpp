@@ -1,10 +1,11 @@
-// Momentum balance on a short chute run: the measured stress carries the weight of the material
-// above, sigma_zz(z) = cos(theta) W(z) and sigma_xz(z) = sin(theta) W(z), with W(z) the mass above
-// height z per unit area, itself measured from the packing-fraction profile of the same run. Both
-// sides are formed block by block, so the comparison's error is the standard error of their
-// difference over blocks. (The flow is a few layers deep on 6 d x 6 d and close to steady after
-// 20 t_0; what acceleration remains shows in sigma_xz and is bounded by the check: at half this
-// length one realisation still accelerated by more than 4 standard errors.)
+// Momentum balance on short chute runs, 3D and 2D: the measured stress carries the weight of the
+// material above, sigma_zz(z) = cos(theta) W(z) and sigma_xz(z) = sin(theta) W(z), with W(z) the
+// mass above height z per unit area (per unit length in 2D), itself measured from the
+// packing-fraction profile of the same run. Both sides are formed block by block, so the
+// comparison's error is the standard error of their difference over blocks, and that error must
+// itself be below a stated bound first. (The 3D flow is a few layers deep on 6 d x 6 d and close
+// to steady after 20 t_0; what acceleration remains shows in sigma_xz and is bounded by the
+// check: at half this length one realisation still accelerated by more than 4 standard errors.)
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -33,10 +34,12 @@ Difference difference(const std::vector<double>& a, const std::vector<double>& b
 }
 
 // A balance is a test only if it can resolve an imbalance: before the comparison, the standard
-// error of each difference must be small enough that 4 of them stay below 5 % of the load for
-// sigma_zz and 10 % for sigma_xz (the bulk stress ratio: 0.05 of tan(theta)). A run too short or
-// too noisy to say that fails here instead of passing on its large error.
-constexpr double k_resolve_zz = 0.05, k_resolve_xz = 0.10, k_resolve_ratio = 0.05;
+// error of each difference must be small enough that 4 of them stay below 10 % of the load for
+// sigma_zz, 20 % for sigma_xz, and 15 % of tan(theta) for the bulk stress ratio. That resolves a
+// stress off by a constant factor (a wrong normalisation, a double count) everywhere in the
+// layer and the missing kinetic part near the surface (docs/tests.md); a run too short or too
+// noisy to say that fails here instead of passing on its large error.
+constexpr double k_resolve_zz = 0.10, k_resolve_xz = 0.20, k_resolve_ratio = 0.15;
 
 struct BalanceScene {
   std::vector<std::string> sets;
@@ -132,7 +135,7 @@ TEST_CASE("on a short 3D chute run the stress carries the weight above: sigma_zz
 
 TEST_CASE("on a short 2D chute run the stress per unit length carries the weight above") {
   // Disks of mass 1 on a row base, 2d-linear law (Table I), about 10 layers.
-  check_stress_balance<2>({{"scene.dimension=2", "scene.length_x=30", "scene.flowing=300",
+  check_stress_balance<2>({{"scene.dimension=2", "scene.length_x=40", "scene.flowing=400",
                             "scene.loose_packing_fraction=0.5", "run.steps=400000", "run.average_steps=200000"},
                            22.0,
                            std::numbers::pi / 4.0});

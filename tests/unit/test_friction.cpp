@@ -7,7 +7,8 @@
 // (Eq. 7): over the short runs here the sphere moves less than 2 d, so the contact normal turns by
 // less than 2e-3 rad and the surface is flat to far better than the 1% asked of accelerations.
 // The box is 5000 d wide, which leaves the cell grid fewer than 3 cells: the neighbour list then
-// checks all pairs.
+// checks all pairs. Each scene has two particles, so it runs on one thread (thousands of tiny
+// steps would otherwise be dominated by fork-join time).
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -17,6 +18,7 @@
 #include <vector>
 
 #include "kernel/simulation.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
 
@@ -155,6 +157,7 @@ double relative_error(double measured, double expected) { return std::fabs(measu
 }  // namespace
 
 TEST_CASE("sphere on an incline with rotation: rolls below tan(theta) = 3.5 mu, slides above") {
+  const dem::test::ScopedThreadCount one_thread(1);
   const double k_s = linear_model(0.0, 0.0).k_t;
   SUBCASE("rolling without slip at theta = 20 degrees") {
     const double theta = radians(20.0);
@@ -192,6 +195,7 @@ TEST_CASE("sphere on an incline with rotation: rolls below tan(theta) = 3.5 mu, 
 }
 
 TEST_CASE("sphere on an incline with rotation locked: sticks below tan(theta) = mu, slides above") {
+  const dem::test::ScopedThreadCount one_thread(1);
   const double k_s = linear_model(0.0, 0.0).k_t;
   SUBCASE("sticking at theta = 20 degrees, tangential dashpot on: comes to rest at u_t = m g sin(theta) / k_s") {
     // Without a tangential dashpot (tau_s = 0) the stuck contact is an undamped oscillator, so the
@@ -308,6 +312,7 @@ TEST_CASE("a stuck contact turned rigidly through 90 degrees carries u_t with it
 }
 
 TEST_CASE("sliding off the top of a frozen sphere: F_t = mu |F_n| against the slip as the normal turns") {
+  const dem::test::ScopedThreadCount one_thread(1);
   // Vertical gravity; the sphere starts 30 degrees from the top (tan 30 > mu, so it slides from
   // the start, rotation locked) and slides until the contact opens, the normal turning by tens of
   // degrees. At every step the contact force (the sphere's force less its weight) is split along
@@ -405,6 +410,7 @@ ImpactOutcome oblique_impact(double v_t, double v_n, double phase) {
 }  // namespace
 
 TEST_CASE("oblique impact on a frozen sphere, sticking regime: tangential velocity falls to 3/7") {
+  const dem::test::ScopedThreadCount one_thread(1);
   // With k_s / k_n = 2/7 a sphere's tangential contact oscillator (mass m / (1 + m R^2 / I) = 2m/7)
   // has the normal one's period, and F_t / F_n = (2/7) v_t / v_n throughout, below mu when
   // v_t / v_n < 3.5 mu. The contact point's tangential velocity is then reversed, which leaves the
@@ -425,6 +431,7 @@ TEST_CASE("oblique impact on a frozen sphere, sticking regime: tangential veloci
 
 TEST_CASE_TEMPLATE("oblique impact on a frozen particle, sliding regime: the Coulomb impulse", T,
                    std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  const dem::test::ScopedThreadCount one_thread(1);
   // v_t / v_n = 5: F_t would exceed mu F_n from the first step and the slip never reverses (it
   // falls by 2 mu v_n (1 + m R^2 / I) < 5 v_n), so the friction impulse is mu times the normal one:
   // delta v_t = -mu (1 + e_n) v_n with e_n = 1, and the spin is delta v_t R m / I over R^2:

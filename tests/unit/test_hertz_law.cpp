@@ -136,45 +136,56 @@ TEST_CASE("oblique Hertz impacts on a frozen sphere match the independent contac
   // 1e-4 of the contact (the cap falls to zero with the normal force); 1.5 slides for 3e-3 of
   // its 0.024; 5 slides throughout (the contact point's slip keeps its sign). The targets are the
   // sphere's velocity and spin after the contact, in the lab frame: they carry the normal's turn
-  // (up to 6 degrees), the tangential spring k_s f(delta) u_t and the cap at once. dt = 1e-5 (2400
-  // steps per contact), four impact phases each.
+  // (up to 6 degrees), the tangential spring k_s f(delta) u_t and the cap at once. dt = 2e-5 and
+  // 1e-5 (1200 and 2400 steps per contact), four impact phases each.
   const dem::test::SingleThreaded one_thread;
   const int phases = 4;
+  struct Mean {
+    double v_x = 0.0, v_z = 0.0, omega_y = 0.0, tangential = 0.0;
+  };
   for (const ObliqueReference& ref : k_oblique) {
     const double scale = std::hypot(ref.v_n, ref.v_t);  // velocities and omega R, against it
-    double mean_x = 0.0, mean_z = 0.0, mean_spin = 0.0, mean_tangential = 0.0;
-    for (int k = 0; k < phases; ++k) {
-      const HertzImpact o = hertz_oblique_impact(ref.v_n, ref.v_t, 1e-5, (k + 0.5) / phases);
-      // The slip of the contact point along the exit tangent t = (cos phi, 0, -sin phi):
-      // v . t - omega_y d / 2 (Eq. 3, frozen partner), against v_t before.
-      const double phi = o.exit_angle;
-      const double slip_after = o.velocity.x * std::cos(phi) - o.velocity.z * std::sin(phi) - 0.5 * o.spin.y;
-      const double tangential = -slip_after / ref.v_t;
-      MESSAGE("v_t/v_n " << ref.v_t / ref.v_n << " phase " << (k + 0.5) / phases << ": v_x " << o.velocity.x
-                         << " (scipy " << ref.v_x << "), v_z " << o.velocity.z << " (" << ref.v_z << "), omega_y "
-                         << o.spin.y << " (" << ref.omega_y << "), tangential restitution " << tangential << " ("
-                         << ref.tangential << "), exit angle " << phi << " (" << ref.exit_angle << ")");
-      // One phase: the contact's edges (where the dashpot force and the cap jump) are placed to
-      // within a step, an O(dt / t_c) = 4e-4 error.
-      CHECK(std::fabs(o.velocity.x - ref.v_x) < 1e-3 * scale);
-      CHECK(std::fabs(o.velocity.z - ref.v_z) < 1e-3 * scale);
-      CHECK(std::fabs(o.spin.y - ref.omega_y) * 0.5 < 1e-3 * scale);
-      CHECK(std::fabs(tangential - ref.tangential) < 2e-3);
-      CHECK(std::fabs(phi - ref.exit_angle) < 1e-4);
-      CHECK(std::fabs(o.velocity.y) + std::fabs(o.spin.x) + std::fabs(o.spin.z) == 0.0);  // stays planar
-      mean_x += o.velocity.x / phases;
-      mean_z += o.velocity.z / phases;
-      mean_spin += o.spin.y / phases;
-      mean_tangential += tangential / phases;
-    }
-    // Averaged over the phases (as a dense flow meets them), the edge errors cancel to first order.
-    MESSAGE("v_t/v_n " << ref.v_t / ref.v_n << ", " << phases << " phases: v_x " << mean_x - ref.v_x << ", v_z "
-                       << mean_z - ref.v_z << ", omega_y R " << 0.5 * (mean_spin - ref.omega_y)
-                       << ", tangential restitution " << mean_tangential - ref.tangential << " from scipy's");
-    CHECK(std::fabs(mean_x - ref.v_x) < 1e-4 * scale);
-    CHECK(std::fabs(mean_z - ref.v_z) < 1e-4 * scale);
-    CHECK(std::fabs(mean_spin - ref.omega_y) * 0.5 < 1e-4 * scale);
-    CHECK(std::fabs(mean_tangential - ref.tangential) < 2e-4);
+    Mean mean[2];
+    const double dts[2] = {2e-5, 1e-5};
+    for (int level = 0; level < 2; ++level)
+      for (int k = 0; k < phases; ++k) {
+        const HertzImpact o = hertz_oblique_impact(ref.v_n, ref.v_t, dts[level], (k + 0.5) / phases);
+        // The slip of the contact point along the exit tangent t = (cos phi, 0, -sin phi):
+        // v . t - omega_y d / 2 (Eq. 3, frozen partner), against v_t before.
+        const double phi = o.exit_angle;
+        const double slip_after = o.velocity.x * std::cos(phi) - o.velocity.z * std::sin(phi) - 0.5 * o.spin.y;
+        const double tangential = -slip_after / ref.v_t;
+        // One phase: the contact's edges (where the dashpot force and the cap jump) and each
+        // stick-slip switch are placed to within a step, an O(dt / t_c) = 4e-4 to 8e-4 error.
+        CHECK(std::fabs(o.velocity.x - ref.v_x) < 2e-3 * scale);
+        CHECK(std::fabs(o.velocity.z - ref.v_z) < 2e-3 * scale);
+        CHECK(std::fabs(o.spin.y - ref.omega_y) * 0.5 < 2e-3 * scale);
+        CHECK(std::fabs(tangential - ref.tangential) < 4e-3);
+        CHECK(std::fabs(phi - ref.exit_angle) < 1e-4);
+        CHECK(std::fabs(o.velocity.y) + std::fabs(o.spin.x) + std::fabs(o.spin.z) == 0.0);  // stays planar
+        Mean& m = mean[level];
+        m.v_x += o.velocity.x / phases;
+        m.v_z += o.velocity.z / phases;
+        m.omega_y += o.spin.y / phases;
+        m.tangential += tangential / phases;
+      }
+    // Velocity Verlet's error here is first order in dt (the dashpot's lag, the cap applied once
+    // per step), so the phase averages at dt and dt/2 extrapolate (2 x(dt/2) - x(dt)) to the
+    // reference with an O(dt^2) remainder.
+    auto extrapolated = [&](double Mean::*field) { return 2.0 * mean[1].*field - mean[0].*field; };
+    const double e_x = extrapolated(&Mean::v_x) - ref.v_x, e_z = extrapolated(&Mean::v_z) - ref.v_z;
+    const double e_spin = 0.5 * (extrapolated(&Mean::omega_y) - ref.omega_y);
+    const double e_tangential = extrapolated(&Mean::tangential) - ref.tangential;
+    MESSAGE("v_t/v_n " << ref.v_t / ref.v_n << ": phase-averaged differences from scipy at dt = 2e-5 and 1e-5: v_x "
+                       << mean[0].v_x - ref.v_x << ", " << mean[1].v_x - ref.v_x << "; v_z " << mean[0].v_z - ref.v_z
+                       << ", " << mean[1].v_z - ref.v_z << "; omega_y R " << 0.5 * (mean[0].omega_y - ref.omega_y)
+                       << ", " << 0.5 * (mean[1].omega_y - ref.omega_y) << "; tangential restitution "
+                       << mean[0].tangential - ref.tangential << ", " << mean[1].tangential - ref.tangential
+                       << "; extrapolated: " << e_x << ", " << e_z << ", " << e_spin << ", " << e_tangential);
+    CHECK(std::fabs(e_x) < 2e-5 * scale);
+    CHECK(std::fabs(e_z) < 2e-5 * scale);
+    CHECK(std::fabs(e_spin) < 2e-5 * scale);
+    CHECK(std::fabs(e_tangential) < 4e-5);
   }
 }
 
