@@ -28,7 +28,7 @@ Two problems:
            contact, e_n, and the tangential restitution of the contact point's slip.
 
 Run `python3 tools/references/hertz_contact.py` to print every number the tests pin
-(tests/unit/test_hertz_references.cpp).
+(tests/unit/test_hertz_law.cpp).
 """
 import argparse
 import math
