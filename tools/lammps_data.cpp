@@ -1,7 +1,8 @@
 #include "tools/lammps_data.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
+#include "tools/chute/atomic_file.hpp"
+#include "tools/chute/memory_budget.hpp"
+
 
 #include <algorithm>
 #include <cerrno>
@@ -9,6 +10,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <numbers>
@@ -80,7 +82,7 @@ bool parse_whole(std::string_view token, T& out) {
   return ec == std::errc{} && ptr == end;
 }
 
-std::string quoted(std::string_view s) {
+std::string in_quotes(std::string_view s) {
   std::string q(1, '\'');
   q.append(s);
   q.push_back('\'');
@@ -91,14 +93,14 @@ std::string quoted(std::string_view s) {
 double real_at(const LineReader& r, std::size_t i, const char* column) {
   double v = 0.0;
   if (!parse_whole(r.tokens()[i], v) || !std::isfinite(v))
-    r.fail(std::string("expected a finite number for ") + column + ", got " + quoted(r.tokens()[i]));
+    r.fail(std::string("expected a finite number for ") + column + ", got " + in_quotes(r.tokens()[i]));
   return v;
 }
 
 std::int64_t integer_at(const LineReader& r, std::size_t i, const char* column) {
   std::int64_t v = 0;
   if (!parse_whole(r.tokens()[i], v))
-    r.fail(std::string("expected an integer for ") + column + ", got " + quoted(r.tokens()[i]));
+    r.fail(std::string("expected an integer for ") + column + ", got " + in_quotes(r.tokens()[i]));
   return v;
 }
 
@@ -195,6 +197,18 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
     throw std::invalid_argument("frozen type " + std::to_string(frozen_type) + " is not among the " +
                                 std::to_string(h.atom_types) + " atom types of " + path + " (0: none)");
 
+  // A header may claim any count: before reserving for it, the file must be long enough to hold
+  // that many Atoms lines (7 numbers, at least 14 bytes each) and the memory must be there.
+  std::error_code size_error;
+  const auto file_bytes = std::filesystem::file_size(path, size_error);
+  constexpr double k_min_atom_line_bytes = 14.0;
+  if (!size_error && static_cast<double>(h.atoms) * k_min_atom_line_bytes > static_cast<double>(file_bytes))
+    r.fail_at(header_end, "the header declares " + std::to_string(h.atoms) + " atoms, which need at least " +
+                              std::to_string(static_cast<std::uint64_t>(h.atoms * k_min_atom_line_bytes)) +
+                              " bytes of Atoms lines; the file has " + std::to_string(file_bytes) + " bytes");
+  check_memory_for(static_cast<double>(h.atoms), k_simulation_bytes_per_particle,
+                   path + ": a simulation of its " + std::to_string(h.atoms) + " atoms");
+
   LammpsData out;
   out.box = PeriodicBox(h.x_hi - h.x_lo, h.y_hi - h.y_lo);
   out.origin_x = h.x_lo;
@@ -236,7 +250,7 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
     if (!last_section.empty() && parse_whole(keyword, number))
       r.fail("more lines in the " + last_section + " section than the " + std::to_string(n) +
              " atoms the header declares");
-    if (r.tokens().size() != 1) r.fail("expected a section keyword alone on its line, got " + quoted(keyword) + " and more");
+    if (r.tokens().size() != 1) r.fail("expected a section keyword alone on its line, got " + in_quotes(keyword) + " and more");
     last_section = std::string(keyword);
     if (keyword == "Atoms") {
       if (seen_atoms) r.fail("second Atoms section");
@@ -245,7 +259,7 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
       style.erase(0, style.find_first_not_of(" \t"));
       style.erase(style.find_last_not_of(" \t") + 1);
       if (!style.empty() && style != "sphere")
-        r.fail("Atoms section is for atom style " + quoted(style) + ", this reader reads atom style sphere");
+        r.fail("Atoms section is for atom style " + in_quotes(style) + ", this reader reads atom style sphere");
       std::size_t columns = 0;
       p.for_each_column([&](auto& column) { column.reserve(n); });
       type.reserve(n);
@@ -266,8 +280,8 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
           r.fail("expected an atom type in [1, " + std::to_string(h.atom_types) + "], got " + std::to_string(ty));
         const double diameter = real_at(r, 2, "diameter");
         const double density = real_at(r, 3, "density");
-        if (!(diameter > 0.0)) r.fail("expected a diameter > 0 (point particles are not supported), got " + quoted(t[2]));
-        if (!(density > 0.0)) r.fail("expected a density > 0, got " + quoted(t[3]));
+        if (!(diameter > 0.0)) r.fail("expected a diameter > 0 (point particles are not supported), got " + in_quotes(t[2]));
+        if (!(density > 0.0)) r.fail("expected a density > 0, got " + in_quotes(t[3]));
         double x = real_at(r, 4, "x"), y = real_at(r, 5, "y");
         const double z = real_at(r, 6, "z");
         std::int32_t ix = 0, iy = 0;
@@ -317,7 +331,7 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
         p.omega_z[i] = real_at(r, 6, "wz");
       });
     } else {
-      r.fail("unknown section " + quoted(keyword) + " (this reader knows Atoms and Velocities)");
+      r.fail("unknown section " + in_quotes(keyword) + " (this reader knows Atoms and Velocities)");
     }
     in_body = false;
     while (r.next()) {
@@ -339,55 +353,6 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
   return out;
 }
 
-namespace {
-
-[[noreturn]] void io_fail(const std::string& path, const std::string& what, int err) {
-  throw std::runtime_error(path + ": " + what + ": " + std::strerror(err));
-}
-
-// Writes the whole buffer to a fresh path + ".tmp", fsyncs it, renames it over path, and fsyncs
-// the directory so the rename itself survives a crash.
-void write_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) io_fail(tmp, "cannot create", errno);
-  auto abandon = [&](const char* what) {
-    const int err = errno;
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    io_fail(tmp, what, err);
-  };
-  std::size_t written = 0;
-  while (written < text.size()) {
-    const ssize_t k = ::write(fd, text.data() + written, text.size() - written);
-    if (k < 0) {
-      if (errno == EINTR) continue;
-      abandon("write failed");
-    }
-    written += static_cast<std::size_t>(k);
-  }
-  if (::fsync(fd) != 0) abandon("fsync failed");
-  if (::close(fd) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    io_fail(tmp, "close failed", err);
-  }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    ::unlink(tmp.c_str());
-    io_fail(path, "cannot rename " + tmp + " to it", err);
-  }
-  const std::size_t slash = path.find_last_of('/');
-  const std::string dir = slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
-  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (dfd >= 0) {
-    ::fsync(dfd);  // best effort: some file systems refuse fsync on a directory
-    ::close(dfd);
-  }
-}
-
-}  // namespace
-
 void write_lammps_dump(const std::string& path, const ParticleColumns<3>& p, const PeriodicBox& box,
                        std::uint64_t step) {
   const std::size_t n = p.size();
@@ -408,20 +373,23 @@ void write_lammps_dump(const std::string& path, const ParticleColumns<3>& p, con
     if (len < 0 || static_cast<std::size_t>(len) >= sizeof buf) throw std::runtime_error(path + ": formatting failed");
     text.append(buf, static_cast<std::size_t>(len));
   };
+  // LAMMPS atom ids start at 1: a scene numbered from 0 is written shifted by one, as the export does.
+  const std::uint32_t id_offset = n > 0 && p.id[by_id.front()].value == 0 ? 1 : 0;
   emit(std::snprintf(buf, sizeof buf,
                      "ITEM: TIMESTEP\n%llu\nITEM: NUMBER OF ATOMS\n%zu\nITEM: BOX BOUNDS pp pp ss\n"
                      "%.17g %.17g\n%.17g %.17g\n%.17g %.17g\n"
-                     "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz\n",
+                     "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz\n",
                      static_cast<unsigned long long>(step), n, 0.0, box.length_x, 0.0, box.length_y, z_min, z_max));
   for (const ParticleIndex i : by_id) {
     emit(std::snprintf(buf, sizeof buf,
                        "%u %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g "
-                       "%.17g\n",
-                       p.id[i].value, p.frozen[i] ? 2 : 1, p.pos_x[i], p.pos_y[i], p.pos_z[i], p.vel_x[i], p.vel_y[i],
-                       p.vel_z[i], p.omega_x[i], p.omega_y[i], p.omega_z[i], p.force_x[i], p.force_y[i], p.force_z[i],
-                       p.torque_x[i], p.torque_y[i], p.torque_z[i]));
+                       "%.17g %.17g %d %d 0\n",
+                       p.id[i].value + id_offset, p.frozen[i] ? 2 : 1, p.pos_x[i], p.pos_y[i], p.pos_z[i], p.vel_x[i],
+                       p.vel_y[i], p.vel_z[i], p.omega_x[i], p.omega_y[i], p.omega_z[i], p.force_x[i], p.force_y[i],
+                       p.force_z[i], p.torque_x[i], p.torque_y[i], p.torque_z[i], p.radius[i], p.image_x[i],
+                       p.image_y[i]));
   }
-  write_atomically(path, text);
+  write_file_atomically(path, text);
 }
 
 }  // namespace dem

@@ -38,11 +38,13 @@ struct LammpsData {
 LammpsData read_lammps_data(const std::string& path, int frozen_type);
 
 // Writes a LAMMPS `dump custom` snapshot, atoms sorted by id:
-//   ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz
-// with every number printed %.17g (round-trips exactly); type is 2 for frozen particles, else 1.
+//   ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz
+// with every number printed %.17g (round-trips exactly); type is 2 for frozen particles, else 1;
+// ix, iy the periodic image counts (iz 0: z is open). Ids are the particle ids, shifted by one when
+// they start at 0 (LAMMPS's read_dump refuses id 0), as `chute export` numbers the atoms.
 // Box bounds are "pp pp ss": [0, L) in x and y, and the particles' z extent (z is open).
-// Atomic: writes path + ".tmp", fsyncs it and renames it over path, so an existing good file is
-// never replaced by a partial one. Throws std::runtime_error naming the file on any I/O failure.
+// Atomic (tools/chute/atomic_file.hpp): an existing good file is never replaced by a partial one.
+// Throws std::runtime_error (std::system_error) naming the file on any I/O failure.
 void write_lammps_dump(const std::string& path, const ParticleColumns<3>& particles, const PeriodicBox& box,
                        std::uint64_t step);
 

@@ -28,6 +28,8 @@
 #include "kernel/energy.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/thread_range.hpp"
+#include "tools/chute/openmp_wait.hpp"
+#include "tools/chute/thread_governor.hpp"
 #include "tools/lammps_data.hpp"
 
 namespace {
@@ -53,6 +55,12 @@ struct Options {
   int frozen_type = 2;
   std::uint64_t thermo = 100;
   std::string dump_first, dump_last;
+  double overlap_guard = 0.05;  // of the contact diameter; the chute driver's default
+};
+
+// The state went bad (an overlap above the guard, a NaN): exit 3, as the chute driver does.
+struct BadState : std::runtime_error {
+  using std::runtime_error::runtime_error;
 };
 
 void print_thermo(const dem::Simulation<3>& sim) {
@@ -84,6 +92,10 @@ int run(const Options& o) {
   s.neighbors.skin = o.skin;
   s.neighbors.flow_frame = o.flow_frame;
   s.neighbors.reorder_every = o.reorder_every;
+  // The guards check every thermo interval (they change no bit of the trajectory).
+  s.guard.check_finite = true;
+  s.guard.overlap_limit = o.overlap_guard;
+  s.guard.check_every = o.thermo;
 
   std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %g x %g, %s, dt %g, angle %g, skin %g%s, "
               "%d threads\n",
@@ -93,16 +105,27 @@ int run(const Options& o) {
   const auto t_setup = std::chrono::steady_clock::now();
   dem::Simulation<3> sim(std::move(data.particles), data.box, s);
   sim.contacts().balance_by_time = !o.even_split;
+  try {
+    sim.check_guards();  // the data file's own state: the guard would otherwise first look at step thermo
+  } catch (const dem::SimulationFault& fault) {
+    throw BadState(std::string("the starting state of ") + o.data + ": " + fault.what());
+  }
   const double setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_setup).count();
   if (!o.dump_first.empty()) dem::write_lammps_dump(o.dump_first, sim.particles(), sim.box(), sim.steps_done());
 
   std::printf("#       step ke_trans ke_rot\n");
   print_thermo(sim);
   const auto t_loop = std::chrono::steady_clock::now();
+  dem::ThreadGovernor governor(dem::max_threads(), "dem_lammps_run");
   while (sim.steps_done() < o.steps) {
+    governor.between_batches();
     const std::uint64_t left = o.steps - sim.steps_done();
     const std::uint64_t to_thermo = o.thermo - sim.steps_done() % o.thermo;
-    sim.run(std::min(left, to_thermo));
+    try {
+      sim.run(std::min(left, to_thermo));
+    } catch (const dem::SimulationFault& fault) {
+      throw BadState(fault.what());
+    }
     if (sim.steps_done() % o.thermo == 0 || sim.steps_done() == o.steps) print_thermo(sim);
   }
   const double loop_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
@@ -129,6 +152,7 @@ int run(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  dem::bound_openmp_spinning(argv);
   Options o;
   CLI::App app{"Run a LAMMPS data file with the parameters of in.hooke (LAMMPS parametrisation)"};
   app.add_option("--data", o.data, "LAMMPS data file (atom_style sphere)")->required();
@@ -154,6 +178,9 @@ int main(int argc, char** argv) {
   app.add_option("--thermo", o.thermo, "thermo output every this many steps")->check(CLI::PositiveNumber);
   app.add_option("--dump-first", o.dump_first, "dump custom file of the state and forces after setup (step 0)");
   app.add_option("--dump-last", o.dump_last, "dump custom file of the state and forces after the last step");
+  app.add_option("--overlap-guard", o.overlap_guard,
+                 "stop (exit 3) when an overlap exceeds this fraction of the contact diameter (0: off)")
+      ->check(CLI::Range(0.0, 0.999999));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -164,6 +191,9 @@ int main(int argc, char** argv) {
   }
   try {
     return run(o);
+  } catch (const BadState& e) {
+    std::fprintf(stderr, "dem_lammps_run: %s\n", e.what());
+    return 3;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "dem_lammps_run: %s\n", e.what());
     return 1;

@@ -28,6 +28,13 @@ if(TARGET chute)
   set_tests_properties(chute_cli_export PROPERTIES LABELS chute PASS_REGULAR_EXPRESSION "wrote .*data\\.scene")
 endif()
 
+# The command line as a user meets it (exit codes, signals, hostile files, dumps LAMMPS reads back).
+if(TARGET chute AND TARGET dem_lammps_run)
+  add_test(NAME chute_cli_py COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_chute_cli.py
+                                     $<TARGET_FILE:chute> $<TARGET_FILE:dem_lammps_run> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(chute_cli_py PROPERTIES LABELS chute TIMEOUT 300)
+endif()
+
 # The study's analysis (tools/chute_analysis.py): Mohr-circle gap angle, fits, profile reader, bulk.
 add_test(NAME chute_analysis_py COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/chute/test_chute_analysis.py)
 set_tests_properties(chute_analysis_py PROPERTIES LABELS chute)

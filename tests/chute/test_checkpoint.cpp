@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <string>
@@ -409,4 +410,56 @@ TEST_CASE("a failed checkpoint write throws and leaves the existing checkpoint b
   CHECK(file_bytes(file) == before);
   CHECK(dir.files() == std::vector<std::string>{"chute.ckpt"});  // the temporary file is gone
   REQUIRE_NOTHROW(read_checkpoint<3>(file));
+}
+
+TEST_CASE("a checkpoint's values are checked like a config's: radius, mass, frozen flag, image counts, finiteness") {
+  ScratchDirectory dir("values");
+  Simulation<3> sim = dense_packing<3>();
+  sim.run(20);
+  const CheckpointContents<3> contents = capture_checkpoint(sim, "", "", "");
+  const std::size_t n = contents.particles.size();
+  std::size_t mobile = 0;
+  while (contents.particles.frozen[mobile]) ++mobile;
+  const fs::path good = dir / "good.ckpt";
+  write_checkpoint(good, contents);
+  const std::string bytes = file_bytes(good);
+
+  // Byte offset of slot `slot` in PART column `column` (docs/checkpoint.md: u32 count, then per
+  // column u32 value size, u64 entries, the values; columns 0-18 f64, id and images 4 B, frozen 1 B).
+  auto value_at = [&](std::size_t column, std::size_t slot) {
+    std::size_t at = section_body(bytes, "PART") + 4;
+    auto size_of = [](std::size_t c) -> std::size_t { return c < 19 ? 8 : (c < 22 ? 4 : 1); };
+    for (std::size_t c = 0; c < column; ++c) at += 12 + n * size_of(c);
+    return at + 12 + slot * size_of(column);
+  };
+  struct Forgery {
+    const char* name;
+    std::size_t column;
+    std::string value;  // the bytes written at the slot
+    const char* refusal;
+  };
+  auto f64 = [](double v) { return std::string(reinterpret_cast<const char*>(&v), 8); };
+  auto i32 = [](std::int32_t v) { return std::string(reinterpret_cast<const char*>(&v), 4); };
+  const Forgery forgeries[] = {
+      {"radius-zero", 15, f64(0.0), "has radius 0.000000 (must be positive)"},
+      {"mass-zero", 16, f64(0.0), "has mass 0.000000 (must be positive)"},
+      {"frozen-seven", 22, std::string(1, '\7'), "has frozen flag 7 (0 or 1)"},
+      {"image-max", 20, i32(std::numeric_limits<std::int32_t>::max()), "beyond 2^30"},
+      {"z-infinite", 2, f64(std::numeric_limits<double>::infinity()), "has a non-finite position"},
+      {"inverse-mass", 17, f64(2.0), "its inverse mass is not 1 / mass"},
+  };
+  for (const Forgery& f : forgeries) {
+    CAPTURE(f.name);
+    std::string forged = bytes;
+    forged.replace(value_at(f.column, mobile), f.value.size(), f.value);
+    reseal(forged);
+    const fs::path file = dir / (std::string(f.name) + ".ckpt");
+    put_file_bytes(file, forged);
+    CHECK_THROWS_WITH_AS(read_checkpoint<3>(file), doctest::Contains(f.refusal), CheckpointError);
+  }
+  // The writer refuses the same values before touching the disk.
+  CheckpointContents<3> bad = contents;
+  bad.particles.frozen[mobile] = 7;
+  CHECK_THROWS_WITH_AS(write_checkpoint(good, bad), doctest::Contains("has frozen flag 7"), CheckpointError);
+  CHECK(file_bytes(good) == bytes);
 }

@@ -11,6 +11,7 @@
 
 #include "kernel/state_hash.hpp"
 #include "tests/support/scratch_directory.hpp"
+#include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_run.hpp"
 
 using namespace dem;
@@ -67,15 +68,18 @@ TEST_CASE("a run interrupted after a checkpoint and resumed ends bitwise equal t
   std::ifstream series(split_dir / "timeseries.csv");
   std::string line;
   std::getline(series, line);
+  CHECK(line.rfind("# chute time series", 0) == 0);  // the units
+  std::getline(series, line);
+  CHECK(line.rfind("step,time,", 0) == 0);
   std::uint64_t expected_step = 100, rows = 0, rows_with_contacts = 0;
   while (std::getline(series, line)) {
     CHECK(std::stoull(line.substr(0, line.find(','))) == expected_step);
     expected_step += 100;
     ++rows;
-    // Column 6 is the contact count: the resumed stretch must be collisional, so history matters.
+    // Column 7 is the contact count: the resumed stretch must be collisional, so history matters.
     std::istringstream fields(line);
     std::string field;
-    for (int k = 0; k < 6; ++k) std::getline(fields, field, ',');
+    for (int k = 0; k < 7; ++k) std::getline(fields, field, ',');
     if (rows > 300 && std::stoull(field) > 0) ++rows_with_contacts;
   }
   CHECK(rows == 500);
@@ -136,4 +140,174 @@ TEST_CASE("a run started from another run's checkpoint takes over its particles 
   }
   const RunSummary summary = second->run(no_stop);
   CHECK(summary.steps == 50000);
+}
+
+namespace {
+
+std::vector<std::string> series_rows(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  std::vector<std::string> rows;
+  std::string line;
+  while (std::getline(in, line))
+    if (!line.empty() && line[0] != '#' && line.rfind("step,", 0) != 0) rows.push_back(line);
+  return rows;
+}
+
+std::uint64_t row_step(const std::string& row) { return std::stoull(row.substr(0, row.find(','))); }
+
+}  // namespace
+
+TEST_CASE("a run that ends before any averaging reports its averages as unmeasured, not as 0") {
+  ScratchDirectory dir("unmeasured");
+  const std::atomic<bool> no_stop{false};
+  const RunSummary s =
+      ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=1000", "run.average_steps=0"}))->run(no_stop);
+  CHECK(std::isnan(s.bulk_phi.mean));
+  CHECK(std::isnan(s.flux));
+  CHECK(!std::filesystem::exists(dir / "profiles.csv"));  // no averager: nothing to write
+  const std::string meta = read_all(dir / "metadata.json");
+  CHECK(meta.find("\"bulk_packing_fraction\": null") != std::string::npos);
+  CHECK(meta.find("\"averaged_from_step\": null") != std::string::npos);
+  CHECK(meta.find("\"steady_at_step\": null") != std::string::npos);
+  CHECK(meta.find("\"mass_flux\": null") != std::string::npos);
+  CHECK(meta.find("\"kinetic_per_particle\": \"m g d") != std::string::npos);  // the units table
+}
+
+TEST_CASE("a finished run extended by run.steps averages the new window, bitwise as a run of that length") {
+  ScratchDirectory whole_dir("whole-length"), short_dir("extended");
+  const std::atomic<bool> no_stop{false};
+  // The whole run averages steps 30000-50000; the short one 10000-30000, then is extended to 50000.
+  auto whole = ChuteRun<2>::start(small_chute(whole_dir.path()));
+  const RunSummary whole_summary = whole->run(no_stop);
+  ChuteRun<2>::start(small_chute(short_dir.path(), {"run.steps=30000"}))->run(no_stop);
+  const std::string first_profiles = read_all(short_dir / "profiles.csv");
+  REQUIRE(!first_profiles.empty());
+
+  // Too short to hold a whole averaging window after step 30000: refused, naming the minimum.
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=40000"}),
+                       doctest::Contains("run.steps must be at least 50000"), std::invalid_argument);
+  auto extended = ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=50000"});
+  const RunSummary s = extended->run(no_stop);
+  CHECK(s.steps == 50000);
+  CHECK(s.averaged_from_step == 30000);
+  CHECK(s.bulk_phi.mean == whole_summary.bulk_phi.mean);
+  CHECK(s.flux == whole_summary.flux);
+  CHECK(read_all(short_dir / "profiles.csv") == read_all(whole_dir / "profiles.csv"));
+  CHECK(read_all(short_dir / "profiles_to_step_30000.csv") == first_profiles);  // the first window's, kept
+}
+
+TEST_CASE("a run resumed into another directory takes its time series along; damaged rows are dropped") {
+  ScratchDirectory first_dir("series-from"), second_dir("series-to");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(first_dir.path(), {"run.steps=5000", "run.average_steps=0",
+                                                    "output.checkpoint_every=1000"}))
+      ->run(no_stop, 3000);
+  // Damage: a garbage row among the kept ones and a row cut short by a crash after the checkpoint.
+  {
+    std::ofstream series(first_dir / "timeseries.csv", std::ios::app);
+    series << "garbage\n3100,0.31,1.5\n";
+  }
+  const std::string before = read_all(first_dir / "timeseries.csv");
+  auto resumed = ChuteRun<2>::resume(first_dir / "checkpoint.bin",
+                                     {"output.directory=\"" + second_dir.path().string() + "\""});
+  const RunSummary s = resumed->run(no_stop);
+  CHECK(s.steps == 5000);
+  CHECK(read_all(first_dir / "timeseries.csv") == before);  // the source is left as it was
+  const std::vector<std::string> rows = series_rows(second_dir / "timeseries.csv");
+  REQUIRE(rows.size() == 50);
+  for (std::size_t k = 0; k < rows.size(); ++k) CHECK(row_step(rows[k]) == 100 * (k + 1));
+  CHECK(std::filesystem::exists(second_dir / "config.toml"));
+  CHECK(std::filesystem::exists(second_dir / "checkpoint.bin"));
+}
+
+TEST_CASE("a time series from before the per-particle energy column is continued in today's columns") {
+  ScratchDirectory dir("old-series");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=3000", "run.average_steps=0", "output.checkpoint_every=1000"}))
+      ->run(no_stop, 2000);
+  // Rewrite the file in the older layout: no preamble, no kinetic_per_particle column.
+  std::ostringstream old;
+  old << "step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second\n";
+  for (const std::string& row : series_rows(dir / "timeseries.csv")) {
+    std::string fields = row;
+    const std::size_t fourth = [&] {
+      std::size_t at = 0;
+      for (int k = 0; k < 4; ++k) at = fields.find(',', at) + 1;
+      return at;
+    }();
+    const std::size_t fifth = fields.find(',', fourth) + 1;
+    old << fields.erase(fourth, fifth - fourth) << '\n';
+  }
+  const std::vector<std::string> today = series_rows(dir / "timeseries.csv");
+  {
+    std::ofstream(dir / "timeseries.csv") << old.str();
+  }
+  ChuteRun<2>::resume(dir / "checkpoint.bin", {})->run(no_stop);
+  const std::vector<std::string> rows = series_rows(dir / "timeseries.csv");
+  REQUIRE(rows.size() == 30);
+  for (std::size_t k = 0; k < today.size(); ++k) CHECK(rows[k] == today[k]);  // the column derived again, exactly
+}
+
+TEST_CASE("a run directory left without a checkpoint is started afresh") {
+  ScratchDirectory dir("no-checkpoint");
+  std::filesystem::create_directories(dir.path());
+  std::ofstream(dir / "metadata.json") << "{\"status\": \"running\"}\n";
+  std::ofstream(dir / "timeseries.csv") << "step,time\n";
+  const std::atomic<bool> no_stop{false};
+  const RunSummary s =
+      ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=1000", "run.average_steps=0"}))->run(no_stop);
+  CHECK(s.steps == 1000);
+  CHECK(series_rows(dir / "timeseries.csv").size() == 10);
+  CHECK(read_all(dir / "metadata.json").find("\"status\": \"finished\"") != std::string::npos);
+}
+
+TEST_CASE("a starting state that no chute can hold is refused: through the base, absurd speed, overlap, dimension") {
+  ScratchDirectory dir("bad-start");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=2000", "run.average_steps=0"}))->run(no_stop);
+  const CheckpointContents<2> good = read_checkpoint<2>(dir / "checkpoint.bin");
+  std::size_t mobile = 0;
+  while (good.particles.frozen[mobile]) ++mobile;
+  auto forged = [&](const std::string& name, auto&& change) {
+    CheckpointContents<2> c = good;
+    change(c);
+    const std::filesystem::path file = dir / name / "checkpoint.bin";
+    std::filesystem::create_directories(file.parent_path());
+    write_checkpoint(file, c);
+    return file;
+  };
+  const auto below = forged("below", [&](auto& c) { c.particles.pos_z[mobile] = -400000.0; });
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(below, {}), doctest::Contains("is below the base"), RunStateError);
+  const auto fast = forged("fast", [&](auto& c) { c.particles.vel_x[mobile] = 1e10; });
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(fast, {}), doctest::Contains("above 1000 (0.1 d per step)"), RunStateError);
+  const auto high = forged("high", [&](auto& c) { c.particles.pos_z[mobile] = 1e300; });
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(high, {}), doctest::Contains("above any height"), RunStateError);
+  const auto overlapping = forged("overlap", [&](auto& c) {
+    std::size_t other = mobile + 1;
+    while (c.particles.frozen[other]) ++other;
+    c.particles.pos_x[other] = c.particles.pos_x[mobile] + 0.3;
+    c.particles.pos_z[other] = c.particles.pos_z[mobile];
+  });
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(overlapping, {}), doctest::Contains("the starting state has an overlap"),
+                       RunStateError);
+  const auto three_d = forged("dimension", [&](auto& c) {
+    c.config_toml.replace(c.config_toml.find("dimension = 2"), 13, "dimension = 3");
+  });
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(three_d, {}), doctest::Contains("its stored config says scene.dimension = 3"),
+                       CheckpointError);
+}
+
+TEST_CASE("a particle that tunnels through the base during the run stops it naming the particle") {
+  ScratchDirectory dir("tunnel");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=2000", "run.average_steps=0"}))->run(no_stop);
+  CheckpointContents<2> c = read_checkpoint<2>(dir / "checkpoint.bin");
+  std::size_t mobile = 0;
+  while (c.particles.frozen[mobile]) ++mobile;
+  c.particles.vel_z[mobile] = -900.0;  // below the speed limit: 0.09 d per step, through the base in 100 steps
+  const std::filesystem::path file = dir / "fall" / "checkpoint.bin";
+  std::filesystem::create_directories(file.parent_path());
+  write_checkpoint(file, c);
+  auto run = ChuteRun<2>::resume(file, {"run.steps=10000"});
+  CHECK_THROWS_WITH_AS(run->run(no_stop), doctest::Contains("is below the base"), RunStateError);
 }

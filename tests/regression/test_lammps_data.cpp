@@ -10,9 +10,11 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <numbers>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "tools/lammps_data.hpp"
 
@@ -161,7 +163,7 @@ TEST_CASE("read_lammps_data names the file, the line and what it expected") {
   check_error(dir, "", 1, "the file is empty");
 }
 
-TEST_CASE("write_lammps_dump writes every column sorted by id, exactly, and replaces a file atomically") {
+TEST_CASE("write_lammps_dump writes every column sorted by id, exactly, with radius and images, and replaces a file atomically") {
   TempDir dir;
   LammpsData d = read_lammps_data(dir.write("good.data", k_good), 2);
   ParticleColumns<3>& p = d.particles;
@@ -189,7 +191,7 @@ TEST_CASE("write_lammps_dump writes every column sorted by id, exactly, and repl
   std::getline(in, line);
   CHECK(line == "0.5 6");
   std::getline(in, line);
-  CHECK(line == "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz");
+  CHECK(line == "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz");
   for (std::uint32_t want_id = 1; want_id <= 3; ++want_id) {
     REQUIRE(std::getline(in, line));
     std::istringstream row(line);
@@ -207,20 +209,54 @@ TEST_CASE("write_lammps_dump writes every column sorted by id, exactly, and repl
       row >> token;
       CHECK(std::strtod(token.c_str(), nullptr) == (*column)[i]);  // %.17g round-trips exactly
     }
+    double radius = 0.0;
+    int ix = 7, iy = 7, iz = 7;
+    row >> radius >> ix >> iy >> iz;
+    CHECK(radius == p.radius[i]);
+    CHECK(ix == p.image_x[i]);
+    CHECK(iy == p.image_y[i]);
+    CHECK(iz == 0);
   }
   CHECK(!std::getline(in, line));
 
-  // A write that cannot complete leaves the good file as it was: here path + ".tmp" cannot be
-  // created because a directory holds that name.
-  const auto size_before = fs::file_size(path);
-  fs::create_directory(path + ".tmp");
+  // A write that cannot complete leaves the good file as it was: here the temporary file's name
+  // (the target's, plus ".tmp.<pid>.<n>") is longer than a file name may be.
+  const std::string long_path = (dir.path / std::string(250, 'd')).string();
+  const std::string good_text = "a good file\n";
+  std::ofstream(long_path) << good_text;
   p.force_x[1] = 7.0;
-  CHECK_THROWS_AS(write_lammps_dump(path, p, d.box, 43), std::runtime_error);
-  CHECK(fs::file_size(path) == size_before);
-  fs::remove(path + ".tmp");
+  CHECK_THROWS_AS(write_lammps_dump(long_path, p, d.box, 43), std::runtime_error);
+  {
+    std::ifstream f(long_path);
+    CHECK(std::string(std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()) == good_text);
+  }
   write_lammps_dump(path, p, d.box, 43);
   std::ifstream again(path);
   std::getline(again, line);
   std::getline(again, line);
   CHECK(line == "43");
+}
+
+TEST_CASE("a header claiming more atoms than the file can hold is refused before anything is allocated") {
+  TempDir dir;
+  std::string hostile = k_good;
+  hostile.replace(hostile.find("3 atoms"), 7, "2000000000 atoms");
+  // The header ends at line 9 (its last line before the Atoms keyword).
+  check_error(dir, hostile, 10, "the header declares 2000000000 atoms, which need at least 28000000000 bytes");
+}
+
+TEST_CASE("a dump of particles numbered from 0 starts its atom ids at 1, as LAMMPS requires") {
+  TempDir dir;
+  ParticleColumns<3> p;
+  p.add(ParticleId{1}, 1.0, 1.0, 1.0, 1.0, 1.0);
+  p.add(ParticleId{0}, 2.0, 1.0, 1.0, 1.0, 1.0);
+  const std::string path = (dir.path / "zero.dump").string();
+  write_lammps_dump(path, p, PeriodicBox(4.0, 4.0), 0);
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line) && line.rfind("ITEM: ATOMS", 0) != 0) {
+  }
+  std::vector<std::uint32_t> ids;
+  while (std::getline(in, line)) ids.push_back(static_cast<std::uint32_t>(std::stoul(line.substr(0, line.find(' ')))));
+  CHECK(ids == std::vector<std::uint32_t>{1, 2});
 }

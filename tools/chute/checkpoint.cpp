@@ -1,7 +1,9 @@
 #include "tools/chute/checkpoint.hpp"
 
+#include <zlib.h>
+
 #include <algorithm>
-#include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -25,16 +27,6 @@ constexpr double k_float_check = 1.0;
 // Header offsets (docs/checkpoint.md).
 constexpr std::size_t k_at_byte_order = 8, k_at_version = 12, k_at_float_check = 16, k_at_dimension = 24,
                       k_at_payload_bytes = 28, k_at_checksum = 36, k_header_bytes = 40;
-
-constexpr std::array<std::uint32_t, 256> k_crc_table = [] {
-  std::array<std::uint32_t, 256> table{};
-  for (std::uint32_t n = 0; n < 256; ++n) {
-    std::uint32_t c = n;
-    for (int bit = 0; bit < 8; ++bit) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-    table[n] = c;
-  }
-  return table;
-}();
 
 template <class T>
 T load(std::string_view bytes, std::size_t at) {
@@ -161,10 +153,42 @@ void take_columns(ByteReader in, Columns& columns, const std::string& kind, cons
     const auto entries = in.take<std::uint64_t>();
     const std::string_view data = in.take_items(entries, sizeof(Value));
     values.resize(static_cast<std::size_t>(entries));
-    std::memcpy(values.data(), data.data(), data.size());
+    if (!data.empty()) std::memcpy(values.data(), data.data(), data.size());  // an empty column may have no storage
     ++column;
   });
   in.expect_end();
+}
+
+// Values no run can hold, refused like an out-of-range config value (a checksum only says the file
+// is as written, not that what was written makes sense): non-finite state, a radius or mass that is
+// not positive, a mobile particle whose inverse mass is not 1 / mass, a frozen particle that moves
+// or carries an inverse mass, a frozen flag other than 0 or 1, image counts beyond 2^30 (an
+// increment must not overflow).
+template <int Dim>
+void check_particle_values(const std::filesystem::path& file, const ParticleColumns<Dim>& p) {
+  constexpr std::int32_t k_max_image = 1 << 30;
+  for (std::size_t i = 0; i < p.size(); ++i) {
+    auto refuse = [&](const std::string& what) {
+      throw CheckpointError(file, "particle id " + std::to_string(p.id[i].value) + " (slot " + std::to_string(i) +
+                                      ") " + what);
+    };
+    const double state[] = {p.pos_x[i],   p.pos_y[i],   p.pos_z[i],   p.vel_x[i],    p.vel_y[i],    p.vel_z[i],
+                            p.omega_x[i], p.omega_y[i], p.omega_z[i], p.force_x[i],  p.force_y[i],  p.force_z[i],
+                            p.torque_x[i], p.torque_y[i], p.torque_z[i], p.inv_mass[i], p.inv_inertia[i]};
+    for (const double v : state)
+      if (!std::isfinite(v)) refuse("has a non-finite position, velocity, spin, force or inverse mass");
+    if (!(p.radius[i] > 0.0 && std::isfinite(p.radius[i])))
+      refuse("has radius " + std::to_string(p.radius[i]) + " (must be positive)");
+    if (!(p.mass[i] > 0.0 && std::isfinite(p.mass[i]))) refuse("has mass " + std::to_string(p.mass[i]) + " (must be positive)");
+    if (p.frozen[i] > 1) refuse("has frozen flag " + std::to_string(p.frozen[i]) + " (0 or 1)");
+    if (p.frozen[i] == 1 && (p.inv_mass[i] != 0.0 || p.inv_inertia[i] != 0.0))
+      refuse("is frozen but has a non-zero inverse mass or inertia");
+    if (p.frozen[i] == 0 && !(std::fabs(p.inv_mass[i] * p.mass[i] - 1.0) < 1e-12 && p.inv_inertia[i] > 0.0))
+      refuse("is mobile but its inverse mass is not 1 / mass, or its inverse inertia is not positive");
+    if (std::abs(p.image_x[i]) > k_max_image || std::abs(p.image_y[i]) > k_max_image)
+      refuse("has image counts (" + std::to_string(p.image_x[i]) + ", " + std::to_string(p.image_y[i]) +
+             ") beyond 2^30");
+  }
 }
 
 // What both the writer and the reader refuse: a checkpoint that could not be resumed from.
@@ -188,6 +212,7 @@ void check_consistency(const std::filesystem::path& file, const ParticleColumns<
                                       " particles");
     ++column;
   });
+  check_particle_values<Dim>(file, p);
   const std::vector<CarriedHistory>& history = resumed.history;
   std::vector<ParticleId> ids = p.id;
   std::sort(ids.begin(), ids.end());
@@ -252,9 +277,14 @@ std::string hex(std::uint32_t v) {
 }  // namespace
 
 std::uint32_t crc32(std::string_view bytes, std::uint32_t crc) {
-  std::uint32_t c = ~crc;
-  for (const unsigned char b : bytes) c = k_crc_table[(c ^ b) & 0xffu] ^ (c >> 8);
-  return ~c;
+  // zlib's crc32 takes a uInt length: feed a checkpoint of several GB in pieces.
+  constexpr std::size_t k_piece = std::size_t{1} << 30;
+  uLong c = crc;
+  for (std::size_t at = 0; at < bytes.size(); at += k_piece) {
+    const std::size_t length = std::min(k_piece, bytes.size() - at);
+    c = ::crc32(c, reinterpret_cast<const Bytef*>(bytes.data() + at), static_cast<uInt>(length));
+  }
+  return static_cast<std::uint32_t>(c);
 }
 
 template <int Dim>
@@ -331,6 +361,9 @@ CheckpointContents<Dim> read_checkpoint(const std::filesystem::path& file) {
     contents.box.length_x = in.take<double>();
     contents.box.length_y = in.take<double>();
     in.expect_end();
+    if (!(contents.box.length_x > 0.0 && std::isfinite(contents.box.length_x) && contents.box.length_y > 0.0 &&
+          std::isfinite(contents.box.length_y)))
+      throw CheckpointError(file, "box lengths must be positive and finite");
   }
   take_columns(payload.section("PART"), contents.particles, "particle", file);
   {

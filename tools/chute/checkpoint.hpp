@@ -61,8 +61,8 @@ int checkpoint_dimension(const std::filesystem::path& file);
 template <int Dim>
 CheckpointContents<Dim> read_checkpoint(const std::filesystem::path& file);
 
-// CRC-32 as in zlib, gzip and PNG (reflected polynomial 0xEDB88320); chainable like zlib's:
-// crc32(b, crc32(a)) == crc32(a + b). The checkpoint's checksum; exposed for tests and tools.
+// CRC-32 of zlib, gzip and PNG (zlib's own crc32); chainable: crc32(b, crc32(a)) == crc32(a + b).
+// The checkpoint's checksum; exposed for tests and tools.
 std::uint32_t crc32(std::string_view bytes, std::uint32_t crc = 0);
 
 extern template void write_checkpoint<2>(const std::filesystem::path&, const CheckpointContents<2>&);

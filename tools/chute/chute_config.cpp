@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <limits>
+#include <map>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -156,8 +157,8 @@ const std::vector<std::pair<std::string, BaseKind>> k_bases = {{"rcp-slice", Bas
 const std::vector<std::pair<std::string, StartKind>> k_starts = {
     {"loose", StartKind::loose}, {"data-file", StartKind::data_file}, {"checkpoint", StartKind::checkpoint}};
 const std::vector<std::pair<std::string, RunMode>> k_modes = {{"fixed", RunMode::fixed}, {"steady", RunMode::steady}};
-const std::vector<std::pair<std::string, IntegratorKind>> k_integrators = {
-    {"velocity-verlet", IntegratorKind::velocity_verlet}, {"gear3", IntegratorKind::gear3}};
+const std::vector<std::pair<std::string, Integrator>> k_integrators = {
+    {"velocity-verlet", Integrator::velocity_verlet}, {"gear3", Integrator::gear3}};
 const std::vector<std::pair<std::string, ForceShape>> k_shapes = {{"linear", ForceShape::linear},
                                                                   {"hertz", ForceShape::hertz}};
 
@@ -191,6 +192,37 @@ void read_scene(TableReader& t, SceneConfig& s) {
     t.fail("data_file", "must name a LAMMPS data file when start = 'data-file'", nullptr);
   if (s.start == StartKind::checkpoint && s.checkpoint.empty())
     t.fail("checkpoint", "must name a checkpoint file when start = 'checkpoint'", nullptr);
+}
+
+// Keys the file sets that the scene it describes does not use: said aloud rather than ignored.
+// A key left at its default is not worth a word (a config written by `chute config` sets them all).
+std::vector<std::string> unused_scene_keys(const TableReader& t, const SceneConfig& s, const SceneConfig& d) {
+  const std::map<std::string, bool> changed = {
+      {"length_x", s.length_x != d.length_x}, {"length_y", s.length_y != d.length_y}, {"flowing", s.flowing != d.flowing},
+      {"base", s.base != d.base}, {"base_thickness", s.base_thickness != d.base_thickness},
+      {"base_diameter", s.base_diameter != d.base_diameter},
+      {"loose_packing_fraction", s.loose_packing_fraction != d.loose_packing_fraction}, {"seed", s.seed != d.seed},
+      {"data_file", s.data_file != d.data_file}, {"frozen_type", s.frozen_type != d.frozen_type},
+      {"checkpoint", s.checkpoint != d.checkpoint}};
+  std::vector<std::string> unused;
+  auto note = [&](const char* key, const std::string& why) {
+    if (t.has(key) && changed.at(key)) unused.push_back(std::string("scene.") + key + " has no effect: " + why);
+  };
+  if (s.start != StartKind::loose) {
+    const std::string why = s.start == StartKind::checkpoint ? "the particles and the box come from the checkpoint"
+                                                             : "the particles and the box come from the data file";
+    for (const char* key : {"length_x", "length_y", "flowing", "base", "base_thickness", "base_diameter",
+                            "loose_packing_fraction", "seed"})
+      note(key, why);
+  } else {
+    if (s.dimension == 3) note("base_diameter", "it sizes the 2D row base; the 3D base is an rcp-slice");
+    if (s.dimension == 2) note("base_thickness", "it sizes the 3D rcp-slice; the 2D base is a row");
+    if (s.dimension == 2) note("length_y", "a 2D cell has no y extent");
+  }
+  if (s.start != StartKind::data_file) note("data_file", "scene.start is not 'data-file'");
+  if (s.start != StartKind::data_file) note("frozen_type", "scene.start is not 'data-file'");
+  if (s.start != StartKind::checkpoint) note("checkpoint", "scene.start is not 'checkpoint'");
+  return unused;
 }
 
 void read_contact(TableReader& t, ChuteConfig& c) {
@@ -250,7 +282,9 @@ void read_measure(TableReader& t, MeasureConfig& m) {
   t.read("slice_width", m.slice_width, 0.0, 1000.0, true);
   t.read("sample_every", m.sample_every, 1, k_max_count);
   t.read("blocks", m.blocks, 2, 10000);
+  // The kernel's guard takes a fraction below 1 (an overlap of a whole contact diameter is no contact).
   t.read("overlap_guard", m.overlap_guard, 0.0, 1.0, true);
+  if (m.overlap_guard >= 1.0) t.fail("overlap_guard", "must be below 1, got " + exact(m.overlap_guard), nullptr);
 }
 
 void read_output(TableReader& t, OutputConfig& o) {
@@ -340,6 +374,8 @@ ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& 
   ChuteConfig c = defaults_for(dimension);
   read_scene(scene, c.scene);
   scene.finish();
+  c.warnings = unused_scene_keys(scene, c.scene, defaults_for(dimension).scene);
+  if (root.empty()) c.warnings.push_back(source_name + " sets no key: the paper's " + std::to_string(dimension) + "D scene, every key at its default");
   TableReader contact(subtable(root, "contact", source_name), "contact", source_name);
   read_contact(contact, c);
   contact.finish();

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "kernel/models/contact_model.hpp"
+#include "kernel/simulation.hpp"
 
 namespace dem {
 
@@ -42,12 +43,10 @@ enum class RunMode {
   steady,  // run until the steady-state detector says so (at most max_steps), then average
 };
 
-enum class IntegratorKind { velocity_verlet, gear3 };
-
 struct RunConfig {
   double tilt_degrees = 24.0;
   double dt = 1e-4;
-  IntegratorKind integrator = IntegratorKind::velocity_verlet;
+  Integrator integrator = Integrator::velocity_verlet;  // the kernel's own choice
   bool allow_unstable_dt = false;
   RunMode mode = RunMode::fixed;
   std::uint64_t steps = 200000;           // fixed: total steps
@@ -82,6 +81,9 @@ struct ChuteConfig {
   RunConfig run;
   MeasureConfig measure;
   OutputConfig output;
+  // What the reader noticed but did not refuse (keys that have no effect, a file that sets no key);
+  // not part of the configuration, never written back.
+  std::vector<std::string> warnings;
 };
 
 // Reads TOML text (then `overrides`, each "table.key=value" in TOML syntax) into a validated config.

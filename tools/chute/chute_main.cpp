@@ -4,13 +4,18 @@
 //   chute resume run-dir/checkpoint.bin [--set run.steps=N]...
 //   chute export (config.toml | checkpoint.bin) --to dir [--steps N]
 //   chute config [config.toml] [--set ...]                  (prints the full configuration)
-// Exit status: 0 finished (whatever the flow did), 1 bad input or I/O error, 3 the state went bad
-// (NaN, overlap guard), 130 interrupted (a checkpoint was written).
+// Exit status: 0 finished (whatever the flow did), 1 bad input (the command line included) or an
+// I/O error, 3 the state went bad (NaN, overlap, a particle out of the chute), 130 interrupted (a
+// checkpoint was written; interrupted during setup, before the run began, nothing was).
 #include <CLI/CLI.hpp>
+
+#include <toml++/toml.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 
@@ -18,6 +23,17 @@
 #include "tools/chute/chute_run.hpp"
 #include "tools/chute/chute_scenes.hpp"
 #include "tools/chute/lammps_export.hpp"
+#include "tools/chute/openmp_wait.hpp"
+
+#ifndef DEM_GIT_COMMIT
+#define DEM_GIT_COMMIT "unknown"
+#endif
+#ifndef DEM_VERSION
+#define DEM_VERSION "unknown"
+#endif
+#ifndef DEM_BUILD_FLAGS
+#define DEM_BUILD_FLAGS "unknown"
+#endif
 
 namespace {
 
@@ -25,7 +41,32 @@ using namespace dem;
 
 std::atomic<bool> g_stop{false};
 
+// While the run goes on, a signal asks for a checkpoint at the next sample.
 extern "C" void request_stop(int) { g_stop.store(true); }
+
+// While the scene is built or read (seconds to minutes for millions of particles) there is nothing
+// to save: a signal ends the program at once, saying so (write(2) and _exit are async-signal-safe).
+extern "C" void stop_during_setup(int signal) {
+  constexpr char k_message[] = "\nchute: interrupted during setup, before the run began; nothing to resume from\n";
+  [[maybe_unused]] const ssize_t written = ::write(STDERR_FILENO, k_message, sizeof k_message - 1);
+  (void)signal;
+  ::_exit(130);
+}
+
+constexpr int k_stop_signals[] = {SIGINT, SIGTERM, SIGHUP};
+
+void on_stop_signals(void (*handler)(int)) {
+  for (const int s : k_stop_signals) std::signal(s, handler);
+}
+
+// A step count on the command line: a whole number above 0.
+const CLI::Validator k_positive_steps(
+    [](std::string& text) {
+      const bool whole = !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
+      return whole && text.find_first_not_of('0') != std::string::npos ? std::string()
+                                                                        : "must be a whole number of steps above 0, got '" + text + "'";
+    },
+    "STEPS > 0");
 
 std::string read_text(const std::string& path) {
   std::ifstream in(path);
@@ -35,9 +76,13 @@ std::string read_text(const std::string& path) {
   return text.str();
 }
 
+// The config of a file (or, with no file, the defaults), its warnings printed.
 ChuteConfig load_config(const std::string& path, const std::vector<std::string>& overrides) {
-  if (path.empty()) return parse_chute_config("", "(defaults)", overrides);
-  return parse_chute_config(read_text(path), path, overrides);
+  ChuteConfig c = path.empty() ? parse_chute_config("", "(defaults)", overrides)
+                               : parse_chute_config(read_text(path), path, overrides);
+  if (path.empty() && overrides.empty()) c.warnings.clear();  // no file: the defaults, as documented
+  for (const std::string& w : c.warnings) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
+  return c;
 }
 
 template <int Dim>
@@ -59,6 +104,7 @@ int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
   std::printf("chute: %s; %s; tilt %g deg, dt %g, %d threads\n", run->scene_description().c_str(),
               run->config().contact.describe().c_str(), run->config().run.tilt_degrees, run->config().run.dt,
               max_threads());
+  on_stop_signals(request_stop);
   const RunSummary s = run->run(g_stop, stop_after);
   if (s.interrupted) {
     std::printf("interrupted at step %llu; resume with: chute resume %s/checkpoint.bin\n",
@@ -67,6 +113,12 @@ int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
   }
   print_summary(*run, s);
   return 0;
+}
+
+// The one place where the dimension (from a config or a checkpoint's header) becomes a type.
+template <class F>
+int with_dimension(int dimension, F&& f) {
+  return dimension == 3 ? f.template operator()<3>() : f.template operator()<2>();
 }
 
 template <int Dim>
@@ -85,7 +137,11 @@ void export_state(const ParticleColumns<Dim>& p, const PeriodicBox& box, const C
 }  // namespace
 
 int main(int argc, char** argv) {
+  bound_openmp_spinning(argv);
+  on_stop_signals(stop_during_setup);
   CLI::App app{"chute: gravity-driven dense granular chute flow (DEM)"};
+  app.set_version_flag("--version", std::string("chute (dem_chute) ") + DEM_VERSION + ", commit " + DEM_GIT_COMMIT +
+                                        "\nbuild: " + DEM_BUILD_FLAGS);
   app.require_subcommand(1);
   std::vector<std::string> overrides;
   std::string config_path, checkpoint_path, export_source, export_to;
@@ -94,26 +150,34 @@ int main(int argc, char** argv) {
   CLI::App* run_cmd = app.add_subcommand("run", "run a chute configured by a TOML file (docs/chute.md)");
   run_cmd->add_option("config", config_path, "TOML config (default: the paper's 3D Hertz scene)")->check(CLI::ExistingFile);
   run_cmd->add_option("--set", overrides, "override a config key: table.key=value (repeatable)");
-  run_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)");
+  run_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
+      ->check(k_positive_steps);
 
   CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its checkpoint");
   resume_cmd->add_option("checkpoint", checkpoint_path, "the run's checkpoint.bin")->required()->check(CLI::ExistingFile);
   resume_cmd->add_option("--set", overrides, "run.steps, run.max_steps, run.threads or output.* (repeatable)");
-  resume_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)");
+  resume_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
+      ->check(k_positive_steps);
 
   CLI::App* export_cmd = app.add_subcommand("export", "write a scene (config or checkpoint) as LAMMPS data + input");
   export_cmd->add_option("source", export_source, "a TOML config (*.toml) or a checkpoint")->required()->check(CLI::ExistingFile);
   export_cmd->add_option("--to", export_to, "directory for data.scene and in.scene")->required();
-  export_cmd->add_option("--steps", export_steps, "steps the LAMMPS input runs");
+  export_cmd->add_option("--steps", export_steps, "steps the LAMMPS input runs")->check(k_positive_steps);
   export_cmd->add_option("--set", overrides, "override a config key (config sources only)");
 
   CLI::App* config_cmd = app.add_subcommand("config", "print the full configuration a run would use");
   config_cmd->add_option("config", config_path, "TOML config")->check(CLI::ExistingFile);
   config_cmd->add_option("--set", overrides, "override a config key: table.key=value (repeatable)");
 
-  CLI11_PARSE(app, argc, argv);
-  std::signal(SIGINT, request_stop);
-  std::signal(SIGTERM, request_stop);
+  // A command line CLI11 refuses is bad input: exit 1, as documented (CLI11's own codes are 100+).
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::Success& e) {  // --help, --version
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 1;
+  }
   try {
     if (*config_cmd) {
       std::printf("%s", to_toml(load_config(config_path, overrides)).c_str());
@@ -121,33 +185,27 @@ int main(int argc, char** argv) {
     }
     if (*run_cmd) {
       const ChuteConfig c = load_config(config_path, overrides);
-      return c.scene.dimension == 3 ? execute(ChuteRun<3>::start(c), stop_after) : execute(ChuteRun<2>::start(c), stop_after);
+      return with_dimension(c.scene.dimension, [&]<int Dim>() { return execute(ChuteRun<Dim>::start(c), stop_after); });
     }
-    if (*resume_cmd) {
-      return checkpoint_dimension(checkpoint_path) == 3 ? execute(ChuteRun<3>::resume(checkpoint_path, overrides), stop_after)
-                                                        : execute(ChuteRun<2>::resume(checkpoint_path, overrides), stop_after);
-    }
+    if (*resume_cmd)
+      return with_dimension(checkpoint_dimension(checkpoint_path), [&]<int Dim>() {
+        return execute(ChuteRun<Dim>::resume(checkpoint_path, overrides), stop_after);
+      });
     // export: a config (*.toml: its initial scene) or a checkpoint (its running state).
-    if (std::filesystem::path(export_source).extension() != ".toml") {
-      if (!overrides.empty()) throw std::invalid_argument("export: --set applies to config sources only");
-      if (checkpoint_dimension(export_source) == 3) {
-        const auto saved = read_checkpoint<3>(export_source);
-        export_state(saved.particles, saved.box, parse_chute_config(saved.config_toml, export_source), export_to, export_steps);
+    const bool from_checkpoint = std::filesystem::path(export_source).extension() != ".toml";
+    if (from_checkpoint && !overrides.empty()) throw std::invalid_argument("export: --set applies to config sources only");
+    const ChuteConfig c = from_checkpoint ? ChuteConfig{} : load_config(export_source, overrides);
+    return with_dimension(from_checkpoint ? checkpoint_dimension(export_source) : c.scene.dimension, [&]<int Dim>() {
+      if (from_checkpoint) {
+        const auto saved = read_checkpoint<Dim>(export_source);
+        export_state(saved.particles, saved.box, parse_chute_config(saved.config_toml, export_source), export_to,
+                     export_steps);
       } else {
-        const auto saved = read_checkpoint<2>(export_source);
-        export_state(saved.particles, saved.box, parse_chute_config(saved.config_toml, export_source), export_to, export_steps);
+        const ChuteScene<Dim> scene = make_chute_scene<Dim>(c.scene);
+        export_state(scene.particles, scene.box, c, export_to, export_steps);
       }
       return 0;
-    }
-    const ChuteConfig c = load_config(export_source, overrides);
-    if (c.scene.dimension == 3) {
-      const ChuteScene<3> scene = make_chute_scene<3>(c.scene);
-      export_state(scene.particles, scene.box, c, export_to, export_steps);
-    } else {
-      const ChuteScene<2> scene = make_chute_scene<2>(c.scene);
-      export_state(scene.particles, scene.box, c, export_to, export_steps);
-    }
-    return 0;
+    });
   } catch (const RunStateError& e) {
     std::fprintf(stderr, "\nchute: %s\n", e.what());
     return 3;

@@ -11,12 +11,18 @@
 #include <omp.h>
 #endif
 
+#include <nlohmann/json.hpp>
+
 #include "kernel/energy.hpp"
 #include "kernel/thread_range.hpp"
 #include "tools/chute/atomic_file.hpp"
+#include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
+#include "tools/chute/memory_budget.hpp"
 #include "tools/chute/progress_line.hpp"
+#include "tools/chute/state_guard.hpp"
+#include "tools/chute/thread_governor.hpp"
 #include "tools/chute/run_outputs.hpp"
 #include "tools/chute/vtu_writer.hpp"
 #include "tools/lammps_data.hpp"
@@ -39,7 +45,7 @@ SimulationSettings settings_for(const ChuteConfig& c) {
   s.body_force = BodyForce::chute(c.run.tilt_degrees);
   s.dt = c.run.dt;
   s.allow_unstable_dt = c.run.allow_unstable_dt;
-  s.integrator = c.run.integrator == IntegratorKind::gear3 ? Integrator::gear3 : Integrator::velocity_verlet;
+  s.integrator = c.run.integrator;
   s.neighbors.flow_frame = c.run.flow_frame;
   // The kernel's own guard checks every sample interval, inside the run, so that a bad state is
   // caught within sample_every steps of where it began.
@@ -98,6 +104,40 @@ void check_resume_overrides(const std::vector<std::string>& overrides) {
   }
 }
 
+// The particles of a loose scene: the flowing ones and the base (3D: a slab cut from a packing at
+// phi ~ 0.64; 2D: a row of touching disks).
+double expected_particles(const ChuteConfig& c) {
+  const SceneConfig& s = c.scene;
+  const double base = s.dimension == 3 ? s.length_x * s.length_y * s.base_thickness * 0.64 / (M_PI / 6.0)
+                                       : s.length_x / s.base_diameter;
+  return static_cast<double>(s.flowing) + base;
+}
+
+bool sets_key(const std::vector<std::string>& overrides, const std::string& key) {
+  for (const std::string& o : overrides)
+    if (o.substr(0, o.find('=')) == key) return true;
+  return false;
+}
+
+// The files that make a directory a run's: a fresh run refuses to overwrite them.
+constexpr const char* k_run_files[] = {"checkpoint.bin", "metadata.json", "timeseries.csv"};
+
+bool holds_run_files(const fs::path& dir) {
+  for (const char* f : k_run_files)
+    if (fs::exists(dir / f)) return true;
+  return false;
+}
+
+// What a run directory without a checkpoint still says about its run (for the warning on reuse).
+std::string leftover_status(const fs::path& dir) {
+  std::ifstream in(dir / "metadata.json");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto at = text.find("\"status\": \"");
+  if (at == std::string::npos) return "unknown";
+  const auto from = at + 11;
+  return text.substr(from, text.find('"', from) - from);
+}
+
 std::string describe(const ChuteSceneReport& r, int dim) {
   char text[256];
   std::snprintf(text, sizeof text, "%zu flowing on %zu base particles (%.3f per d%s, base top z = %.2f d), fill top z = %.1f d",
@@ -116,6 +156,7 @@ ChuteRun<Dim>::ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim
   const std::uint64_t per_window = config_.run.window_steps / config_.measure.sample_every;
   detector_ = SteadyStateDetector(per_window, config_.run.max_speed);
   detector_.set_stopped_flux(stopped_flux());
+  limits_ = chute_state_limits(p, base_area(), config_.run.dt);
 }
 
 // The base's area (3D) or length (2D): fluxes and slice densities are per unit of it.
@@ -137,11 +178,16 @@ template <int Dim>
 std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
   if (config.scene.dimension != Dim) throw std::logic_error("chute run of the wrong dimension");
   const fs::path dir = config.output.directory;
-  for (const char* held : {"checkpoint.bin", "metadata.json", "timeseries.csv"})
-    if (fs::exists(dir / held))
-      throw std::invalid_argument("output directory " + dir.string() + " already holds a run (" + held +
-                                  "); resume it with `chute resume " + (dir / "checkpoint.bin").string() +
-                                  "` or choose another output.directory");
+  if (fs::exists(dir / "checkpoint.bin"))
+    throw std::invalid_argument("output directory " + dir.string() + " already holds a run; resume it with `chute resume " +
+                                (dir / "checkpoint.bin").string() + "` or choose another output.directory");
+  if (holds_run_files(dir)) {
+    // Nothing can resume a run that never wrote a checkpoint (a bad state at the start, a kill
+    // before the first one): its leftovers are replaced by the new run's.
+    std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
+                 dir.string().c_str(), leftover_status(dir).c_str());
+    for (const char* f : {"metadata.json", "timeseries.csv", "config.toml", "profiles.csv"}) fs::remove(dir / f);
+  }
   use_threads(config);
   if (config.scene.start == StartKind::checkpoint) {
     // Another run's state as the start of a new one (a tilt sweep up and down, for hysteresis):
@@ -156,14 +202,18 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
     run->scene_description_ = "the state of " + config.scene.checkpoint + " (its step " +
                               std::to_string(saved.resumed.step) + ")";
+    run->check_starting_state();
     return run;
   }
+  if (config.scene.start == StartKind::loose) check_memory_for(expected_particles(config), k_simulation_bytes_per_particle,
+                                                               "scene.flowing = " + std::to_string(config.scene.flowing));
   ChuteScene<Dim> scene = make_chute_scene<Dim>(config.scene);
   fs::create_directories(dir);
   auto sim = std::make_unique<Simulation<Dim>>(std::move(scene.particles), scene.box, settings_for(config));
   std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
   run->scene_description_ = describe(scene.report, Dim);
   for (const std::string& w : scene.report.warnings) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
+  run->check_starting_state();
   return run;
 }
 
@@ -172,30 +222,92 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   check_resume_overrides(overrides);
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
   ChuteConfig config = parse_chute_config(saved.config_toml, checkpoint.string() + " (its stored config)", overrides);
+  if (config.scene.dimension != Dim)
+    throw CheckpointError(checkpoint, "its stored config says scene.dimension = " + std::to_string(config.scene.dimension) +
+                                          " but its header and particles are " + std::to_string(Dim) + "D");
+  // The run goes on where its checkpoint is, unless output.directory says elsewhere; the time
+  // series up to the checkpoint comes along from the checkpoint's directory.
+  const fs::path source_dir = checkpoint.has_parent_path() ? checkpoint.parent_path() : fs::path(".");
+  if (!sets_key(overrides, "output.directory")) config.output.directory = source_dir.string();
+  const fs::path target_dir = config.output.directory;
+  const bool elsewhere = !fs::exists(target_dir) || !fs::equivalent(target_dir, source_dir);
+  if (elsewhere) {
+    if (holds_run_files(target_dir))
+      throw std::invalid_argument("output directory " + target_dir.string() +
+                                  " already holds a run; choose another output.directory to resume into");
+    fs::create_directories(target_dir);
+  }
   use_threads(config);
   auto sim = std::make_unique<Simulation<Dim>>(std::move(saved.particles), saved.box, settings_for(config), saved.resumed);
   std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
   run->restore_driver_state(saved.driver_state);
-  // A finished fixed-length run resumed with more steps runs on; its averaging window is then the
-  // last average_steps of the new length, so the old averages are dropped.
-  if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->sim_->steps_done() < config.run.steps) {
-    run->phase_ = RunPhase::developing;
-    run->averaged_flux_.clear();
-    run->averager_ = SliceAverager();
-  }
   run->resumed_from_ = run->sim_->steps_done();
+  run->series_source_ = source_dir / "timeseries.csv";
   run->scene_description_ = "resumed from " + checkpoint.string() + " at step " + std::to_string(run->resumed_from_);
+  if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->resumed_from_ < config.run.steps)
+    run->extend();
+  run->check_starting_state();
   return run;
+}
+
+// A finished fixed-length run resumed with more steps runs on; its averaging window is then the
+// last average_steps of the new length, which must not begin before the step it resumes from.
+// The finished run's profiles are kept beside the new ones, under the step they end at.
+template <int Dim>
+void ChuteRun<Dim>::extend() {
+  const RunConfig& rc = config_.run;
+  const std::uint64_t now = sim_->steps_done();
+  if (rc.average_steps > 0 && rc.steps - rc.average_steps < now)
+    throw std::invalid_argument("resume: the run ended at step " + std::to_string(now) + "; to average its last " +
+                                std::to_string(rc.average_steps) + " steps run.steps must be at least " +
+                                std::to_string(now + rc.average_steps) + " (or set it to " + std::to_string(now) +
+                                " for no more steps)");
+  phase_ = RunPhase::developing;
+  averaged_flux_.clear();
+  averager_ = SliceAverager();
+  const fs::path old_profiles = fs::path(series_source_).parent_path() / "profiles.csv";
+  if (fs::exists(old_profiles) && fs::equivalent(old_profiles.parent_path(), directory()))
+    fs::rename(old_profiles, directory() / ("profiles_to_step_" + std::to_string(now) + ".csv"));
+  // The sample at this step was taken before the run finished; averaging begins here as it would
+  // have in a run of the new length.
+  if (rc.average_steps > 0 && rc.steps - rc.average_steps == now) begin_averaging();
+}
+
+// The kernel's guards and the driver's on the state a run starts from (a data file or a
+// checkpoint can hold what no run would reach).
+template <int Dim>
+void ChuteRun<Dim>::check_starting_state() {
+  try {
+    sim_->check_guards();
+  } catch (const SimulationFault& fault) {
+    const FaultReport& r = fault.report();
+    if (r.kind != FaultReport::Kind::overlap) throw RunStateError("the starting state: " + std::string(fault.what()));
+    char text[256];
+    std::snprintf(text, sizeof text, "the starting state has an overlap of %.6g of the contact diameter between particle ids %u and %u, above measure.overlap_guard = %g",
+                  r.value, r.first.value, r.second.value, config_.measure.overlap_guard);
+    throw RunStateError(text);
+  }
+  if (const auto bad = find_impossible_particle(sim_->particles(), limits_))
+    throw RunStateError("the starting state: " + *bad);
+}
+
+template <int Dim>
+std::string ChuteRun<Dim>::fault_epilogue() const {
+  return fs::exists(directory() / "checkpoint.bin") ? "; the last good checkpoint is kept"
+                                                    : "; no checkpoint was written before it (`chute run` starts it afresh)";
 }
 
 template <int Dim>
 RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
   const RunConfig& rc = config_.run;
   const std::uint64_t every = config_.measure.sample_every;
-  TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_);
-  if (resumed_from_ == 0) write_file_atomically(directory() / "config.toml", to_toml(config_));
+  TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_, series_source_, mobile_);
+  for (const std::string& w : series.warnings()) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
+  if (resumed_from_ == 0 || !fs::exists(directory() / "config.toml"))
+    write_file_atomically(directory() / "config.toml", to_toml(config_));
   const std::uint64_t last_step = rc.mode == RunMode::fixed ? rc.steps : rc.max_steps;
   ProgressLine progress(config_.output.progress_every, sim_->steps_done());
+  ThreadGovernor governor(max_threads(), "chute");
   write_metadata(summarize(false), "running");
   while (phase_ != RunPhase::done) {
     if (stop.load()) {
@@ -209,6 +321,7 @@ RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_
       phase_ = RunPhase::done;
       break;
     }
+    governor.between_batches();
     try {
       sim_->run(std::min(every, last_step - sim_->steps_done()));
     } catch (const SimulationFault& fault) {
@@ -216,7 +329,12 @@ RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_
       write_metadata(summarize(false), "failed");
       const bool overlap = fault.report().kind == FaultReport::Kind::overlap;
       throw RunStateError(std::string(fault.what()) + (overlap ? " (measure.overlap_guard sets the limit)" : "") +
-                          "; the last good checkpoint is kept");
+                          fault_epilogue());
+    }
+    if (const auto bad = find_impossible_particle(sim_->particles(), limits_)) {
+      progress.finish();
+      write_metadata(summarize(false), "failed");
+      throw RunStateError(*bad + " at step " + std::to_string(sim_->steps_done()) + fault_epilogue());
     }
     bool end_now = false;
     sample(end_now);
@@ -230,7 +348,7 @@ RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_
         phase_ != RunPhase::done && config_.output.checkpoint_every > 0 && step % config_.output.checkpoint_every == 0;
     if (scheduled) write_checkpoint_now();
     if (config_.output.snapshot_every > 0 && step % config_.output.snapshot_every == 0) write_snapshot();
-    progress.update(step, last_step, sim_->time(), row.kinetic_translational / mobile_,
+    progress.update(step, last_step, sim_->time(), row.kinetic_per_particle,
                     std::string(phase_ == RunPhase::averaging ? "averaging, " : "") + detector_.describe());
     if (stop_after_step > 0 && step >= stop_after_step && phase_ != RunPhase::done) {
       progress.finish();
@@ -274,7 +392,8 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   for (std::size_t i = 0; i < p.size(); ++i) momentum_x += p.frozen[i] ? 0.0 : p.mass[i] * p.vel_x[i];
   // Mass flux per unit width: the integral of rho v_x over z, i.e. total x momentum per base area.
   const double flux = momentum_x / base_area();
-  last_row_ = {step, sim_->time(), ke.translational, ke.rotational, flux, sim_->contacts().touching_count(), max_overlap_, 0.0};
+  last_row_ = {step,          sim_->time(), ke.translational, ke.rotational, ke.translational / mobile_, flux,
+               sim_->contacts().touching_count(), max_overlap_, 0.0};
   detector_.add(ke.translational / mobile_, flux);
   if (phase_ == RunPhase::averaging) {
     averaged_flux_.push_back(flux);
@@ -329,7 +448,10 @@ void ChuteRun<Dim>::write_snapshot() {
   fs::create_directories(dir);
   char name[32];
   std::snprintf(name, sizeof name, "step_%012llu", static_cast<unsigned long long>(sim_->steps_done()));
-  if (config_.output.snapshot_vtu) write_vtu(dir / (std::string(name) + ".vtu"), sim_->particles(), sim_->time());
+  if (config_.output.snapshot_vtu) {
+    write_vtu(dir / (std::string(name) + ".vtu"), sim_->particles(), sim_->time());
+    write_pvd_series(dir, config_.run.dt);
+  }
   if (config_.output.snapshot_dump)
     write_lammps_dump((dir / (std::string(name) + ".dump")).string(), as_three_dimensional(sim_->particles()), sim_->box(),
                       sim_->steps_done());
@@ -350,8 +472,9 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
   if (averager_.complete()) {
     const Profiles profiles = averager_.result();
     const ProfileColumn& phi = profiles.column("phi");
-    const double peak = *std::max_element(phi.mean.begin(), phi.mean.end(),
-                                          [](double a, double b) { return !(a >= b) && std::isfinite(b); });
+    double peak = 0.0;
+    for (double v : phi.mean)
+      if (std::isfinite(v)) peak = std::max(peak, v);
     for (std::size_t k = 0; k < phi.mean.size(); ++k)
       if (std::isfinite(phi.mean[k]) && phi.mean[k] >= 0.5 * peak) s.surface_height = profiles.z[k];
     // Bulk: clear of the base's layering and of the loose surface layer (5-8 d thick, the paper).
@@ -368,16 +491,9 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     s.xx_ratio = profiles.bulk_ratio("sigma_xx", "sigma_zz", lo, hi);
     s.yy_ratio = profiles.bulk_ratio("sigma_yy", "sigma_zz", lo, hi);
     s.surface_vx = profiles.bulk("v_x", s.surface_height - 1.0, s.surface_height);
-    const std::size_t blocks = config_.measure.blocks, per = averaged_flux_.size() / blocks;
-    std::vector<double> means(blocks, 0.0);
-    for (std::size_t b = 0; b < blocks; ++b) {
-      for (std::size_t k = b * per; k < (b + 1) * per; ++k) means[b] += averaged_flux_[k];
-      means[b] /= static_cast<double>(std::max<std::size_t>(per, 1));
-    }
-    for (double m : means) s.flux += m / static_cast<double>(blocks);
-    double squares = 0.0;
-    for (double m : means) squares += (m - s.flux) * (m - s.flux);
-    s.flux_error = std::sqrt(squares / static_cast<double>(blocks * (blocks - 1)));
+    const MeanAndError flux = block_mean(averaged_flux_, config_.measure.blocks);
+    s.flux = flux.mean;
+    s.flux_error = flux.error;
   }
   switch (s.flow) {
     case FlowState::stopped: s.verdict = "the flow stopped: the tilt is below the angle of repose"; break;
@@ -403,44 +519,47 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
 
 template <int Dim>
 void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& status) const {
-  JsonObject summary;
-  summary.add("flow_state", flow_state_name(s.flow))
-      .add("verdict", s.verdict)
-      .add("steps", s.steps)
-      .add("steady_at_step", s.steady_at_step)
-      .add("base_top", s.base_top)
-      .add("surface_height", s.surface_height)
-      .add("bulk_packing_fraction", s.bulk_phi.mean)
-      .add("bulk_packing_fraction_error", s.bulk_phi.error)
-      .add("surface_velocity", s.surface_vx.mean)
-      .add("surface_velocity_error", s.surface_vx.error)
-      .add("bulk_from_z", s.bulk_low)
-      .add("bulk_to_z", s.bulk_high)
-      .add("bulk_sigma_xz_over_sigma_zz", s.shear_ratio.mean)
-      .add("bulk_sigma_xz_over_sigma_zz_error", s.shear_ratio.error)
-      .add("bulk_normal_stress_anomaly", s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : std::nan(""))
-      .add("bulk_normal_stress_anomaly_error", s.xx_ratio.error)
-      .add("bulk_sigma_yy_over_sigma_zz", s.yy_ratio.mean)
-      .add("bulk_sigma_yy_over_sigma_zz_error", s.yy_ratio.error)
-      .add("averaged_from_step", s.averaged_from_step)
-      .add("mass_flux", s.flux)
-      .add("mass_flux_error", s.flux_error)
-      .add("steps_per_second", s.steps_per_second);
-  JsonObject meta;
-  meta.add("program", "chute (dem_chute)")
-      .add("version", DEM_VERSION)
-      .add("commit", DEM_GIT_COMMIT)
-      .add("status", status)
-      .add("dimension", Dim)
-      .add("tilt_degrees", config_.run.tilt_degrees)
-      .add("particles", static_cast<std::uint64_t>(sim_->particles().size()))
-      .add("threads", max_threads())
-      .add("neighbor_builds", static_cast<std::uint64_t>(sim_->neighbors().builds()))
-      .add("machine", machine_description())
-      .add("scene", scene_description_)
-      .add_object("summary", summary)
-      .add("config", to_toml(config_));
-  write_file_atomically(directory() / "metadata.json", meta.text() + "\n");
+  // Unmeasured values are NaN in the summary and null here (nlohmann writes a NaN as null).
+  auto step_or_null = [](std::uint64_t step) { return step > 0 ? nlohmann::json(step) : nlohmann::json(nullptr); };
+  nlohmann::ordered_json summary;
+  summary["flow_state"] = flow_state_name(s.flow);
+  summary["verdict"] = s.verdict;
+  summary["steps"] = s.steps;
+  summary["steady_at_step"] = step_or_null(s.steady_at_step);
+  summary["base_top"] = s.base_top;
+  summary["surface_height"] = s.surface_height;
+  summary["bulk_packing_fraction"] = s.bulk_phi.mean;
+  summary["bulk_packing_fraction_error"] = s.bulk_phi.error;
+  summary["surface_velocity"] = s.surface_vx.mean;
+  summary["surface_velocity_error"] = s.surface_vx.error;
+  summary["bulk_from_z"] = s.bulk_low;
+  summary["bulk_to_z"] = s.bulk_high;
+  summary["bulk_sigma_xz_over_sigma_zz"] = s.shear_ratio.mean;
+  summary["bulk_sigma_xz_over_sigma_zz_error"] = s.shear_ratio.error;
+  summary["bulk_normal_stress_anomaly"] = s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : k_unmeasured;
+  summary["bulk_normal_stress_anomaly_error"] = s.xx_ratio.error;
+  summary["bulk_sigma_yy_over_sigma_zz"] = s.yy_ratio.mean;
+  summary["bulk_sigma_yy_over_sigma_zz_error"] = s.yy_ratio.error;
+  summary["averaged_from_step"] = step_or_null(s.averaged_from_step);
+  summary["mass_flux"] = s.flux;
+  summary["mass_flux_error"] = s.flux_error;
+  summary["steps_per_second"] = s.steps_per_second;
+  nlohmann::ordered_json meta;
+  meta["program"] = "chute (dem_chute)";
+  meta["version"] = DEM_VERSION;
+  meta["commit"] = DEM_GIT_COMMIT;
+  meta["status"] = status;
+  meta["dimension"] = Dim;
+  meta["tilt_degrees"] = config_.run.tilt_degrees;
+  meta["particles"] = sim_->particles().size();
+  meta["threads"] = max_threads();
+  meta["neighbor_builds"] = sim_->neighbors().builds();
+  meta["machine"] = machine_description();
+  meta["scene"] = scene_description_;
+  meta["summary"] = summary;
+  meta["units"] = run_output_units(Dim);
+  meta["config"] = to_toml(config_);
+  write_file_atomically(directory() / "metadata.json", meta.dump(2) + "\n");
 }
 
 template <int Dim>

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -19,26 +20,32 @@
 #include "tools/chute/chute_config.hpp"
 #include "tools/chute/run_outputs.hpp"
 #include "tools/chute/slice_profiles.hpp"
+#include "tools/chute/state_guard.hpp"
 #include "tools/chute/steady_state.hpp"
 
 namespace dem {
 
 enum class RunPhase { developing, averaging, done };
 
+inline constexpr double k_unmeasured = std::numeric_limits<double>::quiet_NaN();
+
 // What a finished (or stopped) run says.
 struct RunSummary {
   FlowState flow = FlowState::developing;
   bool interrupted = false;
   bool steady_reached = false;
+  // Values the run did not measure (no averaging window, no steady state) are NaN, or 0 for the
+  // steps; metadata.json writes them as null.
   std::uint64_t steps = 0, steady_at_step = 0;
-  double base_top = 0.0, surface_height = 0.0;
-  BulkValue bulk_phi{0.0, 0.0, 0}, surface_vx{0.0, 0.0, 0};
+  double base_top = 0.0, surface_height = k_unmeasured;
+  BulkValue bulk_phi{k_unmeasured, k_unmeasured, 0}, surface_vx{k_unmeasured, k_unmeasured, 0};
   // Bulk stress ratios, block by block: sigma_xz/sigma_zz (tan(theta) in steady flow),
   // sigma_xx/sigma_zz (1 + the normal stress anomaly), sigma_yy/sigma_zz (3D).
-  BulkValue shear_ratio{0.0, 0.0, 0}, xx_ratio{0.0, 0.0, 0}, yy_ratio{0.0, 0.0, 0};
-  double bulk_low = 0.0, bulk_high = 0.0;
-  std::uint64_t averaged_from_step = 0;
-  double flux = 0.0, flux_error = 0.0;
+  BulkValue shear_ratio{k_unmeasured, k_unmeasured, 0}, xx_ratio{k_unmeasured, k_unmeasured, 0},
+      yy_ratio{k_unmeasured, k_unmeasured, 0};
+  double bulk_low = k_unmeasured, bulk_high = k_unmeasured;
+  std::uint64_t averaged_from_step = 0;  // 0: no averaging window
+  double flux = k_unmeasured, flux_error = k_unmeasured;
   double steps_per_second = 0.0;
   std::string verdict;  // one sentence on what the flow did
 };
@@ -70,6 +77,9 @@ class ChuteRun {
  private:
   ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim);
   void sample(bool& stop_now);
+  void extend();
+  void check_starting_state();
+  std::string fault_epilogue() const;
   void begin_averaging();
   double base_area() const;
   double stopped_flux() const;
@@ -94,6 +104,8 @@ class ChuteRun {
   double max_overlap_ = 0.0;
   TimeSeriesRow last_row_{};
   std::uint64_t resumed_from_ = 0;
+  std::filesystem::path series_source_;  // a resumed run's earlier time series
+  StateLimits limits_;
 };
 
 extern template class ChuteRun<2>;

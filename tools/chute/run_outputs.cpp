@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 #include <sstream>
+#include <optional>
 #include <stdexcept>
 
 #include "tools/chute/atomic_file.hpp"
@@ -18,7 +19,13 @@ std::string number_text(double v) {
 }
 
 constexpr const char* k_series_header =
-    "step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second";
+    "step,time,kinetic_translational,kinetic_rotational,kinetic_per_particle,mass_flux,contacts,max_overlap,"
+    "steps_per_second";
+constexpr std::size_t k_series_columns = 9;
+constexpr const char* k_series_preamble =
+    "# chute time series, one row per sample; units: step, time in t_0 = sqrt(d/g), energies in m g d "
+    "(totals over mobile particles; kinetic_per_particle is the translational one per mobile particle), "
+    "mass_flux per unit width (m/(d t_0); m/t_0 in 2D), max_overlap in d, steps_per_second of the wall clock\n";
 
 }  // namespace
 
@@ -40,91 +47,119 @@ void write_profiles_csv(const std::filesystem::path& file, const Profiles& profi
   write_file_atomically(file, o.str());
 }
 
-TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t keep_until_step) : file_(file) {
+namespace {
+
+std::vector<std::string> split_fields(const std::string& line) {
+  std::vector<std::string> fields;
+  std::string field;
+  std::istringstream in(line);
+  while (std::getline(in, field, ',')) fields.push_back(field);
+  if (!line.empty() && line.back() == ',') fields.emplace_back();
+  return fields;
+}
+
+// A field that is a whole number (an unsigned step or count), or a whole decimal number.
+bool is_count(const std::string& f) {
+  return !f.empty() && f.find_first_not_of("0123456789") == std::string::npos && f.size() < 20;
+}
+bool is_number(const std::string& f) {
+  if (f == "nan") return true;
+  char* end = nullptr;
+  std::strtod(f.c_str(), &end);
+  return !f.empty() && end == f.c_str() + f.size();
+}
+
+// The row in today's columns, or nothing when `fields` is not a whole row of either layout. The
+// older layout lacks kinetic_per_particle (column 5), derived from the total and the mobile count.
+std::optional<std::string> whole_row(const std::vector<std::string>& fields, double mobile_particles) {
+  const bool old_layout = fields.size() == k_series_columns - 1;
+  if (fields.size() != k_series_columns && !old_layout) return std::nullopt;
+  for (std::size_t k = 0; k < fields.size(); ++k) {
+    const bool count = k == 0 || k == (old_layout ? 5u : 6u);
+    if (count ? !is_count(fields[k]) : !is_number(fields[k])) return std::nullopt;
+  }
+  std::string row;
+  for (std::size_t k = 0; k < fields.size(); ++k) {
+    if (old_layout && k == 4) row += number_text(std::strtod(fields[2].c_str(), nullptr) / mobile_particles) + ',';
+    row += fields[k] + (k + 1 < fields.size() ? "," : "");
+  }
+  return row;
+}
+
+}  // namespace
+
+TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t keep_until_step,
+                               const std::filesystem::path& source, double mobile_particles)
+    : file_(file) {
   if (keep_until_step > 0) {
     // Keep the header and the rows up to the checkpoint; the resumed run writes the rest again.
-    std::ifstream in(file);
-    if (!in) throw std::runtime_error("time series " + file.string() + ": cannot read it to resume");
+    const std::filesystem::path from = source.empty() ? file : source;
+    std::ifstream in(from);
     std::ostringstream kept;
-    std::string line;
-    while (std::getline(in, line)) {
-      if (!line.empty() && line[0] != 's') {
-        const std::uint64_t step = std::stoull(line.substr(0, line.find(',')));
-        if (step > keep_until_step) break;
-      }
-      kept << line << '\n';
+    kept << k_series_preamble << k_series_header << '\n';
+    if (!in) {
+      warnings_.push_back("time series " + from.string() + " cannot be read: " + file.string() +
+                          " starts again at step " + std::to_string(keep_until_step));
     }
+    std::string line;
+    std::size_t dropped = 0, line_number = 0;
+    while (std::getline(in, line)) {
+      ++line_number;
+      if (line.empty() || line[0] == '#' || line.rfind("step,", 0) == 0) continue;
+      const std::optional<std::string> row = whole_row(split_fields(line), mobile_particles);
+      if (!row) {
+        ++dropped;
+        continue;
+      }
+      if (std::stoull(row->substr(0, row->find(','))) > keep_until_step) break;
+      kept << *row << '\n';
+    }
+    if (dropped > 0)
+      warnings_.push_back("time series " + from.string() + ": dropped " + std::to_string(dropped) +
+                          " rows that are not whole rows (a cut write or damage)");
     write_file_atomically(file, kept.str());
     out_.open(file, std::ios::app);
   } else {
     out_.open(file, std::ios::trunc);
-    out_ << k_series_header << '\n';
+    out_ << k_series_preamble << k_series_header << '\n';
   }
   if (!out_) throw std::runtime_error("time series " + file.string() + ": cannot open it for writing");
 }
 
 void TimeSeriesFile::append(const TimeSeriesRow& r) {
   out_ << r.step << ',' << number_text(r.time) << ',' << number_text(r.kinetic_translational) << ','
-       << number_text(r.kinetic_rotational) << ',' << number_text(r.mass_flux) << ',' << r.contacts << ','
-       << number_text(r.max_overlap) << ',' << number_text(r.steps_per_second) << '\n';
+       << number_text(r.kinetic_rotational) << ',' << number_text(r.kinetic_per_particle) << ','
+       << number_text(r.mass_flux) << ',' << r.contacts << ',' << number_text(r.max_overlap) << ','
+       << number_text(r.steps_per_second) << '\n';
   out_.flush();
   if (!out_) throw std::runtime_error("time series " + file_.string() + ": write failed");
 }
 
-std::string json_quote(const std::string& text) {
-  std::string q = "\"";
-  for (char c : text) {
-    switch (c) {
-      case '"': q += "\\\""; break;
-      case '\\': q += "\\\\"; break;
-      case '\n': q += "\\n"; break;
-      case '\t': q += "\\t"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20) {
-          char escaped[8];
-          std::snprintf(escaped, sizeof escaped, "\\u%04x", c);
-          q += escaped;
-        } else {
-          q += c;
-        }
-    }
-  }
-  return q + "\"";
-}
-
-JsonObject& JsonObject::add(const std::string& key, const std::string& text) {
-  fields_.emplace_back(key, json_quote(text));
-  return *this;
-}
-
-JsonObject& JsonObject::add(const std::string& key, double number) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.17g", number);
-  fields_.emplace_back(key, std::isfinite(number) ? text : "null");
-  return *this;
-}
-
-JsonObject& JsonObject::add(const std::string& key, std::uint64_t number) {
-  fields_.emplace_back(key, std::to_string(number));
-  return *this;
-}
-
-JsonObject& JsonObject::add(const std::string& key, bool flag) {
-  fields_.emplace_back(key, flag ? "true" : "false");
-  return *this;
-}
-
-JsonObject& JsonObject::add_object(const std::string& key, const JsonObject& object) {
-  fields_.emplace_back(key, object.text(1));
-  return *this;
-}
-
-std::string JsonObject::text(int indent) const {
-  const std::string pad(2 * static_cast<std::size_t>(indent + 1), ' '), close(2 * static_cast<std::size_t>(indent), ' ');
-  std::string out = "{\n";
-  for (std::size_t k = 0; k < fields_.size(); ++k)
-    out += pad + json_quote(fields_[k].first) + ": " + fields_[k].second + (k + 1 < fields_.size() ? ",\n" : "\n");
-  return out + close + "}";
+nlohmann::ordered_json run_output_units(int dimension) {
+  const std::string per_width = dimension == 3 ? "m / (d t_0) (per unit width)" : "m / t_0";
+  nlohmann::ordered_json series;
+  series["step"] = "steps";
+  series["time"] = "t_0 = sqrt(d / g)";
+  series["kinetic_translational"] = "m g d (sum over mobile particles)";
+  series["kinetic_rotational"] = "m g d (sum over mobile particles)";
+  series["kinetic_per_particle"] = "m g d (translational, per mobile particle)";
+  series["mass_flux"] = per_width;
+  series["contacts"] = "touching pairs";
+  series["max_overlap"] = "d";
+  series["steps_per_second"] = "steps / s (wall clock)";
+  nlohmann::ordered_json summary;
+  summary["base_top"] = summary["surface_height"] = summary["bulk_from_z"] = summary["bulk_to_z"] = "d";
+  summary["bulk_packing_fraction"] = "1";
+  summary["surface_velocity"] = "sqrt(g d)";
+  summary["bulk_sigma_xz_over_sigma_zz"] = summary["bulk_normal_stress_anomaly"] =
+      summary["bulk_sigma_yy_over_sigma_zz"] = "1";
+  summary["mass_flux"] = per_width;
+  summary["steps_per_second"] = "steps / s (wall clock)";
+  nlohmann::ordered_json units;
+  units["timeseries.csv"] = series;
+  units["summary"] = summary;
+  units["tilt_degrees"] = "degrees";
+  return units;
 }
 
 }  // namespace dem

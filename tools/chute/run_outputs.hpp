@@ -10,6 +10,8 @@
 #include <utility>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "tools/chute/slice_profiles.hpp"
 
 namespace dem {
@@ -20,39 +22,30 @@ void write_profiles_csv(const std::filesystem::path& file, const Profiles& profi
 
 struct TimeSeriesRow {
   std::uint64_t step;
-  double time, kinetic_translational, kinetic_rotational, mass_flux;
+  double time, kinetic_translational, kinetic_rotational, kinetic_per_particle, mass_flux;
   std::size_t contacts;
   double max_overlap, steps_per_second;
 };
 
 class TimeSeriesFile {
  public:
-  // Opens `file` for appending. A fresh run (keep_until_step = 0) starts it with its header; a
-  // resumed run keeps the rows up to keep_until_step and drops any written after its checkpoint.
-  TimeSeriesFile(const std::filesystem::path& file, std::uint64_t keep_until_step);
+  // Opens `file` for appending. A fresh run (keep_until_step = 0) starts it with its header. A
+  // resumed run takes the rows up to keep_until_step from `source` (the same file, or the one in
+  // the directory it was resumed from) and drops any written after its checkpoint; a row that does
+  // not read as a whole row (a write cut short, a damaged file) is dropped with a warning, and a
+  // file from before the per-particle energy column gets it from `mobile_particles`.
+  TimeSeriesFile(const std::filesystem::path& file, std::uint64_t keep_until_step,
+                 const std::filesystem::path& source = {}, double mobile_particles = 1.0);
   void append(const TimeSeriesRow& row);
+  const std::vector<std::string>& warnings() const { return warnings_; }
 
  private:
   std::filesystem::path file_;
   std::ofstream out_;
+  std::vector<std::string> warnings_;
 };
 
-// A JSON object of string, number and boolean fields, written in the given order.
-class JsonObject {
- public:
-  JsonObject& add(const std::string& key, const std::string& text);
-  JsonObject& add(const std::string& key, const char* text) { return add(key, std::string(text)); }
-  JsonObject& add(const std::string& key, double number);
-  JsonObject& add(const std::string& key, std::uint64_t number);
-  JsonObject& add(const std::string& key, int number) { return add(key, static_cast<double>(number)); }
-  JsonObject& add(const std::string& key, bool flag);
-  JsonObject& add_object(const std::string& key, const JsonObject& object);
-  std::string text(int indent = 0) const;
-
- private:
-  std::vector<std::pair<std::string, std::string>> fields_;  // key, JSON value
-};
-
-std::string json_quote(const std::string& text);
+// The units of every time-series column and summary value (metadata.json's "units").
+nlohmann::ordered_json run_output_units(int dimension);
 
 }  // namespace dem

@@ -1,5 +1,7 @@
 #include "tools/chute/slice_profiles.hpp"
 
+#include "tools/chute/block_statistics.hpp"
+
 #include <cstdlib>
 #include <limits>
 #include <sstream>
@@ -10,24 +12,10 @@ namespace {
 
 constexpr double k_nan = std::numeric_limits<double>::quiet_NaN();
 
-// Mean and standard error of the finite values (a slice empty in some block has no value there).
 void mean_and_error(const std::vector<double>& values, double& mean, double& error) {
-  double sum = 0.0;
-  std::size_t count = 0;
-  for (double v : values)
-    if (std::isfinite(v)) {
-      sum += v;
-      ++count;
-    }
-  mean = count ? sum / static_cast<double>(count) : k_nan;
-  if (count < 2) {
-    error = k_nan;
-    return;
-  }
-  double squares = 0.0;
-  for (double v : values)
-    if (std::isfinite(v)) squares += (v - mean) * (v - mean);
-  error = std::sqrt(squares / (static_cast<double>(count) * static_cast<double>(count - 1)));
+  const MeanAndError m = dem::mean_and_error(values);
+  mean = m.mean;
+  error = m.error;
 }
 
 double ratio(double a, double b) { return b > 0.0 ? a / b : k_nan; }

@@ -87,7 +87,8 @@ class SliceAverager {
   SliceAverager(SliceLayout layout, std::size_t blocks, std::uint64_t samples_per_block);
 
   const SliceLayout& layout() const { return layout_; }
-  bool complete() const { return finished_.size() == blocks_; }
+  // An averager that was never laid out (no averaging window) has nothing to report.
+  bool complete() const { return blocks_ > 0 && finished_.size() == blocks_; }
   std::uint64_t samples() const;
 
   // Adds the current state as one sample to the open block.

@@ -1,5 +1,7 @@
 #include "tools/chute/steady_state.hpp"
 
+#include "tools/chute/block_statistics.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -8,22 +10,6 @@
 
 namespace dem {
 namespace {
-
-// Mean of the samples and the standard error of that mean from `blocks` equal blocks.
-void block_mean(const std::vector<double>& x, std::size_t blocks, double& mean, double& error) {
-  const std::size_t per_block = x.size() / blocks;
-  std::vector<double> means(blocks, 0.0);
-  for (std::size_t b = 0; b < blocks; ++b) {
-    for (std::size_t k = b * per_block; k < (b + 1) * per_block; ++k) means[b] += x[k];
-    means[b] /= static_cast<double>(per_block);
-  }
-  mean = 0.0;
-  for (double m : means) mean += m;
-  mean /= static_cast<double>(blocks);
-  double squares = 0.0;
-  for (double m : means) squares += (m - mean) * (m - mean);
-  error = std::sqrt(squares / (static_cast<double>(blocks) * static_cast<double>(blocks - 1)));
-}
 
 bool flat(double a, double a_error, double b, double b_error) {
   const double allowed = std::max(3.0 * std::hypot(a_error, b_error), 1e-3 * std::max(std::abs(a), std::abs(b)));
@@ -84,8 +70,11 @@ void SteadyStateDetector::add(double energy_per_particle, double flux) {
 
 void SteadyStateDetector::close_window() {
   Window w;
-  block_mean(energy_, blocks_per_window_, w.energy, w.energy_error);
-  block_mean(flux_, blocks_per_window_, w.flux, w.flux_error);
+  const MeanAndError energy = block_mean(energy_, blocks_per_window_), flux = block_mean(flux_, blocks_per_window_);
+  w.energy = energy.mean;
+  w.energy_error = energy.error;
+  w.flux = flux.mean;
+  w.flux_error = flux.error;
   windows_.push_back(w);
   energy_.clear();
   flux_.clear();

@@ -182,4 +182,25 @@ void write_vtu(const std::filesystem::path& path, const ParticleColumns<Dim>& p,
 template void write_vtu<2>(const std::filesystem::path&, const ParticleColumns<2>&, double, VtuEncoding);
 template void write_vtu<3>(const std::filesystem::path&, const ParticleColumns<3>&, double, VtuEncoding);
 
+void write_pvd_series(const std::filesystem::path& directory, double dt) {
+  std::vector<std::pair<unsigned long long, std::string>> snapshots;
+  for (const auto& entry : std::filesystem::directory_iterator(directory)) {
+    const std::string name = entry.path().filename().string();
+    unsigned long long step = 0;
+    char tail = 0;
+    if (entry.path().extension() == ".vtu" && std::sscanf(name.c_str(), "step_%llu.vt%c", &step, &tail) == 2)
+      snapshots.emplace_back(step, name);
+  }
+  std::sort(snapshots.begin(), snapshots.end());
+  std::string text = "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n  <Collection>\n";
+  char line[256];
+  for (const auto& [step, name] : snapshots) {
+    std::snprintf(line, sizeof line, "    <DataSet timestep=\"%.17g\" part=\"0\" file=\"%s\"/>\n",
+                  static_cast<double>(step) * dt, name.c_str());
+    text += line;
+  }
+  text += "  </Collection>\n</VTKFile>\n";
+  write_file_atomically(directory / "series.pvd", text);
+}
+
 }  // namespace dem

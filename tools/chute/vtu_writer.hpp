@@ -27,4 +27,9 @@ template <int Dim>
 void write_vtu(const std::filesystem::path& path, const ParticleColumns<Dim>& particles, double time,
                VtuEncoding encoding = VtuEncoding::binary);
 
+// Writes `directory`/series.pvd atomically: a ParaView collection of every step_<N>.vtu in the
+// directory, in step order, each at time N * dt, so that ParaView opens a run's snapshots as one
+// time series. Called after each snapshot; a resumed run's rewritten snapshots keep their names.
+void write_pvd_series(const std::filesystem::path& directory, double dt);
+
 }  // namespace dem

@@ -1,0 +1,117 @@
+// Dropping to one thread while another process holds a core, and going back when it is free.
+//
+// A step of N threads meets at barriers several times; when another process runs on one of the
+// cores, the thread that shares it is descheduled for whole time slices and every barrier waits
+// for it: a 2-thread run falls far below a 1-thread one (waiting that sleeps instead of spinning
+// only softens it). Results do not depend on the thread count (every particle sums its contact
+// shares in pair order whatever the count), so the driver may change it between batches of steps.
+//
+// Every half second of wall time it compares the machine's busy time (/proc/stat, all cores) with
+// its own CPU time (getrusage): when other processes used more than half a core, the next batches
+// run on one thread; on one thread, when a whole core (less 10 %) stayed idle for two periods in a
+// row, they run on the team size the run began with again. Each switch is said on stderr.
+// DEM_FIXED_THREADS=1 in the environment turns this off.
+#pragma once
+
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <string>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace dem {
+
+struct CoreUse {
+  double wall = 0.0;    // seconds of the period
+  double busy = 0.0;    // core-seconds the whole machine was busy
+  double ours = 0.0;    // core-seconds this process used
+  int cores = 1;
+};
+
+// The team size for the next period, given the one just used (`now`), the one the run began with
+// (`full`), what the period measured and how many periods in a row a core was found idle.
+inline int next_team_size(int now, int full, const CoreUse& use, int& idle_periods) {
+  if (use.wall <= 0.0) return now;
+  const double others = (use.busy - use.ours) / use.wall;              // cores other processes held
+  const double idle = (use.cores * use.wall - use.busy) / use.wall;    // cores nobody used
+  if (now > 1) {
+    idle_periods = 0;
+    return others > 0.5 ? 1 : now;
+  }
+  idle_periods = idle > 0.9 * (full - 1) ? idle_periods + 1 : 0;
+  return idle_periods >= 2 ? full : now;
+}
+
+class ThreadGovernor {
+ public:
+  static constexpr double k_period_seconds = 0.5;
+
+  // `full`: the team size the run was given (1: nothing to govern).
+  explicit ThreadGovernor(int full, std::string program)
+      : full_(full), now_(full), program_(std::move(program)) {
+    const char* fixed = std::getenv("DEM_FIXED_THREADS");
+    enabled_ = full > 1 && !(fixed && std::string(fixed) == "1") && read(last_);
+    cores_ = static_cast<int>(::sysconf(_SC_NPROCESSORS_ONLN));
+  }
+
+  // Between batches of steps: at the end of each period, maybe a new team size (applied here).
+  void between_batches() {
+    if (!enabled_ || wall_now() - last_.wall < k_period_seconds) return;  // a clock read; /proc/stat only per period
+    Sample s;
+    if (!read(s)) return;
+    const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_};
+    last_ = s;
+    const int next = next_team_size(now_, full_, use, idle_periods_);
+    if (next == now_) return;
+    if (next < now_)
+      std::fprintf(stderr, "\n%s: other processes hold %.1f of %d cores: running on 1 thread until a core is free\n",
+                   program_.c_str(), (use.busy - use.ours) / use.wall, cores_);
+    else
+      std::fprintf(stderr, "\n%s: a core is free again: back to %d threads\n", program_.c_str(), next);
+    now_ = next;
+#ifdef _OPENMP
+    omp_set_num_threads(now_);
+#endif
+  }
+
+  int threads() const { return now_; }
+
+ private:
+  struct Sample {
+    double wall = 0.0, busy = 0.0, ours = 0.0;
+  };
+
+  static double wall_now() {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  }
+
+  static bool read(Sample& s) {
+    std::ifstream stat("/proc/stat");
+    std::string cpu;
+    double user, nice, system, idle, iowait, irq, softirq, steal;
+    if (!(stat >> cpu >> user >> nice >> system >> idle >> iowait >> irq >> softirq >> steal) || cpu != "cpu")
+      return false;
+    const double tick = 1.0 / static_cast<double>(::sysconf(_SC_CLK_TCK));
+    s.busy = (user + nice + system + irq + softirq + steal) * tick;
+    rusage r{};
+    ::getrusage(RUSAGE_SELF, &r);
+    s.ours = static_cast<double>(r.ru_utime.tv_sec + r.ru_stime.tv_sec) +
+             1e-6 * static_cast<double>(r.ru_utime.tv_usec + r.ru_stime.tv_usec);
+    s.wall = wall_now();
+    return true;
+  }
+
+  int full_, now_, cores_ = 1, idle_periods_ = 0;
+  bool enabled_ = false;
+  std::string program_;
+  Sample last_;
+};
+
+}  // namespace dem
