@@ -176,24 +176,25 @@ TEST_CASE("a run that ends before any averaging reports its averages as unmeasur
 TEST_CASE("a finished run extended by run.steps averages the new window, bitwise as a run of that length") {
   ScratchDirectory whole_dir("whole-length"), short_dir("extended");
   const std::atomic<bool> no_stop{false};
-  // The whole run averages steps 30000-50000; the short one 10000-30000, then is extended to 50000.
-  auto whole = ChuteRun<2>::start(small_chute(whole_dir.path()));
+  // The whole run averages steps 10000-15000; the short one 5000-10000, then is extended to 15000.
+  auto whole = ChuteRun<2>::start(small_chute(whole_dir.path(), {"run.steps=15000", "run.average_steps=5000"}));
   const RunSummary whole_summary = whole->run(no_stop);
-  ChuteRun<2>::start(small_chute(short_dir.path(), {"run.steps=30000"}))->run(no_stop);
+  ChuteRun<2>::start(small_chute(short_dir.path(), {"run.steps=10000", "run.average_steps=5000"}))->run(no_stop);
   const std::string first_profiles = read_all(short_dir / "profiles.csv");
   REQUIRE(!first_profiles.empty());
 
-  // Too short to hold a whole averaging window after step 30000: refused, naming the minimum.
-  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=40000"}),
-                       doctest::Contains("run.steps must be at least 50000"), std::invalid_argument);
-  auto extended = ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=50000"});
+  // Too short to hold a whole averaging window after step 10000: refused, naming the minimum.
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=12000"}),
+                       doctest::Contains("run.steps must be at least 15000"), std::invalid_argument);
+  auto extended = ChuteRun<2>::resume(short_dir / "checkpoint.bin", {"run.steps=15000"});
   const RunSummary s = extended->run(no_stop);
-  CHECK(s.steps == 50000);
-  CHECK(s.averaged_from_step == 30000);
+  CHECK(s.steps == 15000);
+  CHECK(s.averaged_from_step == 10000);
+  REQUIRE(!std::isnan(s.bulk_phi.mean));
   CHECK(s.bulk_phi.mean == whole_summary.bulk_phi.mean);
   CHECK(s.flux == whole_summary.flux);
   CHECK(read_all(short_dir / "profiles.csv") == read_all(whole_dir / "profiles.csv"));
-  CHECK(read_all(short_dir / "profiles_to_step_30000.csv") == first_profiles);  // the first window's, kept
+  CHECK(read_all(short_dir / "profiles_to_step_10000.csv") == first_profiles);  // the first window's, kept
 }
 
 TEST_CASE("a run resumed into another directory takes its time series along; damaged rows are dropped") {
@@ -290,9 +291,7 @@ TEST_CASE("a starting state that no chute can hold is refused: through the base,
   });
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(overlapping, {}), doctest::Contains("the starting state has an overlap"),
                        RunStateError);
-  const auto three_d = forged("dimension", [&](auto& c) {
-    c.config_toml.replace(c.config_toml.find("dimension = 2"), 13, "dimension = 3");
-  });
+  const auto three_d = forged("dimension", [&](auto& c) { c.config_toml = to_toml(parse_chute_config("", "3D")); });
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(three_d, {}), doctest::Contains("its stored config says scene.dimension = 3"),
                        CheckpointError);
 }
