@@ -108,7 +108,11 @@ int run(const Options& o) {
   try {
     sim.check_guards();  // the data file's own state: the guard would otherwise first look at step thermo
   } catch (const dem::SimulationFault& fault) {
-    throw BadState(std::string("the starting state of ") + o.data + ": " + fault.what());
+    const dem::FaultReport& r = fault.report();
+    if (r.kind != dem::FaultReport::Kind::overlap) throw BadState(std::string("the starting state of ") + o.data + ": " + fault.what());
+    throw BadState("the starting state of " + o.data + " has an overlap of " + std::to_string(r.value) +
+                   " of the contact diameter between atom ids " + std::to_string(r.first.value) + " and " +
+                   std::to_string(r.second.value) + ", above --overlap-guard " + std::to_string(o.overlap_guard));
   }
   const double setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_setup).count();
   if (!o.dump_first.empty()) dem::write_lammps_dump(o.dump_first, sim.particles(), sim.box(), sim.steps_done());

@@ -30,14 +30,19 @@ def check(name, condition, detail=""):
         failures.append(name)
 
 
-def run(*args, timeout=120):
-    return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout)
+def run(*args, timeout=60):
+    """The finished process; one still running after `timeout` seconds is killed and reported
+    with return code None (a refusal that did not come is a failure, not a hang)."""
+    try:
+        return subprocess.run(list(args), capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired as e:
+        return subprocess.CompletedProcess(list(args), None, e.stdout or "", f"timed out after {timeout} s")
 
 
 def cli_exit_codes(work):
     r = run(CHUTE, "run", "--no-such-flag")
     check("an unknown flag exits 1", r.returncode == 1, f"exit {r.returncode}")
-    r = run(CHUTE, "run", "--stop-after", "-5")
+    r = run(CHUTE, "run", "--stop-after", "-5", "--set", f"output.directory={work}/negative", timeout=10)
     check("--stop-after -5 is refused with exit 1", r.returncode == 1 and "stop-after" in r.stderr,
           f"exit {r.returncode}: {r.stderr.strip()}")
     r = run(CHUTE)
@@ -99,13 +104,13 @@ def hostile_data_files(work):
     hostile.write_text("LAMMPS data\n\n2000000000 atoms\n2 atom types\n0 10 xlo xhi\n0 10 ylo yhi\n0 10 zlo zhi\n\n"
                        "Atoms # sphere\n\n1 1 1 1 5 5 5\n")
     start = time.monotonic()
-    r = run(LAMMPS_RUN, "--data", str(hostile), "--steps", "10")
+    r = run(LAMMPS_RUN, "--data", str(hostile), "--steps", "10", timeout=10)
     check("a data header claiming 2e9 atoms is refused at once (dem_lammps_run)",
           r.returncode == 1 and "2000000000 atoms" in r.stderr and time.monotonic() - start < 5, r.stderr)
     r = run(CHUTE, "run", "--set", "scene.start=data-file", "--set", f"scene.data_file={hostile}",
             "--set", f"output.directory={work}/hostile-run")
     check("... and by chute run", r.returncode == 1 and "need at least" in r.stderr, r.stderr)
-    r = run(CHUTE, "run", "--set", "scene.flowing=100000000", "--set", f"output.directory={work}/huge")
+    r = run(CHUTE, "run", "--set", "scene.flowing=100000000", "--set", f"output.directory={work}/huge", timeout=10)
     check("10^8 flowing spheres are refused at once with the memory they need",
           r.returncode == 1 and "of memory" in r.stderr and "GB" in r.stderr, r.stderr)
 
@@ -150,7 +155,7 @@ def snapshots_and_plots(work):
     r = run(CHUTE, "export", str(out / "config.toml"), "--to", str(export), "--steps", "1")
     check("the run's config exports to LAMMPS", r.returncode == 0, r.stderr)
     (export / "in.read").write_text(
-        "units lj\natom_style sphere\nboundary p p fm\ncomm_modify vel yes\n"
+        "units lj\natom_style sphere\nboundary p p m\ncomm_modify vel yes\n"
         f"read_data {export / 'data.scene'}\n"
         f"read_dump {dumps[-1]} 200 x y z vx vy vz ix iy iz box no replace yes\n")
     r = run(lmp, "-in", str(export / "in.read"), "-log", "none", timeout=60)

@@ -6,13 +6,15 @@
 // only softens it). Results do not depend on the thread count (every particle sums its contact
 // shares in pair order whatever the count), so the driver may change it between batches of steps.
 //
-// Every half second of wall time it compares the machine's busy time (/proc/stat, all cores) with
+// Every half second of wall time it compares the busy time of its cores (/proc/stat, the cores of
+// its affinity mask) with
 // its own CPU time (getrusage): when other processes used more than half a core, the next batches
 // run on one thread; on one thread, when a whole core (less 10 %) stayed idle for two periods in a
 // row, they run on the team size the run began with again. Each switch is said on stderr.
 // DEM_FIXED_THREADS=1 in the environment turns this off.
 #pragma once
 
+#include <sched.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -58,7 +60,7 @@ class ThreadGovernor {
       : full_(full), now_(full), program_(std::move(program)) {
     const char* fixed = std::getenv("DEM_FIXED_THREADS");
     enabled_ = full > 1 && !(fixed && std::string(fixed) == "1") && read(last_);
-    cores_ = static_cast<int>(::sysconf(_SC_NPROCESSORS_ONLN));
+    cores_ = allowed_cores();
   }
 
   // Between batches of steps: at the end of each period, maybe a new team size (applied here).
@@ -92,20 +94,41 @@ class ThreadGovernor {
     return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
   }
 
+  // The busy time of the cores this process may run on (its affinity mask: a container's share
+  // of a larger host counts, not the host), and this process's own CPU time.
   static bool read(Sample& s) {
+    cpu_set_t allowed;
+    CPU_ZERO(&allowed);
+    if (::sched_getaffinity(0, sizeof allowed, &allowed) != 0) return false;
     std::ifstream stat("/proc/stat");
-    std::string cpu;
-    double user, nice, system, idle, iowait, irq, softirq, steal;
-    if (!(stat >> cpu >> user >> nice >> system >> idle >> iowait >> irq >> softirq >> steal) || cpu != "cpu")
-      return false;
+    std::string line;
     const double tick = 1.0 / static_cast<double>(::sysconf(_SC_CLK_TCK));
-    s.busy = (user + nice + system + irq + softirq + steal) * tick;
+    double busy = 0.0;
+    bool any = false;
+    while (std::getline(stat, line)) {
+      unsigned cpu = 0;
+      double user, nice, system, idle, iowait, irq, softirq, steal;
+      if (std::sscanf(line.c_str(), "cpu%u %lf %lf %lf %lf %lf %lf %lf %lf", &cpu, &user, &nice, &system, &idle, &iowait,
+                      &irq, &softirq, &steal) != 9)
+        continue;
+      if (cpu >= CPU_SETSIZE || !CPU_ISSET(cpu, &allowed)) continue;
+      busy += (user + nice + system + irq + softirq + steal) * tick;
+      any = true;
+    }
+    if (!any) return false;
+    s.busy = busy;
     rusage r{};
     ::getrusage(RUSAGE_SELF, &r);
     s.ours = static_cast<double>(r.ru_utime.tv_sec + r.ru_stime.tv_sec) +
              1e-6 * static_cast<double>(r.ru_utime.tv_usec + r.ru_stime.tv_usec);
     s.wall = wall_now();
     return true;
+  }
+
+  static int allowed_cores() {
+    cpu_set_t allowed;
+    CPU_ZERO(&allowed);
+    return ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : 1;
   }
 
   int full_, now_, cores_ = 1, idle_periods_ = 0;
