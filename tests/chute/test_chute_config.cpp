@@ -2,6 +2,10 @@
 // is refused by name, and the written TOML reads back to the same config.
 #include <doctest/doctest.h>
 
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 
@@ -82,4 +86,65 @@ TEST_CASE("bad configs are refused with the file, the key and the problem") {
 TEST_CASE("a large step runs when explicitly allowed") {
   const ChuteConfig c = parse_chute_config("[run]\ndt = 1e-3\nallow_large_dt = true\n", "c.toml");
   CHECK(c.run.dt == 1e-3);
+}
+
+namespace {
+
+// Table -> keys, as `chute config` writes them (every key, from to_toml) ...
+std::map<std::string, std::set<std::string>> written_keys(const std::string& toml_text) {
+  std::map<std::string, std::set<std::string>> keys;
+  std::istringstream in(toml_text);
+  std::string line, table;
+  while (std::getline(in, line)) {
+    if (line.size() > 2 && line.front() == '[') table = line.substr(1, line.size() - 2);
+    else if (const auto eq = line.find(" = "); eq != std::string::npos) keys[table].insert(line.substr(0, eq));
+  }
+  return keys;
+}
+
+// ... and as docs/chute.md's key tables list them: under "### `[table]`", rows "| `key`, `key` |".
+std::map<std::string, std::set<std::string>> documented_keys(const std::string& markdown) {
+  std::map<std::string, std::set<std::string>> keys;
+  std::istringstream in(markdown);
+  std::string line, table;
+  while (std::getline(in, line)) {
+    if (line.rfind("### `[", 0) == 0) {
+      table = line.substr(6, line.find("]`") - 6);
+      continue;
+    }
+    if (line.rfind("## ", 0) == 0) table.clear();
+    if (table.empty() || line.rfind("| `", 0) != 0) continue;
+    const std::string cell = line.substr(1, line.find('|', 1) - 1);
+    for (std::size_t at = cell.find('`'); at != std::string::npos; at = cell.find('`', cell.find('`', at + 1) + 1))
+      keys[table].insert(cell.substr(at + 1, cell.find('`', at + 1) - at - 1));
+  }
+  return keys;
+}
+
+}  // namespace
+
+TEST_CASE("docs/chute.md documents exactly the keys a config holds, table by table") {
+  std::ifstream docs(std::string(DEM_SOURCE_DIR) + "/docs/chute.md");
+  REQUIRE(docs);
+  std::ostringstream text;
+  text << docs.rdbuf();
+  const auto documented = documented_keys(text.str());
+  // Both parametrisations' damping keys: the 3D default is the paper's (tau_n, tau_s), the
+  // lammps-chute presets use gamma_n, gamma_t.
+  auto written = written_keys(to_toml(parse_chute_config("", "defaults")));
+  for (const auto& [table, keys] : written_keys(to_toml(parse_chute_config("", "lammps", {"contact.preset=\"lammps-chute-hooke\""}))))
+    written[table].insert(keys.begin(), keys.end());
+  for (const auto& [table, keys] : written) {
+    CAPTURE(table);
+    REQUIRE(documented.count(table));
+    for (const std::string& key : keys) {
+      CAPTURE(key);
+      CHECK(documented.at(table).count(key) == 1);
+    }
+    for (const std::string& key : documented.at(table)) {
+      CAPTURE(key);
+      CHECK(keys.count(key) == 1);
+    }
+  }
+  CHECK(documented.size() == written.size());
 }
