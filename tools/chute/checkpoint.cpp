@@ -7,6 +7,8 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <iterator>
+#include <sstream>
 #include <limits>
 #include <type_traits>
 
@@ -390,6 +392,40 @@ CheckpointContents<Dim> read_checkpoint(const std::filesystem::path& file) {
   payload.expect_end();
   check_consistency<Dim>(file, contents.particles, contents.resumed);
   return contents;
+}
+
+std::string encode_driver_state(const DriverState& d) {
+  std::ostringstream o;
+  o << std::hexfloat << "phase " << static_cast<int>(d.phase) << " steady_at " << d.steady_at << " averaging_from "
+    << d.averaging_from << " flux " << d.averaged_flux.size();
+  for (double f : d.averaged_flux) o << ' ' << f;
+  o << '\n' << d.detector.serialize() << (d.phase == RunPhase::developing ? std::string("none\n") : d.averager.serialize());
+  return o.str();
+}
+
+DriverState decode_driver_state(const std::string& text) {
+  DriverState d;
+  std::istringstream in(text);
+  std::string tag, line;
+  int phase = 0;
+  std::size_t fluxes = 0;
+  in >> tag >> phase >> tag >> d.steady_at >> tag >> d.averaging_from >> tag >> fluxes;
+  // Each flux takes at least two characters of the text: a larger count is not a driver state.
+  if (!in || phase < 0 || phase > 2 || fluxes > text.size() / 2)
+    throw std::runtime_error("checkpoint: the driver state is unreadable");
+  d.phase = static_cast<RunPhase>(phase);
+  d.averaged_flux.resize(fluxes);
+  for (double& f : d.averaged_flux) {
+    std::string word;
+    in >> word;
+    f = std::strtod(word.c_str(), nullptr);
+  }
+  std::getline(in, line);
+  std::getline(in, line);
+  d.detector = SteadyStateDetector::deserialize(line);
+  std::string rest((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (d.phase != RunPhase::developing) d.averager = SliceAverager::deserialize(rest);
+  return d;
 }
 
 template void write_checkpoint<2>(const std::filesystem::path&, const CheckpointContents<2>&);

@@ -19,6 +19,8 @@
 #include "kernel/periodic_box.hpp"
 #include "kernel/simulation.hpp"
 #include "soa/particle_columns.hpp"
+#include "tools/chute/slice_profiles.hpp"
+#include "tools/chute/steady_state.hpp"
 
 namespace dem {
 
@@ -49,6 +51,25 @@ CheckpointContents<Dim> capture_checkpoint(Simulation<Dim>& sim, std::string con
   return {std::move(config_toml), sim.box(), sim.particles(), sim.resume_point(), std::move(driver_state),
           std::move(rng_state)};
 }
+
+// Where a chute run is in its life: developing (until steady, or until the averaging window),
+// averaging (the depth profiles), done.
+enum class RunPhase { developing, averaging, done };
+
+// The chute driver's own state, the DRVR section's bytes: text, every double in hexfloat, so that a
+// resumed run continues bit for bit (docs/checkpoint.md). The detector's stopped flux is not part
+// of it: the driver derives it from the scene.
+struct DriverState {
+  RunPhase phase = RunPhase::developing;
+  std::uint64_t steady_at = 0, averaging_from = 0;
+  std::vector<double> averaged_flux;  // the flux of every sample of the averaging window so far
+  SteadyStateDetector detector;
+  SliceAverager averager;             // not stored while developing
+};
+
+std::string encode_driver_state(const DriverState& state);
+// Throws std::runtime_error when the text is not a driver state.
+DriverState decode_driver_state(const std::string& text);
 
 // Replaces `file` atomically; refuses (before touching anything) contents the reader would refuse.
 template <int Dim>

@@ -564,35 +564,19 @@ void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& statu
 
 template <int Dim>
 std::string ChuteRun<Dim>::driver_state() const {
-  std::ostringstream o;
-  o << std::hexfloat << "phase " << static_cast<int>(phase_) << " steady_at " << steady_at_ << " averaging_from "
-    << averaging_from_ << " flux " << averaged_flux_.size();
-  for (double f : averaged_flux_) o << ' ' << f;
-  o << '\n' << detector_.serialize() << (phase_ == RunPhase::developing ? std::string("none\n") : averager_.serialize());
-  return o.str();
+  return encode_driver_state({phase_, steady_at_, averaging_from_, averaged_flux_, detector_, averager_});
 }
 
 template <int Dim>
 void ChuteRun<Dim>::restore_driver_state(const std::string& text) {
-  std::istringstream in(text);
-  std::string tag, line;
-  int phase = 0;
-  std::size_t fluxes = 0;
-  in >> tag >> phase >> tag >> steady_at_ >> tag >> averaging_from_ >> tag >> fluxes;
-  if (!in || phase < 0 || phase > 2) throw std::runtime_error("checkpoint: the driver state is unreadable");
-  phase_ = static_cast<RunPhase>(phase);
-  averaged_flux_.resize(fluxes);
-  for (double& f : averaged_flux_) {
-    std::string word;
-    in >> word;
-    f = std::strtod(word.c_str(), nullptr);
-  }
-  std::getline(in, line);
-  std::getline(in, line);
-  detector_ = SteadyStateDetector::deserialize(line);
+  DriverState d = decode_driver_state(text);
+  phase_ = d.phase;
+  steady_at_ = d.steady_at;
+  averaging_from_ = d.averaging_from;
+  averaged_flux_ = std::move(d.averaged_flux);
+  detector_ = std::move(d.detector);
   detector_.set_stopped_flux(stopped_flux());
-  std::string rest((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  if (phase_ != RunPhase::developing) averager_ = SliceAverager::deserialize(rest);
+  if (phase_ != RunPhase::developing) averager_ = std::move(d.averager);
 }
 
 template class ChuteRun<2>;

@@ -17,6 +17,7 @@
 #include <string>
 
 #include "kernel/simulation.hpp"
+#include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_config.hpp"
 #include "tools/chute/run_outputs.hpp"
 #include "tools/chute/slice_profiles.hpp"
@@ -24,8 +25,6 @@
 #include "tools/chute/steady_state.hpp"
 
 namespace dem {
-
-enum class RunPhase { developing, averaging, done };
 
 inline constexpr double k_unmeasured = std::numeric_limits<double>::quiet_NaN();
 

@@ -11,9 +11,10 @@
 
 namespace dem {
 
-// Bytes a chute simulation holds per particle, rounded up from a measured peak resident size
-// (docs/chute.md): particle columns (165 B), Gear columns (96 B), the pair list with history
-// (about 13 listed pairs per particle in a dense 3D flow), cell list, reorder and sort buffers.
+// Bytes per particle a run may need at its peak. The simulation itself holds a few hundred
+// (Simulation::memory(): particle columns, pair table, cell grid); building a loose scene and
+// reading a data file peak several times higher, so the bound is generous on purpose: it is there
+// to refuse counts that cannot fit by far, at once, not to squeeze the last run into memory.
 inline constexpr double k_simulation_bytes_per_particle = 2000.0;
 
 // MemAvailable of /proc/meminfo in bytes; 0 when it cannot be read (then nothing is refused).
