@@ -6,11 +6,11 @@
 // only softens it). Results do not depend on the thread count (every particle sums its contact
 // shares in pair order whatever the count), so the driver may change it between batches of steps.
 //
-// Every half second of wall time it compares the busy time of its cores (/proc/stat, the cores of
-// its affinity mask) with
-// its own CPU time (getrusage): when other processes used more than half a core, the next batches
-// run on one thread; on one thread, when a whole core (less 10 %) stayed idle for two periods in a
-// row, they run on the team size the run began with again. Each switch is said on stderr.
+// Every half second of wall time (the first time after 0.1 s) it compares the busy time of the
+// cores it may run on (/proc/stat, its affinity mask) with its own CPU time (getrusage): when
+// other processes used more than half a core, the next batches run on one thread; on one thread,
+// when a whole core (less 10 %) stayed idle for two periods in a row, they run on the team size
+// the run began with again. Each switch is said on stderr.
 // DEM_FIXED_THREADS=1 in the environment turns this off.
 #pragma once
 
@@ -53,7 +53,7 @@ inline int next_team_size(int now, int full, const CoreUse& use, int& idle_perio
 
 class ThreadGovernor {
  public:
-  static constexpr double k_period_seconds = 0.5;
+  static constexpr double k_period_seconds = 0.5, k_first_period_seconds = 0.1;
 
   // `full`: the team size the run was given (1: nothing to govern).
   explicit ThreadGovernor(int full, std::string program)
@@ -65,7 +65,11 @@ class ThreadGovernor {
 
   // Between batches of steps: at the end of each period, maybe a new team size (applied here).
   void between_batches() {
-    if (!enabled_ || wall_now() - last_.wall < k_period_seconds) return;  // a clock read; /proc/stat only per period
+    // A clock read; /proc/stat only once a period. The first period is short: a run that starts
+    // on a busy machine must not spend half a second at the collapsed speed.
+    const double period = periods_ == 0 ? k_first_period_seconds : k_period_seconds;
+    if (!enabled_ || wall_now() - last_.wall < period) return;
+    ++periods_;
     Sample s;
     if (!read(s)) return;
     const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_};
@@ -131,7 +135,7 @@ class ThreadGovernor {
     return ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : 1;
   }
 
-  int full_, now_, cores_ = 1, idle_periods_ = 0;
+  int full_, now_, cores_ = 1, idle_periods_ = 0, periods_ = 0;
   bool enabled_ = false;
   std::string program_;
   Sample last_;
