@@ -449,7 +449,8 @@ TEST_CASE("a checkpoint's values are checked like a config's: radius, mass, froz
       {"inverse-mass", 17, f64(2.0), "its inverse mass is not 1 / mass"},
   };
   for (const Forgery& f : forgeries) {
-    CAPTURE(f.name);
+    const std::string forgery = f.name;
+    CAPTURE(forgery);
     std::string forged = bytes;
     forged.replace(value_at(f.column, mobile), f.value.size(), f.value);
     reseal(forged);

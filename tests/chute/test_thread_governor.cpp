@@ -32,3 +32,10 @@ TEST_CASE("on 1 thread, a core idle for two periods in a row brings the full tea
   CHECK(next_team_size(1, 4, two_free, idle) == 1);
   CHECK(next_team_size(1, 4, two_free, idle) == 1);
 }
+
+TEST_CASE("after a return that did not last, going back asks for a longer idle spell") {
+  int idle = 0;
+  const CoreUse free_core{1.0, 1.02, 1.0, 2};
+  for (int period = 1; period < 4; ++period) CHECK(next_team_size(1, 2, free_core, idle, 4) == 1);
+  CHECK(next_team_size(1, 2, free_core, idle, 4) == 2);
+}

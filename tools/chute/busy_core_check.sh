@@ -32,10 +32,11 @@ lammps() {  # environment -> atom-steps/s
   env $1 "$lammps_run" --data "$data" --steps 1000 2>/dev/null | sed -n 's/^Performance: \([0-9.e+]*\) atom-steps\/s/\1/p'
 }
 
-for attempt in 1; do
+for attempt in 1 2; do
   one=$(quickstart 1 OMP_NUM_THREADS=1 | tail -1)
   all=$(quickstart all "" | tail -1)
   python3 -c "print(f'quickstart, one core busy: 1 thread {float($one):.0f} steps/s, default {float($all):.0f} steps/s, ratio {float($all)/float($one):.2f}')"
+  [ "$attempt" = 1 ] || continue
   one=$(lammps OMP_NUM_THREADS=1)
   all=$(lammps "")
   python3 -c "print(f'data.chute, one core busy: 1 thread {float($one):.3g} atom-steps/s, default {float($all):.3g}, ratio {float($all)/float($one):.2f}')"

@@ -9,8 +9,9 @@
 // Every half second of wall time (the first time after 0.1 s) it compares the busy time of the
 // cores it may run on (/proc/stat, its affinity mask) with its own CPU time (getrusage): when
 // other processes used more than half a core, the next batches run on one thread; on one thread,
-// when a whole core (less 10 %) stayed idle for two periods in a row, they run on the team size
-// the run began with again. Each switch is said on stderr.
+// when a whole core (less 10 %) stayed idle for two periods in a row (twice as many after each
+// return that the next period undid), they run on the team size the run began with again. Each
+// switch is said on stderr.
 // DEM_FIXED_THREADS=1 in the environment turns this off.
 #pragma once
 
@@ -18,6 +19,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -38,8 +40,9 @@ struct CoreUse {
 };
 
 // The team size for the next period, given the one just used (`now`), the one the run began with
-// (`full`), what the period measured and how many periods in a row a core was found idle.
-inline int next_team_size(int now, int full, const CoreUse& use, int& idle_periods) {
+// (`full`), what the period measured, how many periods in a row a core was found idle and how
+// many such periods it takes to go back.
+inline int next_team_size(int now, int full, const CoreUse& use, int& idle_periods, int idle_periods_to_return = 2) {
   if (use.wall <= 0.0) return now;
   const double others = (use.busy - use.ours) / use.wall;              // cores other processes held
   const double idle = (use.cores * use.wall - use.busy) / use.wall;    // cores nobody used
@@ -48,7 +51,7 @@ inline int next_team_size(int now, int full, const CoreUse& use, int& idle_perio
     return others > 0.5 ? 1 : now;
   }
   idle_periods = idle > 0.9 * (full - 1) ? idle_periods + 1 : 0;
-  return idle_periods >= 2 ? full : now;
+  return idle_periods >= idle_periods_to_return ? full : now;
 }
 
 class ThreadGovernor {
@@ -74,8 +77,13 @@ class ThreadGovernor {
     if (!read(s)) return;
     const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_};
     last_ = s;
-    const int next = next_team_size(now_, full_, use, idle_periods_);
+    const int next = next_team_size(now_, full_, use, idle_periods_, idle_periods_to_return_);
     if (next == now_) return;
+    // A return to the full team that the next period undoes (load that comes and goes) costs a
+    // period at the collapsed speed: each one doubles the idle time asked for before the next.
+    if (next < now_ && periods_ - returned_at_ <= 1 && returned_at_ > 0)
+      idle_periods_to_return_ = std::min(2 * idle_periods_to_return_, 64);
+    if (next > now_) returned_at_ = periods_;
     if (next < now_)
       std::fprintf(stderr, "\n%s: other processes hold %.1f of %d cores: running on 1 thread until a core is free\n",
                    program_.c_str(), (use.busy - use.ours) / use.wall, cores_);
@@ -135,7 +143,7 @@ class ThreadGovernor {
     return ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : 1;
   }
 
-  int full_, now_, cores_ = 1, idle_periods_ = 0, periods_ = 0;
+  int full_, now_, cores_ = 1, idle_periods_ = 0, periods_ = 0, idle_periods_to_return_ = 2, returned_at_ = 0;
   bool enabled_ = false;
   std::string program_;
   Sample last_;
