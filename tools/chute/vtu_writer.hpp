@@ -20,9 +20,9 @@ namespace dem {
 
 enum class VtuEncoding { ascii, binary };
 
-// Writes `path` atomically: the file is written beside it as path + ".tmp" and renamed over it, so
-// a reader (or a crash) never sees a partial snapshot. Throws std::runtime_error naming the file
-// on any I/O failure.
+// Writes `path` atomically (atomic_file.hpp: a temporary file beside it, renamed over it), so a
+// reader (or a crash) never sees a partial snapshot. Throws std::runtime_error naming the file on
+// any I/O failure.
 template <int Dim>
 void write_vtu(const std::filesystem::path& path, const ParticleColumns<Dim>& particles, double time,
                VtuEncoding encoding = VtuEncoding::binary);
