@@ -8,8 +8,7 @@
 // working set is a few strips' columns whatever the box's width; the Z-order curve puts a share of
 // neighbours half the system away. A strip holds k_strip_cells cells across (width times nz), or
 // all of y when the box is narrower: data.chute (18 columns in y) is one strip.
-// Measured on data.chute (2 threads, atom-steps/s): 32k 47M (morton) vs 53M (columns), 960k 22M vs
-// 27M (columns without strips, x slowest then y over the whole width).
+// Column order is the faster of the two on data.chute and its replicas (docs/performance.md).
 //
 // Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
 // adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles

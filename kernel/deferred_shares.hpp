@@ -27,7 +27,7 @@ struct DeferredShare {
 };
 
 // An append-only buffer with the append inlined (std::vector's push_back, with its reallocation
-// path, was a call per share in the pair loop: 3 % of the second thread's samples on data.chute).
+// path, was a call per share in the pair loop).
 class ShareBuffer {
  public:
   ShareBuffer() = default;

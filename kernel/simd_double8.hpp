@@ -23,8 +23,8 @@
 namespace dem {
 
 // Eight doubles base[index[l]] by eight scalar loads paired into one vector, not by the AVX-512
-// gather instruction: on the Zen 5 host of our benchmarks vgatherdpd takes 2.5 times as long
-// from L1, 1.9 times from L2 (bench/bench_gather.cpp). The same doubles either way.
+// gather instruction, which is slower from L1 and L2 on the CPUs measured (bench/bench_gather.cpp
+// shows it for a new one). The same doubles either way.
 [[gnu::always_inline]] inline __m512d load8(const std::uint32_t* index, const double* base) {
   const __m128d a = _mm_loadh_pd(_mm_load_sd(base + index[0]), base + index[1]);
   const __m128d b = _mm_loadh_pd(_mm_load_sd(base + index[2]), base + index[3]);

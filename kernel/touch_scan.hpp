@@ -26,9 +26,9 @@
 
 namespace dem {
 
-// Pairs per block: the scan, then the law on the block's touching pairs. Measured on data.chute
-// at 2 threads against 256: 1.05x (Hooke) and 1.03-1.05x (Hertz) at 32k, 1.08x and 1.05x at 960k;
-// 4096 gains nothing more. The block's hits (74 KB) live on the heap, not a thread's stack.
+// Pairs per block: the scan, then the law on the block's touching pairs. Larger blocks amortise
+// the switch between the two passes; beyond 2048 nothing more was gained (docs/performance.md).
+// The block's hits (74 KB) live on the heap, not a thread's stack.
 constexpr std::size_t k_touch_block = 2048;
 
 // Sized one SIMD group beyond the block, so eight-lane loads past the last hit stay in bounds.
@@ -44,8 +44,7 @@ struct TouchingBlock {
 // furthest partner seen, each line once; `next` is the first slot not yet prefetched, and a
 // partner more than `far` slots beyond its row (across the periodic wrap) does not move the edge.
 // And the scan's own three streams (pair_i, pair_j, history), k_pairs_ahead pairs ahead: with
-// the columns' streams there are more than the hardware prefetcher follows (measured, 1 thread,
-// 256k spheres: +10 %).
+// the columns' streams there are more than the hardware prefetcher follows.
 struct LeadingEdgePrefetch {
   static constexpr std::size_t k_pairs_ahead = 512;
   const double* const* columns;
@@ -130,7 +129,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       // Rows are in slot order and short (3 to 4 pairs on a dense chute), so the group's i
       // usually lie within 8 consecutive slots: then one load of those slots and an in-register
       // permute give x_i, y_i, z_i (the same doubles) instead of 24 loads (SlotWindow; it also
-      // takes spans up to 16 slots, which the scan rarely meets: the same speed, measured).
+      // takes spans up to 16 slots, which the scan rarely meets).
       const SlotWindow rows(i_at, static_cast<std::size_t>(__builtin_popcount(live)));
       const __m512d xi = rows.load(px), yi = rows.load(py), zi = rows.load(pz);
       __m512d dx = _mm512_sub_pd(xi, load8(j_at, px));
@@ -151,7 +150,7 @@ inline void scan_touching(const TouchScanInput& in, std::size_t begin, std::size
       const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, reach_sq, _CMP_LT_OQ);
       const __m256i slot = _mm256_add_epi32(lane, _mm256_set1_epi32(static_cast<int>(c - begin)));
       // Compress in registers, then store all eight lanes (a compress straight to memory is
-      // microcoded on many x86 cores; here the two measured the same). Lanes past the hits are
+      // microcoded on many x86 cores). Lanes past the hits are
       // overwritten later or never read (the block has room for eight past its last pair).
       _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.slot + count), _mm256_maskz_compress_epi32(hit, slot));
       _mm512_storeu_pd(out.r_x + count, _mm512_maskz_compress_pd(hit, dx));

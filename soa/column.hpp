@@ -4,8 +4,7 @@
 // Why: a particle's entries in the columns (pos_x[i], vel_x[i], force_x[i], ...) share an L1 set
 // when the buffers share their offset within a page, and the hot loops touch 15 to 20 columns at
 // once, more than the cache has ways. Large buffers come from mmap, always at the same offset, so
-// without the stagger the loops thrash: measured on data.chute, 60 M atom-steps/s with staggered
-// offsets against 39 M with every column at offset 16.
+// without the stagger the loops thrash (docs/performance.md has the measurement).
 #pragma once
 
 #include <atomic>

@@ -40,7 +40,7 @@ struct PaperLaw {
   // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select.
   // flops: ~60 for the normal part, ~90 more with friction; no memory traffic of its own.
   // Always inlined: called out of line (GCC's choice for the Double8 form), the kinematics and
-  // results pass through the stack, 20 vectors each way (1.05-1.09x per step measured inlined).
+  // results pass through the stack, 20 vectors each way.
   template <bool UpdateHistory, class R>
   [[gnu::always_inline]] inline void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& u_t, double dt,
                                               ContactResultT<R>& out) const {

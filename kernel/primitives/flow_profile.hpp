@@ -31,8 +31,8 @@ namespace dem {
 // What the integration sweep needs per step: each slot's carry u(z_ref) (float; see
 // NeighborList::due for the margin the rounding takes) and the time since the build. Per slot,
 // not looked up in the profile per step: the lookup (a float-to-int conversion and four gathers
-// per particle) made the flow-frame sweep 2.2 times as slow as the lab frame's on a Skylake-SP
-// host (bench_stages, BM_Integration). Default: no flow frame (the lab frame).
+// per particle) would cost the integration sweep more than its own arithmetic (bench_stages,
+// BM_Integration). Default: no flow frame (the lab frame).
 struct FlowFrame {
   const float* carry_x = nullptr;
   const float* carry_y = nullptr;
