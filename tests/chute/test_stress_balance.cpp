@@ -127,8 +127,11 @@ void check_stress_balance(const BalanceScene& scene) {
 }  // namespace
 
 TEST_CASE("on a short 3D chute run the stress carries the weight above: sigma_zz = cos W, sigma_xz = sin W") {
+  // Averaged over 400 000 steps (of 600 000): over 200 000 the sigma_zz error of the upper slices
+  // sat at the resolution bound (5.3 % of the load against 5 %), passing or failing with the
+  // last bit of the trajectory.
   check_stress_balance<3>({{"scene.length_x=6", "scene.length_y=6", "scene.flowing=400",
-                            "scene.loose_packing_fraction=0.35", "run.steps=400000", "run.average_steps=200000"},
+                            "scene.loose_packing_fraction=0.35", "run.steps=600000", "run.average_steps=400000"},
                            24.0,
                            std::numbers::pi / 6.0});
 }
