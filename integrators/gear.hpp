@@ -304,7 +304,7 @@ class Gear3 {
     factors_ = GearFactors(dt);
     return gear_predict_all(p, columns_, dt, ref);
   }
-  // Corrects the step and predicts the next.
+  // Corrects the step and predicts the next. The step size is begin_run's (a run keeps one dt).
   template <int Dim>
   double between_steps(ParticleColumns<Dim>& p, IndexRange range, double, const DisplacementReference& ref,
                        const BodyForce& body) {

@@ -13,6 +13,7 @@
 #include "kernel/history_pool.hpp"
 #include "kernel/law_stage_lanes.hpp"
 #include "kernel/models/contact_kinematics.hpp"
+#include "kernel/pair_loop_columns.hpp"
 #include "kernel/touch_scan.hpp"
 #include "soa/particle_id.hpp"
 
@@ -67,12 +68,14 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
   // Every 3D contact takes the lanes (a short last group runs with idle lanes), so a contact's
   // result never depends on where a thread's chunk begins: gather mode stays thread-count
   // independent.
-  if constexpr (Dim == 3) {
-    law_on_hits_lanes<Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
-    return;
-  }
+  constexpr bool k_lanes = Dim == 3;
+#else
+  constexpr bool k_lanes = false;
 #endif
-  law_on_hits_scalar<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
+  if constexpr (k_lanes)
+    law_on_hits_lanes<Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
+  else
+    law_on_hits_scalar<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
 }
 
 }  // namespace dem

@@ -10,6 +10,7 @@
 // (SlotWindow), which holds for most groups on a dense chute.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 
