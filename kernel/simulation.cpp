@@ -1,23 +1,16 @@
 #include "kernel/simulation.hpp"
 
 #include <algorithm>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <utility>
 
 #include "kernel/force_stage.hpp"
+#include "kernel/primitives/exact_text.hpp"
 
 namespace dem {
 namespace {
-
-std::string exact(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
-}
 
 // One thread's running maximum on a cache line of its own: each thread updates it after every
 // block it integrates, and two threads writing one line would pass it back and forth.
@@ -210,7 +203,7 @@ typename Simulation<Dim>::MemoryUse Simulation<Dim>::memory() const {
 template <int Dim>
 void Simulation<Dim>::validate() const {
   settings_.contact.validate();
-  if (!(settings_.dt > 0.0)) throw std::invalid_argument("time step dt must be > 0, got " + exact(settings_.dt));
+  if (!(settings_.dt > 0.0)) throw std::invalid_argument("time step dt must be > 0, got " + exact_text(settings_.dt));
   if (particles_.size() == 0) throw std::invalid_argument("simulation has no particles");
   double min_mass = 0.0, min_radius = 0.0;
   for (std::size_t i = 0; i < particles_.size(); ++i) {
@@ -218,7 +211,7 @@ void Simulation<Dim>::validate() const {
     if (!particles_.frozen[i] && (min_mass == 0.0 || particles_.mass[i] < min_mass)) min_mass = particles_.mass[i];
   }
   if (!(settings_.guard.overlap_limit >= 0.0 && settings_.guard.overlap_limit < 1.0))
-    throw std::invalid_argument("guard overlap_limit must be in [0, 1), got " + exact(settings_.guard.overlap_limit));
+    throw std::invalid_argument("guard overlap_limit must be in [0, 1), got " + exact_text(settings_.guard.overlap_limit));
   if (min_mass == 0.0 || settings_.allow_unstable_dt) return;
   const double verlet_limit = velocity_verlet_dt_limit(settings_.contact, Dim, min_mass, min_radius);
   std::visit(
@@ -226,8 +219,8 @@ void Simulation<Dim>::validate() const {
         using Policy = std::decay_t<decltype(integrator)>;
         const double limit = Policy::dt_limit(verlet_limit);
         if (settings_.dt >= limit)
-          throw std::invalid_argument("time step dt = " + exact(settings_.dt) + " is at or above the " +
-                                      Policy::k_name + " stability limit " + exact(limit) +
+          throw std::invalid_argument("time step dt = " + exact_text(settings_.dt) + " is at or above the " +
+                                      Policy::k_name + " stability limit " + exact_text(limit) +
                                       " of the stiffest contact (" + Policy::k_stability + ")");
       },
       integrator_);

@@ -9,15 +9,10 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "kernel/primitives/exact_text.hpp"
+
 namespace dem {
 namespace {
-
-std::string exact(double v) {
-  std::ostringstream s;
-  s.precision(17);
-  s << v;
-  return s.str();
-}
 
 // Reads one table's keys, remembering which it used, so that whatever is left over is an unknown
 // key (a typo must not silently leave a default in place).
@@ -34,7 +29,7 @@ class TableReader {
     if (!node->is_number()) fail(key, "must be a number", node);
     const double v = node->value<double>().value();
     if (!std::isfinite(v) || v < min || v > max || (min_open && v == min))
-      fail(key, "must be in " + std::string(min_open ? "(" : "[") + exact(min) + ", " + exact(max) + "], got " + exact(v),
+      fail(key, "must be in " + std::string(min_open ? "(" : "[") + exact_text(min) + ", " + exact_text(max) + "], got " + exact_text(v),
            node);
     out = v;
   }
@@ -284,7 +279,7 @@ void read_measure(TableReader& t, MeasureConfig& m) {
   t.read("blocks", m.blocks, 2, 10000);
   // The kernel's guard takes a fraction below 1 (an overlap of a whole contact diameter is no contact).
   t.read("overlap_guard", m.overlap_guard, 0.0, 1.0, true);
-  if (m.overlap_guard >= 1.0) t.fail("overlap_guard", "must be below 1, got " + exact(m.overlap_guard), nullptr);
+  if (m.overlap_guard >= 1.0) t.fail("overlap_guard", "must be below 1, got " + exact_text(m.overlap_guard), nullptr);
 }
 
 void read_output(TableReader& t, OutputConfig& o) {
@@ -313,8 +308,8 @@ void check_time_step(const ChuteConfig& c, const std::string& source) {
   const double contact_time = 0.5 * 3.14159265358979323846 * stability_limit;
   const double safe = contact_time / 20.0;
   if (c.run.dt > safe && !c.run.allow_unstable_dt)
-    throw std::invalid_argument(source + ": run.dt = " + exact(c.run.dt) + " exceeds the safe limit " + exact(safe) +
-                                " (1/20 of the contact time " + exact(contact_time) +
+    throw std::invalid_argument(source + ": run.dt = " + exact_text(c.run.dt) + " exceeds the safe limit " + exact_text(safe) +
+                                " (1/20 of the contact time " + exact_text(contact_time) +
                                 " of the stiffest contact); set run.allow_large_dt = true to run it anyway");
 }
 
@@ -407,23 +402,23 @@ std::string to_toml(const ChuteConfig& c) {
   std::ostringstream t;
   t.precision(17);
   t << "[scene]\n"
-    << "dimension = " << s.dimension << "\nlength_x = " << exact(s.length_x) << "\nlength_y = " << exact(s.length_y)
+    << "dimension = " << s.dimension << "\nlength_x = " << exact_text(s.length_x) << "\nlength_y = " << exact_text(s.length_y)
     << "\nflowing = " << s.flowing << "\nbase = \"" << name_of(s.base, k_bases) << "\"\nbase_thickness = "
-    << exact(s.base_thickness) << "\nbase_diameter = " << exact(s.base_diameter)
-    << "\nloose_packing_fraction = " << exact(s.loose_packing_fraction) << "\nseed = " << s.seed << "\nstart = \""
+    << exact_text(s.base_thickness) << "\nbase_diameter = " << exact_text(s.base_diameter)
+    << "\nloose_packing_fraction = " << exact_text(s.loose_packing_fraction) << "\nseed = " << s.seed << "\nstart = \""
     << name_of(s.start, k_starts) << "\"\ndata_file = " << quoted(s.data_file) << "\nfrozen_type = " << s.frozen_type << "\ncheckpoint = " << quoted(s.checkpoint)
     << "\n\n[contact]\npreset = " << quoted(c.contact_preset_name) << "\nshape = \""
-    << name_of(c.contact.shape, k_shapes) << "\"\nk_n = " << exact(c.contact.k_n) << "\nk_t = " << exact(c.contact.k_t)
-    << "\nmu = " << exact(c.contact.mu) << '\n'
-    << (paper ? "tau_n" : "gamma_n") << " = " << exact(c.contact.damping_n) << '\n'
-    << (paper ? "tau_s" : "gamma_t") << " = " << exact(c.contact.damping_t) << "\n\n[run]\ntilt = "
-    << exact(r.tilt_degrees) << "\ndt = " << exact(r.dt) << "\nintegrator = \"" << name_of(r.integrator, k_integrators)
+    << name_of(c.contact.shape, k_shapes) << "\"\nk_n = " << exact_text(c.contact.k_n) << "\nk_t = " << exact_text(c.contact.k_t)
+    << "\nmu = " << exact_text(c.contact.mu) << '\n'
+    << (paper ? "tau_n" : "gamma_n") << " = " << exact_text(c.contact.damping_n) << '\n'
+    << (paper ? "tau_s" : "gamma_t") << " = " << exact_text(c.contact.damping_t) << "\n\n[run]\ntilt = "
+    << exact_text(r.tilt_degrees) << "\ndt = " << exact_text(r.dt) << "\nintegrator = \"" << name_of(r.integrator, k_integrators)
     << "\"\nallow_large_dt = " << (r.allow_unstable_dt ? "true" : "false") << "\nmode = \"" << name_of(r.mode, k_modes)
     << "\"\nsteps = " << r.steps << "\nmax_steps = " << r.max_steps << "\nwindow_steps = " << r.window_steps
-    << "\naverage_steps = " << r.average_steps << "\nmax_speed = " << exact(r.max_speed) << "\nthreads = " << r.threads
+    << "\naverage_steps = " << r.average_steps << "\nmax_speed = " << exact_text(r.max_speed) << "\nthreads = " << r.threads
     << "\nflow_frame = " << (r.flow_frame ? "true" : "false") << "\n\n[measure]\nslice_width = "
-    << exact(m.slice_width) << "\nsample_every = " << m.sample_every << "\nblocks = " << m.blocks
-    << "\noverlap_guard = " << exact(m.overlap_guard) << "\n\n[output]\ndirectory = " << quoted(o.directory)
+    << exact_text(m.slice_width) << "\nsample_every = " << m.sample_every << "\nblocks = " << m.blocks
+    << "\noverlap_guard = " << exact_text(m.overlap_guard) << "\n\n[output]\ndirectory = " << quoted(o.directory)
     << "\ncheckpoint_every = " << o.checkpoint_every << "\nsnapshot_every = " << o.snapshot_every
     << "\nsnapshot_formats = [" << (o.snapshot_vtu ? "\"vtu\"" : "")
     << (o.snapshot_vtu && o.snapshot_dump ? ", " : "") << (o.snapshot_dump ? "\"dump\"" : "")
