@@ -79,8 +79,6 @@ void pair_loop(const PairLoopColumns& in, const PeriodicBox& box, ContactTable& 
   const IndexRange chunk = table.plan.chunk(t);
   static const std::vector<IndexRange> k_none;
   StreamedRuns streamed(Accumulation::k_streams ? table.plan.streamed[t] : k_none, t);
-  const TouchScanInput scan{in.pos_x, in.pos_y, in.pos_z, in.radius,       in.pair_i,   in.pair_j,
-                            in.history, &pool.free_handles, box.length_x, box.length_y};
   const std::unique_ptr<TouchingBlock> hits(new TouchingBlock);  // default-initialised: no zeroing
   // The partners' leading edge (touch_scan.hpp): prefetched only for systems whose step touches
   // more than the last-level cache holds; where the columns stay cached it costs a few per cent.
@@ -93,9 +91,9 @@ void pair_loop(const PairLoopColumns& in, const PeriodicBox& box, ContactTable& 
     if constexpr (Accumulation::k_streams) streamed.below(in.pair_i[block], after_reduce);
     const std::size_t block_end = std::min(block + k_touch_block, chunk.end);
     if (prefetch)
-      scan_touching<Dim, UpdateHistory, true>(scan, block, block_end, *hits, table.uniform_diameter, &edge);
+      scan_touching<Dim, UpdateHistory, true>(in, box, pool.free_handles, block, block_end, *hits, &edge);
     else
-      scan_touching<Dim, UpdateHistory>(scan, block, block_end, *hits, table.uniform_diameter);
+      scan_touching<Dim, UpdateHistory>(in, box, pool.free_handles, block, block_end, *hits);
     law_on_hits<Dim, Law, UpdateHistory>(in, block, *hits, pool, law, dt, store);
   }
   if constexpr (Accumulation::k_streams) streamed.below(accumulation.owned().end, after_reduce);

@@ -1,7 +1,7 @@
 // Pass 2 of the force loop: the contact law on a block's touching pairs (pass 1, the touch scan,
-// found them: touch_scan.hpp). In 3D on AVX-512 machines eight contacts at a time on Double8
-// lanes (law_stage_lanes.hpp); elsewhere, and in 2D, one at a time here. Either way each contact's
-// new history and result go to `store(c, i, j, u_t, result)` in pair order.
+// found them: touch_scan.hpp). In 3D, eight contacts at a time on AVX-512 machines and four on
+// AVX2 ones (law_stage_lanes.hpp); elsewhere, and in 2D, one at a time here. Either way each
+// contact's new history and result go to `store(c, i, j, u_t, result)` in pair order.
 //
 // Per contact: reads velocities, spins, inverse masses and radii of i and j (up to 128 B, mostly
 // cached after the reorder along the cell order) and its u_t (24 B).
@@ -14,7 +14,7 @@
 #include "kernel/law_stage_lanes.hpp"
 #include "kernel/models/contact_kinematics.hpp"
 #include "kernel/pair_loop_columns.hpp"
-#include "kernel/touch_scan.hpp"
+#include "kernel/touching_block.hpp"
 #include "soa/particle_id.hpp"
 
 namespace dem {
@@ -64,7 +64,7 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
 template <int Dim, class Law, bool UpdateHistory, class Store>
 [[gnu::always_inline]] inline void law_on_hits(const PairLoopColumns& in, std::size_t block, const TouchingBlock& hits,
                                                const HistoryPool& pool, const Law& law, double dt, Store& store) {
-#ifdef DEM_SIMD_DOUBLE8
+#ifdef DEM_CONTACT_LANES
   // Every 3D contact takes the lanes (a short last group runs with idle lanes), so a contact's
   // result never depends on where a thread's chunk begins: gather mode stays thread-count
   // independent.

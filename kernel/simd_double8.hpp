@@ -72,6 +72,7 @@ struct Mask8 {
 };
 
 struct Double8 {
+  static constexpr std::size_t k_width = 8;
   __m512d v;
   Double8() : v(_mm512_setzero_pd()) {}
   Double8(__m512d x) : v(x) {}
@@ -87,6 +88,25 @@ struct Double8 {
   friend Double8 sqrt(Double8 a) { return _mm512_sqrt_pd(a.v); }
   friend Double8 fabs(Double8 a) { return _mm512_abs_pd(a.v); }
   friend Double8 select(Mask8 m, Double8 a, Double8 b) { return _mm512_mask_blend_pd(m.m, b.v, a.v); }
+
+  // The lane moves of the contact loop (law_stage_lanes.hpp), one per kind of read or write.
+  // base[index[l]] for each lane.
+  [[gnu::always_inline]] static Double8 gather(const std::uint32_t* index, const double* base) {
+    return load8(index, base);
+  }
+  // p[0..lanes), the idle lanes `fill`.
+  [[gnu::always_inline]] static Double8 load_first(const double* p, std::size_t lanes, double fill) {
+    return _mm512_mask_loadu_pd(_mm512_set1_pd(fill), static_cast<__mmask8>((1u << lanes) - 1u), p);
+  }
+  // at[l][axis] for each lane.
+  [[gnu::always_inline]] static Double8 from_rows(const double* const* at, std::size_t axis) {
+    return _mm512_setr_pd(at[0][axis], at[1][axis], at[2][axis], at[3][axis], at[4][axis], at[5][axis],
+                          at[6][axis], at[7][axis]);
+  }
+  [[gnu::always_inline]] void store(double* out) const { _mm512_store_pd(out, v); }
+
+  // The rows' columns of a group (the i of each pair), through a window of their slots.
+  using Rows = SlotWindow;
 };
 
 }  // namespace dem
