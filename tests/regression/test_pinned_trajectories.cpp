@@ -21,6 +21,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "kernel/contact_lanes.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/scratch_directory.hpp"
@@ -39,6 +40,8 @@ std::string data_chute() {
 const char* instruction_set() {
 #if defined(DEM_SIMD_DOUBLE8)
   return "avx512";
+#elif defined(DEM_SIMD_DOUBLE4)
+  return "avx2";
 #elif defined(__FMA__)
   return "scalar-fma";
 #else
@@ -56,13 +59,13 @@ struct Pinned {
 
 // The table this test prints, from a build of the named instruction set.
 constexpr Pinned k_pinned[] = {
-    {"scalar-fma", "lammps-chute-hooke", false, "", 0x0c6a23a4a1a69f82ULL},
-    {"scalar-fma", "lammps-chute-hooke", true, "", 0xf44c2d43c13cee84ULL},
-    {"scalar-fma", "lammps-chute-hertz", false, "", 0xaf282cf769dad0a4ULL},
-    {"scalar-fma", "lammps-chute-hertz", true, "", 0x5eca72cad14dd0fdULL},
-    {"scalar-fma", "lammps-chute-hertz", false, "gear3", 0x3435a45dde35344fULL},
-    {"scalar-fma", "lammps-chute-hooke", true, "gather", 0xf44c2d43c13cee84ULL},
-    {"scalar-fma", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
+    {"avx2", "lammps-chute-hooke", false, "", 0xaf44ed50f51283f6ULL},
+    {"avx2", "lammps-chute-hooke", true, "", 0xe88c1de026663251ULL},
+    {"avx2", "lammps-chute-hertz", false, "", 0x5e3cb5589265c53fULL},
+    {"avx2", "lammps-chute-hertz", true, "", 0x60a7f0d9f9130b4bULL},
+    {"avx2", "lammps-chute-hertz", false, "gear3", 0x45f5426e8f74ab8bULL},
+    {"avx2", "lammps-chute-hooke", true, "gather", 0xe88c1de026663251ULL},
+    {"avx2", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
 };
 
 std::uint64_t data_chute_hash(const char* law, bool flow_frame, const std::string& variant, std::uint64_t steps) {
