@@ -89,20 +89,24 @@ void update_chunk_shares(ContactTable& table, std::size_t chunks) {
   table.plan.chunk_seconds.assign(chunks, 0.0);
 }
 
-}  // namespace
-
-void plan_ownership(ContactTable& table) {
+// own_start: chunk t owns the particles from the row its first pair is in.
+void set_owned_ranges(ContactTable& table) {
   const std::size_t n = table.row_start.size() - 1, pairs = table.size();
   const std::size_t threads = table.chunks();
   table.plan.own_start.assign(threads + 1, n);
   table.plan.own_start[0] = 0;
   for (std::size_t t = 1; t < threads; ++t)
     table.plan.own_start[t] = table.plan.chunk_start[t] < pairs ? table.pair_i[table.plan.chunk_start[t]] : n;
-  // shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
-  // (a row split with the previous chunk) and the partners that reach past its own range (the
-  // next particles, and across the periodic wrap the last ones) can be.
-  // Each chunk lists the particles it names outside its own range (a band at its end and the
-  // periodic wrap: a few per cent of the particles), in parallel; the marks are set after.
+}
+
+// shared[p]: p appears in a pair of a chunk other than its owner's. Only the first rows of a chunk
+// (a row split with the previous chunk) and the partners that reach past its own range (the next
+// particles, and across the periodic wrap the last ones) can be. Each chunk lists the particles it
+// names outside its own range (a band at its end and the periodic wrap: a few per cent of the
+// particles), in parallel; the marks are set after.
+void mark_shared(ContactTable& table) {
+  const std::size_t n = table.row_start.size() - 1;
+  const std::size_t threads = table.chunks();
   std::vector<std::uint8_t>& shared = table.plan.shared;
   shared.assign(n, 0);
   std::vector<std::vector<ParticleIndex>> outside(threads);
@@ -117,8 +121,13 @@ void plan_ownership(ContactTable& table) {
   }
   for (const auto& list : outside)
     for (ParticleIndex q : list) shared[q] = 1;
-  // The lowest chunk that names each particle adds its shares into the columns; chunk t counts the
-  // sides of its touching pairs that it will defer, to size its DeferredShares.
+}
+
+// The lowest chunk that names each particle adds its shares into the columns; chunk t counts the
+// sides of its touching pairs that it will defer, to size its DeferredShares.
+void choose_first_chunks(ContactTable& table) {
+  const std::size_t n = table.row_start.size() - 1;
+  const std::size_t threads = table.chunks();
   table.plan.first_chunk.assign(n, 0);
   table.plan.deferred_sides.assign(threads, 0);
   for (std::size_t t = threads; t-- > 1;)
@@ -135,11 +144,18 @@ void plan_ownership(ContactTable& table) {
       if (table.touching(c)) sides += (table.plan.first_chunk[table.pair_i[c]] != t) + (table.plan.first_chunk[table.pair_j[c]] != t);
     table.plan.deferred_sides[t] = sides + sides / 4 + 64;  // room for contacts that begin before the next build
   }
+}
+
+// streamed: each chunk's runs of particles no other chunk names; returns every particle not
+// streamed, as runs in slot order.
+std::vector<IndexRange> plan_streamed_runs(ContactTable& table) {
   // Runs of streamed particles shorter than this are deferred instead: a sweep that short costs more
   // in setup than it saves in cache misses.
   constexpr std::size_t k_shortest_run = 64;
+  const std::size_t threads = table.chunks();
+  const std::vector<std::uint8_t>& shared = table.plan.shared;
   table.plan.streamed.assign(threads, {});
-  std::vector<IndexRange> rest;  // every particle not streamed, in slot order
+  std::vector<IndexRange> rest;
   for (std::size_t t = 0; t < threads; ++t) {
     const std::size_t lo = table.plan.own_start[t], hi = table.plan.own_start[t + 1];
     for (std::size_t p = lo; p < hi;) {
@@ -154,8 +170,13 @@ void plan_ownership(ContactTable& table) {
       p = q;
     }
   }
-  // After the barrier every pair is done, so the rest is cut in the chunks' shares (by speed, see
-  // chunk_share) whoever owns it.
+  return rest;
+}
+
+// deferred: after the barrier every pair is done, so the rest is cut in the chunks' shares (by
+// speed, see chunk_share) whoever owns it.
+void plan_deferred_runs(ContactTable& table, const std::vector<IndexRange>& rest) {
+  const std::size_t threads = table.chunks();
   std::size_t total = 0;
   for (const IndexRange& r : rest) total += r.end - r.begin;
   const std::vector<double> start_share = share_starts(table, threads);
@@ -174,6 +195,15 @@ void plan_ownership(ContactTable& table) {
     }
     counted += length;
   }
+}
+
+}  // namespace
+
+void plan_ownership(ContactTable& table) {
+  set_owned_ranges(table);
+  mark_shared(table);
+  choose_first_chunks(table);
+  plan_deferred_runs(table, plan_streamed_runs(table));
 }
 
 void partition_chunks(ContactTable& table, int threads, double contact_weight) {

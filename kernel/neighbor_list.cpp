@@ -215,95 +215,129 @@ void NeighborList<Dim>::find_pairs_in_cell_order(const ParticleColumns<Dim>& p, 
   });
 }
 
+// Per cell: the slot ranges of the cell itself and of its forward neighbours (slots are sorted by
+// cell, so each neighbour cell is one contiguous range), with the periodic image shift of each.
+// Each i then tests every range with no minimum-image branch. In column order it also keeps the
+// neighbour columns of the column last seen: found once per column, not once per cell.
+template <int Dim>
+struct NeighborList<Dim>::ForwardRanges {
+  struct SlotRange {
+    std::uint32_t begin, end;
+    double shift_x, shift_y;
+  };
+  SlotRange range[27];
+  int count = 0;
+  std::size_t candidates = 0;  // slots in the ranges after the own cell's
+  NeighbourColumn columns[9];
+  int column_count = 0;
+  std::uint32_t current_column;
+
+  explicit ForwardRanges(std::uint32_t no_column) : current_column(no_column) {}
+  // The own cell's slots [b, e) first: j from i + 1.
+  void start_cell(std::uint32_t b, std::uint32_t e) {
+    count = 0;
+    candidates = 0;
+    range[count++] = {b, e, 0.0, 0.0};
+  }
+  // Adds the slots [b, e) with the given image shift; a range that continues the last one (not the
+  // own cell) merges with it: fewer, fuller vector passes.
+  void add(std::uint32_t b, std::uint32_t e, double shift_x, double shift_y) {
+    candidates += e - b;
+    SlotRange& last = range[count - 1];
+    if (count > 1 && last.end == b && last.shift_x == shift_x && last.shift_y == shift_y)
+      last.end = e;
+    else
+      range[count++] = {b, e, shift_x, shift_y};
+  }
+};
+
 // The rows of the particles in cells [first, end) (slots in cell order), into out and counts.
 template <int Dim>
 void NeighborList<Dim>::rows_of_cells(const ParticleColumns<Dim>& p, const PeriodicBox& box, std::uint32_t first_cell,
                                       std::uint32_t end_cell, std::vector<ParticleIndex>& out,
                                       std::uint32_t* counts) const {
   const auto& start = grid_.cell_start();
-  const std::uint32_t cells = static_cast<std::uint32_t>(grid_.cell_count());
-  // Per cell: the slot ranges of the cell itself and of its forward neighbours (slots are
-  // sorted by cell, so each neighbour cell is one contiguous range), with the periodic image
-  // shift of each. Each i then tests every range with no minimum-image branch.
-  struct SlotRange {
-    std::uint32_t begin, end;
-    double shift_x, shift_y;
-  };
-  SlotRange near[27];
-  NeighbourColumn columns[9];  // column order: found once per column, not once per cell
-  int column_count = 0;
-  std::uint32_t current_column = cells;  // none yet
+  ForwardRanges near(static_cast<std::uint32_t>(grid_.cell_count()));  // no column seen yet
   const bool column_order = grid_.order() == CellOrder::columns;
-  const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
   std::size_t used = 0;
   for (std::uint32_t r = first_cell; r < end_cell; ++r) {
     if (start[r] == start[r + 1]) continue;
-    int count = 0;
-    std::size_t candidates = 0;
-    near[count++] = {start[r], start[r + 1], 0.0, 0.0};  // own cell first: j from i + 1
-    // Adds the slots [b, e) with the given image shift; a range that continues the last one
-    // (not the own cell) merges with it: fewer, fuller vector passes.
-    auto add_range = [&](std::uint32_t b, std::uint32_t e, double shift_x, double shift_y) {
-      candidates += e - b;
-      SlotRange& last = near[count - 1];
-      if (count > 1 && last.end == b && last.shift_x == shift_x && last.shift_y == shift_y)
-        last.end = e;
-      else
-        near[count++] = {b, e, shift_x, shift_y};
-    };
-    if (column_order) {
-      const std::uint32_t column = r / nz, z = r - column * nz;
-      if (column != current_column) {
-        current_column = column;
-        column_count = neighbour_columns(column, box, columns);
-      }
-      // Cells z-1..z+1 of a later column are one slot range; of the own column only z+1 is later.
-      for (int k = 0; k < column_count; ++k) {
-        const NeighbourColumn& nc = columns[k];
-        if (nc.kind == NeighbourColumn::earlier) continue;
-        const std::uint32_t z_lo = nc.kind == NeighbourColumn::own ? z + 1 : (z == 0 ? 0 : z - 1);
-        const std::uint32_t z_hi = std::min(z + 1, nz - 1);
-        if (z_lo > z_hi) continue;
-        const std::uint32_t b = start[nc.first_rank + z_lo], e = start[nc.first_rank + z_hi + 1];
-        if (b != e) add_range(b, e, nc.shift_x, nc.shift_y);
-      }
-    } else {
-      // Morton order: the 27 cells around, each looked up by rank.
-      const CellCoord c = grid_.coord_of_rank(r);
-      for (int dx = -1; dx <= 1; ++dx) {
-        const int x = c.x + dx;
-        const double shift_x = image_shift(x, grid_.nx(), box.length_x);
-        for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
-          const int y = c.y + dy;
-          const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
-          for (int dz = -1; dz <= 1; ++dz) {
-            const int z = c.z + dz;
-            if (z < 0 || z >= grid_.nz()) continue;
-            const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
-            if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
-            add_range(start[q], start[q + 1], shift_x, shift_y);
-          }
-        }
-      }
-    }
-    candidates += start[r + 1] - start[r];
-    const std::uint32_t own_count = start[r + 1] - start[r];
-    if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
-    for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
-      const std::size_t before = used;
-      const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
-      const std::uint8_t frozen_i = p.frozen[i];
-      for (int k = 0; k < count; ++k) {
-        const std::uint32_t first = k == 0 ? i + 1 : near[k].begin;
-        // The relative margin 1e-12 keeps rounding of the image shift from dropping a pair at
-        // the very edge of the skin.
-        used += keep_close<Dim>(p, first, near[k].end, xi - near[k].shift_x, yi - near[k].shift_y, zi, ri,
-                                frozen_i, out.data() + used);
-      }
-      counts[i] = static_cast<std::uint32_t>(used - before);
-    }
+    near.start_cell(start[r], start[r + 1]);
+    if (column_order)
+      forward_ranges_by_column(r, box, near);
+    else
+      forward_ranges_by_morton(r, box, near);
+    rows_of_cell(p, r, near, out, used, counts);
   }
   out.resize(used);
+}
+
+// Column order: cells z-1..z+1 of a later column are one slot range; of the own column only z+1
+// is later.
+template <int Dim>
+void NeighborList<Dim>::forward_ranges_by_column(std::uint32_t r, const PeriodicBox& box, ForwardRanges& near) const {
+  const auto& start = grid_.cell_start();
+  const std::uint32_t nz = static_cast<std::uint32_t>(grid_.nz());
+  const std::uint32_t column = r / nz, z = r - column * nz;
+  if (column != near.current_column) {
+    near.current_column = column;
+    near.column_count = neighbour_columns(column, box, near.columns);
+  }
+  for (int k = 0; k < near.column_count; ++k) {
+    const NeighbourColumn& nc = near.columns[k];
+    if (nc.kind == NeighbourColumn::earlier) continue;
+    const std::uint32_t z_lo = nc.kind == NeighbourColumn::own ? z + 1 : (z == 0 ? 0 : z - 1);
+    const std::uint32_t z_hi = std::min(z + 1, nz - 1);
+    if (z_lo > z_hi) continue;
+    const std::uint32_t b = start[nc.first_rank + z_lo], e = start[nc.first_rank + z_hi + 1];
+    if (b != e) near.add(b, e, nc.shift_x, nc.shift_y);
+  }
+}
+
+// Morton order: the 27 cells around, each looked up by rank.
+template <int Dim>
+void NeighborList<Dim>::forward_ranges_by_morton(std::uint32_t r, const PeriodicBox& box, ForwardRanges& near) const {
+  const auto& start = grid_.cell_start();
+  const CellCoord c = grid_.coord_of_rank(r);
+  for (int dx = -1; dx <= 1; ++dx) {
+    const int x = c.x + dx;
+    const double shift_x = image_shift(x, grid_.nx(), box.length_x);
+    for (int dy = (Dim == 3 ? -1 : 0); dy <= (Dim == 3 ? 1 : 0); ++dy) {
+      const int y = c.y + dy;
+      const double shift_y = Dim == 3 ? image_shift(y, grid_.ny(), box.length_y) : 0.0;
+      for (int dz = -1; dz <= 1; ++dz) {
+        const int z = c.z + dz;
+        if (z < 0 || z >= grid_.nz()) continue;
+        const std::uint32_t q = grid_.rank_of({(x + grid_.nx()) % grid_.nx(), (y + grid_.ny()) % grid_.ny(), z});
+        if (q <= r || start[q] == start[q + 1]) continue;  // earlier cells hold only j < i
+        near.add(start[q], start[q + 1], shift_x, shift_y);
+      }
+    }
+  }
+}
+
+// The rows of cell r's particles, from slot `used` of out on (grown when short; `used` advanced).
+template <int Dim>
+void NeighborList<Dim>::rows_of_cell(const ParticleColumns<Dim>& p, std::uint32_t r, const ForwardRanges& near,
+                                     std::vector<ParticleIndex>& out, std::size_t& used,
+                                     std::uint32_t* counts) const {
+  const auto& start = grid_.cell_start();
+  const std::size_t candidates = near.candidates + (start[r + 1] - start[r]);
+  const std::uint32_t own_count = start[r + 1] - start[r];
+  if (out.size() < used + own_count * candidates + 8) out.resize(2 * (used + own_count * candidates + 8));
+  for (std::uint32_t i = start[r]; i < start[r + 1]; ++i) {
+    const std::size_t before = used;
+    const double xi = p.pos_x[i], yi = p.pos_y[i], zi = p.pos_z[i], ri = p.radius[i] + settings_.skin;
+    const std::uint8_t frozen_i = p.frozen[i];
+    for (int k = 0; k < near.count; ++k) {
+      const std::uint32_t first = k == 0 ? i + 1 : near.range[k].begin;
+      // The relative margin 1e-12 keeps rounding of the image shift from dropping a pair at
+      // the very edge of the skin.
+      used += keep_close<Dim>(p, first, near.range[k].end, xi - near.range[k].shift_x, yi - near.range[k].shift_y,
+                              zi, ri, frozen_i, out.data() + used);
+    }
+    counts[i] = static_cast<std::uint32_t>(used - before);
+  }
 }
 
 // General path (slots not in cell order): each particle looks up its own neighbourhood.

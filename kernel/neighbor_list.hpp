@@ -103,6 +103,11 @@ class NeighborList {
     enum Kind : std::uint8_t { earlier, own, later } kind;
   };
   int neighbour_columns(std::uint32_t column, const PeriodicBox& box, NeighbourColumn* out) const;
+  struct ForwardRanges;  // neighbor_list.cpp
+  void forward_ranges_by_column(std::uint32_t cell, const PeriodicBox& box, ForwardRanges& near) const;
+  void forward_ranges_by_morton(std::uint32_t cell, const PeriodicBox& box, ForwardRanges& near) const;
+  void rows_of_cell(const ParticleColumns<Dim>& p, std::uint32_t cell, const ForwardRanges& near,
+                    std::vector<ParticleIndex>& out, std::size_t& used, std::uint32_t* counts) const;
   template <class EmitRange>
   void emit_rows(std::size_t n, const std::vector<IndexRange>& ranges, ContactTable& table, EmitRange&& emit);
 

@@ -110,6 +110,27 @@ class FlowProfile {
   std::size_t bytes() const { return 4 * u_x_.capacity() * sizeof(double); }
 
  private:
+  // The least-squares system for u at the knots: symmetric tridiagonal (diag, and upper, the
+  // entries above it), one right-hand side per horizontal axis.
+  struct NormalEquations {
+    std::vector<double> diag, upper, rhs_x, rhs_y;
+    std::size_t fitted = 0;  // particles in the fit
+  };
+  void clear();
+  // z_min and z_max lowered and raised to the particles' heights, largest_speed_ measured;
+  // whether any particle is mobile.
+  template <int Dim>
+  bool scan_heights_and_speeds(const ParticleColumns<Dim>& p, double& z_min, double& z_max);
+  // Height z's bin and its fraction f of the bin; false above the last of `bins`.
+  bool locate(double z, std::size_t bins, std::size_t& bin, double& f) const;
+  template <int Dim>
+  NormalEquations normal_equations(const ParticleColumns<Dim>& p, std::size_t knots) const;
+  static void add_smoothing(NormalEquations& fit);
+  void solve(NormalEquations& fit);
+  void take_slopes();
+  template <int Dim>
+  void measure_residual_speed(const ParticleColumns<Dim>& p);
+
   double z0_ = 0.0, inv_width_ = 0.0, shear_bound_ = 0.0;
   double largest_speed_ = 0.0, largest_residual_speed_ = 0.0;
   // One entry per knot; slope_[k] = u_[k + 1] - u_[k] (per bin), zero for the last knot.
@@ -118,12 +139,34 @@ class FlowProfile {
 
 template <int Dim>
 void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
+  clear();
+  double z_min = INFINITY, z_max = -INFINITY;
+  const bool any_mobile = scan_heights_and_speeds(p, z_min, z_max);
+  if (!any_mobile || !(z_min <= z_max) || !(width > 0.0)) return;  // nothing moves: the lab frame
+  z0_ = z_min;
+  inv_width_ = 1.0 / width;
+  // Counted in double first: a sphere thrown far up must not overflow the conversion.
+  const double span_bins = std::floor((z_max - z_min) * inv_width_);
+  const std::size_t knots =
+      span_bins < static_cast<double>(k_max_bins) ? static_cast<std::size_t>(span_bins) + 2 : k_max_bins + 1;
+  NormalEquations fit = normal_equations(p, knots);
+  if (fit.fitted == 0) return;
+  add_smoothing(fit);
+  solve(fit);
+  take_slopes();
+  measure_residual_speed(p);
+}
+
+inline void FlowProfile::clear() {
   u_x_.clear();
   u_y_.clear();
   slope_x_.clear();
   slope_y_.clear();
   shear_bound_ = largest_speed_ = largest_residual_speed_ = 0.0;
-  double z_min = INFINITY, z_max = -INFINITY;
+}
+
+template <int Dim>
+bool FlowProfile::scan_heights_and_speeds(const ParticleColumns<Dim>& p, double& z_min, double& z_max) {
   bool any_mobile = false;
   for (std::size_t i = 0; i < p.size(); ++i) {
     z_min = std::min(z_min, p.pos_z[i]);
@@ -132,55 +175,67 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
     largest_speed_ = std::max(largest_speed_, std::sqrt(p.vel_x[i] * p.vel_x[i] + vy * vy + p.vel_z[i] * p.vel_z[i]));
   }
-  if (!any_mobile || !(z_min <= z_max) || !(width > 0.0)) return;  // nothing moves: the lab frame
-  z0_ = z_min;
-  inv_width_ = 1.0 / width;
-  // Counted in double first: a sphere thrown far up must not overflow the conversion.
-  const double span_bins = std::floor((z_max - z_min) * inv_width_);
-  const std::size_t knots =
-      span_bins < static_cast<double>(k_max_bins) ? static_cast<std::size_t>(span_bins) + 2 : k_max_bins + 1;
+  return any_mobile;
+}
+
+inline bool FlowProfile::locate(double z, std::size_t bins, std::size_t& bin, double& f) const {
+  const double t = (z - z0_) * inv_width_;
+  if (!(t < static_cast<double>(bins))) return false;
+  bin = static_cast<std::size_t>(t);
+  f = t - static_cast<double>(bin);
+  return true;
+}
+
+// Least-squares fit of the continuous piecewise-linear u to the particles' velocities, the frozen
+// ones' (zero) included, so that u vanishes at a base at rest and a base particle's displacement in
+// the flow frame stays small (hat functions on the knots: a tridiagonal system), serial in slot
+// order so that the numbers do not depend on the thread count. Particles in bins with fewer than
+// k_min_count particles, or above the last bin, are left out.
+template <int Dim>
+FlowProfile::NormalEquations FlowProfile::normal_equations(const ParticleColumns<Dim>& p, std::size_t knots) const {
   const std::size_t bins = knots - 1;
-  // Least-squares fit of the continuous piecewise-linear u to the particles' velocities, the
-  // frozen ones' (zero) included, so that u vanishes at a base at rest and a base particle's
-  // displacement in the flow frame stays small (hat functions on the knots: a tridiagonal
-  // system), serial in slot order so that the numbers do not depend on the thread count.
-  // Particles in bins with fewer than k_min_count particles, or above the last bin, are left out;
-  // a small penalty on knot-to-knot differences makes u linear across bins left empty and
-  // constant beyond the data.
-  auto locate = [&](double z, std::size_t& bin, double& f) {
-    const double t = (z - z0_) * inv_width_;
-    if (!(t < static_cast<double>(bins))) return false;
-    bin = static_cast<std::size_t>(t);
-    f = t - static_cast<double>(bin);
-    return true;
-  };
   std::vector<std::size_t> count(bins, 0);
   std::size_t b = 0;
   double f = 0.0;
   for (std::size_t i = 0; i < p.size(); ++i)
-    if (locate(p.pos_z[i], b, f)) ++count[b];
-  std::vector<double> diag(knots, 0.0), upper(knots, 0.0), rhs_x(knots, 0.0), rhs_y(knots, 0.0);
-  std::size_t fitted = 0;
+    if (locate(p.pos_z[i], bins, b, f)) ++count[b];
+  NormalEquations fit;
+  for (std::vector<double>* v : {&fit.diag, &fit.upper, &fit.rhs_x, &fit.rhs_y}) v->assign(knots, 0.0);
   for (std::size_t i = 0; i < p.size(); ++i) {
-    if (!locate(p.pos_z[i], b, f) || count[b] < k_min_count) continue;
+    if (!locate(p.pos_z[i], bins, b, f) || count[b] < k_min_count) continue;
     const double g = 1.0 - f, vy = Dim == 3 ? p.vel_y[i] : 0.0;
-    diag[b] += g * g;
-    diag[b + 1] += f * f;
-    upper[b] += g * f;
-    rhs_x[b] += g * p.vel_x[i];
-    rhs_x[b + 1] += f * p.vel_x[i];
-    rhs_y[b] += g * vy;
-    rhs_y[b + 1] += f * vy;
-    ++fitted;
+    fit.diag[b] += g * g;
+    fit.diag[b + 1] += f * f;
+    fit.upper[b] += g * f;
+    fit.rhs_x[b] += g * p.vel_x[i];
+    fit.rhs_x[b + 1] += f * p.vel_x[i];
+    fit.rhs_y[b] += g * vy;
+    fit.rhs_y[b + 1] += f * vy;
+    ++fit.fitted;
   }
-  if (fitted == 0) return;
-  const double penalty = 1e-6 * static_cast<double>(fitted) / static_cast<double>(bins);
+  return fit;
+}
+
+// A small penalty on knot-to-knot differences makes u linear across bins left empty and constant
+// beyond the data.
+inline void FlowProfile::add_smoothing(NormalEquations& fit) {
+  const std::size_t bins = fit.diag.size() - 1;
+  const double penalty = 1e-6 * static_cast<double>(fit.fitted) / static_cast<double>(bins);
   for (std::size_t k = 0; k < bins; ++k) {
-    diag[k] += penalty;
-    diag[k + 1] += penalty;
-    upper[k] -= penalty;
+    fit.diag[k] += penalty;
+    fit.diag[k + 1] += penalty;
+    fit.upper[k] -= penalty;
   }
-  // Thomas algorithm (the matrix is symmetric positive definite: no pivoting needed).
+}
+
+// Thomas algorithm (the matrix is symmetric positive definite: no pivoting needed); u_ from fit,
+// which it overwrites.
+inline void FlowProfile::solve(NormalEquations& fit) {
+  const std::size_t knots = fit.diag.size();
+  std::vector<double>& diag = fit.diag;
+  std::vector<double>& rhs_x = fit.rhs_x;
+  std::vector<double>& rhs_y = fit.rhs_y;
+  const std::vector<double>& upper = fit.upper;
   for (std::size_t k = 1; k < knots; ++k) {
     const double m = upper[k - 1] / diag[k - 1];
     diag[k] -= m * upper[k - 1];
@@ -195,6 +250,11 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     u_x_[k] = (rhs_x[k] - above_x) / diag[k];
     u_y_[k] = (rhs_y[k] - above_y) / diag[k];
   }
+}
+
+// slope_ from u_, and G from the steepest slope.
+inline void FlowProfile::take_slopes() {
+  const std::size_t knots = u_x_.size();
   slope_x_.assign(knots, 0.0);
   slope_y_.assign(knots, 0.0);
   for (std::size_t k = 0; k + 1 < knots; ++k) {
@@ -204,6 +264,10 @@ void FlowProfile::measure(const ParticleColumns<Dim>& p, double width) {
     // covers that.)
     shear_bound_ = std::max(shear_bound_, std::hypot(slope_x_[k], slope_y_[k]) * inv_width_);
   }
+}
+
+template <int Dim>
+void FlowProfile::measure_residual_speed(const ParticleColumns<Dim>& p) {
   for (std::size_t i = 0; i < p.size(); ++i) {
     const double vy = Dim == 3 ? p.vel_y[i] : 0.0;
     double ux = 0.0, uy = 0.0;
