@@ -1,7 +1,7 @@
 // The contact-pair table: every candidate pair (closer than R_i + R_j + skin at the last build)
 // once, grouped by pair_i in slot order (CSR rows); the tangential history of the pairs that
 // touch (history_pool.hpp: a handle per pair into its chunk's pool, the pools compacted at every
-// build); the chunk plan of the force stage; gather mode's index.
+// build); the chunks the force stage cuts it into (chunk_plan.hpp); gather mode's index.
 //
 // Across a rebuild or reorder, history moves by stable particle ids: carry_history() records the
 // touching pairs as (id, id, u_t) before, restore_history() finds each in the new table after.
@@ -12,52 +12,13 @@
 #include <cstdint>
 #include <vector>
 
+#include "kernel/chunk_plan.hpp"
 #include "kernel/history_pool.hpp"
 #include "kernel/models/contact_kinematics.hpp"
-#include "kernel/primitives/thread_range.hpp"
 #include "soa/particle_columns.hpp"
 #include "soa/vec3.hpp"
 
 namespace dem {
-
-// Who does which pairs and integrates which particles in the force stage (force_stage.hpp).
-// Thread t takes chunk t: pairs [chunk_start[t], chunk_start[t+1]), and owns the particles
-// [own_start[t], own_start[t+1]): the rows of its chunk. A particle's pairs all lie in rows at or
-// below it (pair_i < pair_j), so once thread t's pair loop has passed row p, every particle below
-// p that no other chunk's pair names is final: `streamed[t]` lists those runs, which thread t
-// integrates during its pair loop, while they are still in cache. shared[p] = 1: pairs of more
-// than one chunk name particle p. first_chunk[p], the lowest chunk naming p, adds its shares
-// straight into the columns; the later chunks defer theirs (deferred_shares.hpp), which are added
-// in pair order after the barrier, when p is integrated with the runs too short to stream:
-// `deferred[t]` is thread t's share of those (in proportion to chunk_share), in slot order.
-// Set by plan_ownership() at every partition.
-//
-// Balance by measured speed: chunk_share[t] is chunk t's fraction of the estimated cost at the
-// next partition (equal at the start); with balance_by_time each partition moves it towards equal
-// times per chunk, from the seconds each chunk's pair loop took since the last one; without, it
-// stays as set. Where the chunks are cut never changes a result (every particle sums its shares in
-// pair order), so balancing by the clock keeps runs bitwise repeatable.
-struct ChunkPlan {
-  std::vector<std::size_t> chunk_start;
-  std::vector<std::size_t> own_start;
-  std::vector<std::vector<IndexRange>> streamed, deferred;
-  std::vector<std::uint8_t> shared;
-  std::vector<std::uint16_t> first_chunk;
-  std::vector<std::size_t> deferred_sides;  // per chunk: room for its deferred shares
-
-  bool balance_by_time = true;
-  std::vector<double> chunk_share;
-  bool chunk_share_timed = false;     // chunk_share comes from timings, not the equal start
-  std::vector<double> chunk_seconds;  // per chunk, since the last partition
-
-  std::size_t chunks() const { return chunk_start.empty() ? 0 : chunk_start.size() - 1; }
-  IndexRange chunk(std::size_t t) const { return {chunk_start[t], chunk_start[t + 1]}; }
-  IndexRange owned(std::size_t t) const { return {own_start[t], own_start[t + 1]}; }
-  std::size_t bytes() const {
-    return (chunk_start.capacity() + own_start.capacity()) * sizeof(std::size_t) +
-           first_chunk.capacity() * sizeof(std::uint16_t) + shared.capacity();
-  }
-};
 
 // Gather mode only (force_accumulation.hpp): the pairs in which each particle is pair_j, in
 // ascending pair order (the transpose of the rows), and every pair's last contact result.
@@ -141,17 +102,6 @@ std::vector<CarriedHistory> carry_history(const ContactTable& table, const Parti
   for (auto& piece : pieces) carried.insert(carried.end(), piece.begin(), piece.end());
   return carried;
 }
-
-// Cuts the pairs into `threads` contiguous chunks of estimated cost in proportion to chunk_share
-// (equal if unset): 1 per listed pair (the touch test) plus `contact_weight` per pair that touched
-// at the last evaluation (the contact law), and moves every touching pair's history into the pool
-// of its new chunk. Contacts crowd the dense bottom of a chute, so equal pair counts would leave
-// the thread with the bottom slower.
-void partition_chunks(ContactTable& table, int threads, double contact_weight = 7.0);
-
-// Fills own_start, shared, first_chunk, deferred_sides, streamed and deferred for the current
-// chunks (see ChunkPlan).
-void plan_ownership(ContactTable& table);
 
 // Builds col_start / col_pairs and sizes pair_result, for gather-mode accumulation.
 void build_gather_index(ContactTable& table, std::size_t particles);
