@@ -38,3 +38,9 @@ set_tests_properties(bench_tools_py PROPERTIES LABELS unit)
 # The folders include one way (docs/architecture.md).
 add_test(NAME layers COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/check_layers.py)
 set_tests_properties(layers PROPERTIES LABELS unit)
+
+# No function body in kernel/, integrators/ or soa/ over 80 lines (docs/architecture.md), and the
+# checker itself on sources of known function lengths.
+add_test(NAME function_length COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tools/check_function_length.py)
+add_test(NAME function_length_py COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/tools/test_check_function_length.py)
+set_tests_properties(function_length function_length_py PROPERTIES LABELS unit)
