@@ -23,9 +23,7 @@ SUFFIXES = {".hpp", ".cpp", ".h"}
 LIMIT = 80
 # Functions allowed over the limit for now, each with the reason; an entry that no longer
 # applies fails the check, so that it is removed.
-ALLOWED = {
-    ("kernel/touch_scan.hpp", "scan_touching"): "being rewritten as named parts",
-}
+ALLOWED: dict[tuple[str, str], str] = {}
 SCOPE_KEYWORDS = {"namespace", "class", "struct", "union", "enum", "extern"}
 
 

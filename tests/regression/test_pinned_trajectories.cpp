@@ -7,8 +7,8 @@
 // summation order, new arithmetic) says so in its commit and replaces the table below by the one
 // this test prints.
 //
-// The bits depend on the instruction set the kernel was compiled for (the AVX-512 lanes and the
-// scalar loop may fuse multiplies and adds differently), so the values are keyed by it; a build for
+// The bits depend on the instruction set the kernel was compiled for (the AVX-512 lanes, the AVX2
+// lanes and the scalar loop may fuse multiplies and adds differently), so the values are keyed by it; a build for
 // an instruction set without recorded values says so and checks nothing but thread invariance.
 #include <doctest/doctest.h>
 
