@@ -67,13 +67,14 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
 #ifdef DEM_CONTACT_LANES
   // Every 3D contact takes the lanes (a short last group runs with idle lanes), so a contact's
   // result never depends on where a thread's chunk begins: gather mode stays thread-count
-  // independent.
-  constexpr bool k_lanes = Dim == 3;
+  // independent. 2D contacts take the four-lane form (with eight lanes, half would be idle in the
+  // small 2D scenes' last groups for nothing measured).
+  constexpr bool k_lanes = Dim == 3 || ContactLanes::k_width == 4;
 #else
   constexpr bool k_lanes = false;
 #endif
   if constexpr (k_lanes)
-    law_on_hits_lanes<Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
+    law_on_hits_lanes<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
   else
     law_on_hits_scalar<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
 }

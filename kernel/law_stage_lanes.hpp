@@ -23,7 +23,7 @@
 #ifdef DEM_CONTACT_LANES
 namespace dem {
 
-template <class Law, bool UpdateHistory, class Store, class Lanes = ContactLanes>
+template <int Dim, class Law, bool UpdateHistory, class Store, class Lanes = ContactLanes>
 [[gnu::always_inline]] inline void law_on_hits_lanes(const PairLoopColumns& in, std::size_t block,
                                                      const TouchingBlock& hits, const HistoryPool& pool,
                                                      const Law& law, double dt, Store& store) {
@@ -73,9 +73,15 @@ template <class Law, bool UpdateHistory, class Store, class Lanes = ContactLanes
     }
     k.inv_mass_i = gather_i(inv_mass);
     k.inv_mass_j = gather_j(inv_mass);
-    k.v12 = {gather_i(vx) - gather_j(vx), gather_i(vy) - gather_j(vy), gather_i(vz) - gather_j(vz)};
-    k.omega_i = {gather_i(wx), gather_i(wy), gather_i(wz)};
-    k.omega_j = {gather_j(wx), gather_j(wy), gather_j(wz)};
+    if constexpr (Dim == 3) {
+      k.v12 = {gather_i(vx) - gather_j(vx), gather_i(vy) - gather_j(vy), gather_i(vz) - gather_j(vz)};
+      k.omega_i = {gather_i(wx), gather_i(wy), gather_i(wz)};
+      k.omega_j = {gather_j(wx), gather_j(wy), gather_j(wz)};
+    } else {  // disks move in x-z and spin about y: the other columns are not read
+      k.v12 = {gather_i(vx) - gather_j(vx), Lanes(0.0), gather_i(vz) - gather_j(vz)};
+      k.omega_i = {Lanes(0.0), gather_i(wy), Lanes(0.0)};
+      k.omega_j = {Lanes(0.0), gather_j(wy), Lanes(0.0)};
+    }
     Vec3T<Lanes> shear;
     if constexpr (Law::k_has_history)
       shear = {Lanes::from_rows(shear_at, 0), Lanes::from_rows(shear_at, 1), Lanes::from_rows(shear_at, 2)};
