@@ -22,12 +22,12 @@ target_compile_definitions(dem_bench_main PUBLIC DEM_BENCH_SLOWDOWN=${DEM_BENCH_
 target_link_libraries(dem_bench_main PUBLIC benchmark::benchmark PRIVATE dem::options)
 
 add_executable(bench_stages bench_stages.cpp)
-target_link_libraries(bench_stages PRIVATE dem::kernel dem_bench_main)
+target_link_libraries(bench_stages PRIVATE dem::scenes dem_bench_main)
 add_executable(bench_chute bench_chute.cpp)
-target_link_libraries(bench_chute PRIVATE dem::tools dem_bench_main)
+target_link_libraries(bench_chute PRIVATE dem::io dem_bench_main)
 # Accuracy against cost of the integrators (docs/accuracy.md; plot with bench/work_precision.py).
 add_executable(work_precision work_precision.cpp)
-target_link_libraries(work_precision PRIVATE dem::kernel)
+target_link_libraries(work_precision PRIVATE dem::scenes)
 # The force loop's eight-lane column read: gather instruction against scalar loads.
 add_executable(bench_gather bench_gather.cpp)
 target_link_libraries(bench_gather PRIVATE dem::kernel dem_bench_main)

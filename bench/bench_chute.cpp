@@ -12,9 +12,9 @@
 #include <string>
 
 #include "bench/support/slowdown.hpp"
+#include "io/lammps_data.hpp"
+#include "io/replicate.hpp"
 #include "kernel/simulation.hpp"
-#include "tools/lammps_data.hpp"
-#include "tools/replicate.hpp"
 
 namespace {
 

@@ -9,7 +9,7 @@
 
 #include "bench/support/slowdown.hpp"
 #include "kernel/simulation.hpp"
-#include "tests/support/packings.hpp"
+#include "scenes/packings.hpp"
 
 namespace {
 
@@ -24,7 +24,7 @@ Simulation<3> dense_box(std::int64_t n, ForceShape shape) {
   s.contact = contact_preset(shape == ForceShape::linear ? "lammps-chute-hooke" : "lammps-chute-hertz");
   s.body_force = BodyForce::chute(26.0);
   s.dt = 1e-4;
-  auto p = test::jittered_lattice<3>(nx, ny, nz, 1.0, 0.03, true, 42);
+  auto p = scenes::jittered_lattice<3>(nx, ny, nz, 1.0, 0.03, true, 42);
   for (std::size_t i = 0; i < p.size(); ++i) {
     p.vel_x[i] *= 0.3;
     p.vel_y[i] *= 0.3;

@@ -41,13 +41,13 @@ constexpr float select(bool m, float a, float b) { return m ? a : b; }
 #include <vector>
 
 #include "kernel/simulation.hpp"
-#include "tests/support/accuracy_scenes.hpp"
-#include "tests/support/packings.hpp"
+#include "scenes/accuracy_scenes.hpp"
+#include "scenes/packings.hpp"
 
 namespace {
 
 using namespace dem;
-using namespace dem::test;
+using namespace dem::scenes;
 
 struct Row {
   std::string scene, law;

@@ -8,13 +8,19 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 # Each layer and the layers its files may include (itself included).
+KERNEL = {"soa", "kernel/primitives", "kernel/models", "integrators", "kernel"}
 LAYERS = {
     "soa": {"soa"},
     "kernel/primitives": {"soa", "kernel/primitives"},
     "kernel/models": {"soa", "kernel/models"},
     "integrators": {"soa", "kernel/primitives", "kernel/models", "integrators"},
-    "kernel": {"soa", "kernel/primitives", "kernel/models", "integrators", "kernel"},
-    "tools": {"soa", "kernel/primitives", "kernel/models", "integrators", "kernel", "tools"},
+    "kernel": KERNEL,
+    "io": KERNEL | {"io"},
+    "scenes": KERNEL | {"scenes"},
+    "tools": KERNEL | {"io", "scenes", "tools"},
+    # The benchmarks build their scenes from scenes/, never from the tests' support files.
+    "bench": KERNEL | {"io", "scenes", "bench"},
+    "tests": KERNEL | {"io", "scenes", "tools", "tests"},
 }
 INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"')
 

@@ -25,12 +25,12 @@
 #include <exception>
 #include <string>
 
+#include "io/lammps_data.hpp"
 #include "kernel/energy.hpp"
-#include "kernel/simulation.hpp"
 #include "kernel/primitives/thread_range.hpp"
+#include "kernel/simulation.hpp"
 #include "tools/chute/openmp_wait.hpp"
 #include "tools/chute/thread_governor.hpp"
-#include "tools/lammps_data.hpp"
 
 namespace {
 

@@ -24,7 +24,7 @@
 #include <vector>
 
 #include "kernel/state_hash.hpp"
-#include "tests/support/packings.hpp"
+#include "scenes/packings.hpp"
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/checkpoint.hpp"
 
@@ -56,7 +56,7 @@ Simulation<Dim> dense_packing(Integrator integrator = Integrator::velocity_verle
   s.dt = 1e-4;
   s.neighbors.skin = 0.1;
   s.neighbors.reorder_every = 1;
-  return Simulation<Dim>(test::jittered_lattice<Dim>(8, 6, 8, 0.97, 0.05, true, 7), PeriodicBox(8 * 0.97, 6 * 0.97),
+  return Simulation<Dim>(scenes::jittered_lattice<Dim>(8, 6, 8, 0.97, 0.05, true, 7), PeriodicBox(8 * 0.97, 6 * 0.97),
                          s);
 }
 

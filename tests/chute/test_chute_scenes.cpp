@@ -1,5 +1,5 @@
 // The paper's chute scenes (tools/chute/chute_scenes.hpp) and the random close packing their 3D
-// base is cut from (tools/chute/random_close_packing.hpp), checked for the physics they promise:
+// base is cut from (scenes/random_close_packing.hpp), checked for the physics they promise:
 // the packing is jammed at random close packing (phi 0.63-0.65) with next to no overlap; the base
 // has no seam at the periodic boundaries; the 2D row tiles L_x; the loose fill has the requested
 // count and no overlap; flowing spheres thrown at the base do not get through it; a seed fixes
@@ -18,9 +18,9 @@
 #include <vector>
 
 #include "kernel/simulation.hpp"
-#include "tools/chute/chute_scenes.hpp"
-#include "tools/chute/random_close_packing.hpp"
+#include "scenes/random_close_packing.hpp"
 #include "tests/support/thread_count.hpp"
+#include "tools/chute/chute_scenes.hpp"
 
 using namespace dem;
 using dem::test::ScopedThreadCount;

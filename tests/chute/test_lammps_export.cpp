@@ -17,11 +17,11 @@
 #include <sstream>
 #include <string>
 
+#include "io/lammps_data.hpp"
 #include "kernel/energy.hpp"
 #include "kernel/simulation.hpp"
-#include "tests/support/packings.hpp"
+#include "scenes/packings.hpp"
 #include "tools/chute/lammps_export.hpp"
-#include "tools/lammps_data.hpp"
 
 using namespace dem;
 namespace fs = std::filesystem;
@@ -98,7 +98,7 @@ Scene3 running_scene(const ContactModel& contact, const BodyForce& g) {
   const int nx = 8, ny = 8, nz = 10;
   const double spacing = 1.0;
   const PeriodicBox box(nx * spacing, ny * spacing);
-  Simulation<3> sim(test::jittered_lattice<3>(nx, ny, nz, spacing, 0.01, true, 11), box, settings_for(contact, g));
+  Simulation<3> sim(scenes::jittered_lattice<3>(nx, ny, nz, spacing, 0.01, true, 11), box, settings_for(contact, g));
   sim.run(200);
   ParticleColumns<3> p = sim.particles();
   p.image_x[3] += 2;
@@ -391,7 +391,7 @@ TEST_CASE("a 2D scene runs in LAMMPS's x-y plane with disc inertia") {
     const int nx = 40, nz = 12;
     const double spacing = 1.0;
     const PeriodicBox box(nx * spacing, 1.0);
-    Simulation<2> warm(test::jittered_lattice<2>(nx, 1, nz, spacing, 0.01, true, 5), box, settings_for(contact, g));
+    Simulation<2> warm(scenes::jittered_lattice<2>(nx, 1, nz, spacing, 0.01, true, 5), box, settings_for(contact, g));
     warm.run(200);
     TempDir dir;
     export_lammps_scene(dir.path, warm.particles(), box, contact, g, 1e-4);

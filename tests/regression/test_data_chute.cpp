@@ -7,9 +7,9 @@
 #include <cmath>
 #include <filesystem>
 
+#include "io/lammps_data.hpp"
 #include "kernel/simulation.hpp"
 #include "tests/support/brute_force.hpp"
-#include "tools/lammps_data.hpp"
 
 using namespace dem;
 

@@ -1,4 +1,4 @@
-// LAMMPS data reader and dump writer (tools/lammps_data.hpp): a small hand-written data file in
+// LAMMPS data reader and dump writer (io/lammps_data.hpp): a small hand-written data file in
 // the layout of data.chute (CRLF line ends, comments, image flags, Velocities), every error the
 // reader promises to name by file and line, and the dump's round trip and atomic replacement.
 #include <doctest/doctest.h>
@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "tools/lammps_data.hpp"
+#include "io/lammps_data.hpp"
 
 using namespace dem;
 namespace fs = std::filesystem;

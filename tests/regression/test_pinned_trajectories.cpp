@@ -21,11 +21,11 @@
 #include <fstream>
 #include <sstream>
 
+#include "io/lammps_data.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/chute_run.hpp"
-#include "tools/lammps_data.hpp"
 
 using namespace dem;
 

@@ -30,4 +30,11 @@ class ScopedThreadCount {
   int before_ = 1;
 };
 
+// Runs its scope on one OpenMP thread. For the two-particle scenes, whose thousands of tiny steps
+// would otherwise be dominated by fork-join time (and on a busy machine by descheduled spinning
+// threads); the dense-packing tests keep the suite's thread count.
+struct SingleThreaded : ScopedThreadCount {
+  SingleThreaded() : ScopedThreadCount(1) {}
+};
+
 }  // namespace dem::test

@@ -8,11 +8,11 @@
 #include <vector>
 
 #include "kernel/cell_grid.hpp"
+#include "scenes/packings.hpp"
 #include "soa/column.hpp"
-#include "tests/support/packings.hpp"
 
 using namespace dem;
-using namespace dem::test;
+using namespace dem::scenes;
 
 TEST_CASE("strip ranks number every cell once, columns contiguous, x slowest within a strip") {
   // 6 x 34 x 34 lattice: 29 cell rows in y and about 30 layers, more than one strip's worth.

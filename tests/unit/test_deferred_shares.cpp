@@ -10,13 +10,14 @@
 
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
+#include "scenes/packings.hpp"
 #include "tests/support/brute_force.hpp"
-#include "tests/support/packings.hpp"
 #include "tests/support/table_checks.hpp"
 #include "tests/support/thread_count.hpp"
 
 using namespace dem;
 using namespace dem::test;
+using namespace dem::scenes;
 
 namespace {
 

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "tests/support/accuracy_scenes.hpp"
+#include "scenes/accuracy_scenes.hpp"
 #include "tests/support/two_body.hpp"
 
 using namespace dem;
@@ -16,7 +16,7 @@ TEST_CASE_TEMPLATE("linear head-on collision with the 2d-linear preset matches t
                    std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
   constexpr int dim = T::value;
   const ContactModel model = contact_preset("2d-linear");
-  const test::ContactOutcome exact = test::linear_contact_exact(model.k_n, model.damping_n, 0.5);
+  const scenes::ContactOutcome exact = scenes::linear_contact_exact(model.k_n, model.damping_n, 0.5);
   CHECK(exact.restitution == doctest::Approx(0.920138).epsilon(1e-6));
   CHECK(exact.contact_time == doctest::Approx(4.969e-3).epsilon(1e-3));
 
@@ -40,7 +40,7 @@ TEST_CASE("undamped linear collision: e_n and contact time errors fall as dt^2")
   // halving of dt.
   ContactModel model = contact_preset("2d-linear");
   model.damping_n = 0.0;
-  const test::ContactOutcome exact = test::linear_contact_exact(model.k_n, 0.0, 0.5);
+  const scenes::ContactOutcome exact = scenes::linear_contact_exact(model.k_n, 0.0, 0.5);
   double previous_e = 0.0, previous_t = 0.0;
   for (double dt : {1e-4, 5e-5, 2.5e-5}) {
     const int phases = 16;
@@ -65,7 +65,7 @@ TEST_CASE("damped linear collision: the phase-averaged e_n error is first order 
   // Velocity Verlet hands the dashpot the mid-step velocity v(t - dt/2): an O(dt) lag. This test
   // pins that order (a regression to zeroth order, or a fix to second, both show up here).
   const ContactModel model = contact_preset("2d-linear");
-  const double exact = test::linear_contact_exact(model.k_n, model.damping_n, 0.5).restitution;
+  const double exact = scenes::linear_contact_exact(model.k_n, model.damping_n, 0.5).restitution;
   double previous = 0.0;
   for (double dt : {1e-4, 5e-5, 2.5e-5}) {
     const double err = std::fabs(collide_head_on_phase_averaged<2>(model, 1.0, dt, 256).restitution_normal - exact);
@@ -82,7 +82,7 @@ TEST_CASE_TEMPLATE("Hertz head-on collision with the 3d-hertz preset matches an 
   const ContactModel model = contact_preset("3d-hertz");
   double previous = 1.0;
   for (double speed : {0.01, 1.0, 10.0}) {
-    const double reference = test::contact_reference(ForceShape::hertz, model.k_n, model.damping_n, 0.5, speed, 1e-7).restitution;
+    const double reference = scenes::contact_reference(ForceShape::hertz, model.k_n, model.damping_n, 0.5, speed, 1e-7).restitution;
     const double dt = 1e-4;
     const auto o = collide_head_on_phase_averaged<dim>(model, speed, dt, 8);
     MESSAGE("dim " << dim << " v " << speed << ": e_n = " << o.restitution_normal << ", reference " << reference);

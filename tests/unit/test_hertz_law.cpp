@@ -17,9 +17,10 @@
 #include <random>
 
 #include "kernel/simulation.hpp"
-#include "tests/support/accuracy_scenes.hpp"
+#include "scenes/accuracy_scenes.hpp"
+#include "scenes/packings.hpp"
 #include "tests/support/brute_force.hpp"
-#include "tests/support/packings.hpp"
+#include "tests/support/thread_count.hpp"
 #include "tests/support/two_body.hpp"
 
 using namespace dem;
@@ -64,7 +65,7 @@ TEST_CASE_TEMPLATE("Hertz head-on e_n and contact time match the independent sci
   const ContactModel model = table_one_hertz();
   for (const HeadOnReference& ref : k_head_on) {
     const auto o = dem::test::collide_head_on_phase_averaged<dim>(model, ref.speed, 1e-5, 8);
-    const double rk4 = dem::test::contact_reference(ForceShape::hertz, model.k_n, model.damping_n, 0.5, ref.speed, 1e-7)
+    const double rk4 = dem::scenes::contact_reference(ForceShape::hertz, model.k_n, model.damping_n, 0.5, ref.speed, 1e-7)
                            .restitution;
     MESSAGE("dim " << dim << " v " << ref.speed << ": e_n " << o.restitution_normal << " (scipy " << ref.restitution
                    << ", RK4 " << rk4 << "), t_c " << o.contact_time << " (scipy " << ref.contact_time << ")");
@@ -278,7 +279,7 @@ namespace {
 
 // A Hertz packing under chute gravity: 6 x 5 x 7 spheres on a lattice of spacing 0.99 (overlaps
 // up to 5 % after jitter), bottom layer frozen.
-ParticleColumns<3> hertz_packing() { return dem::test::jittered_lattice<3>(6, 5, 7, 0.99, 0.03, true, 3); }
+ParticleColumns<3> hertz_packing() { return dem::scenes::jittered_lattice<3>(6, 5, 7, 0.99, 0.03, true, 3); }
 
 std::map<std::uint32_t, Vec3> forces_by_id(const ParticleColumns<3>& p, bool torque) {
   std::map<std::uint32_t, Vec3> out;

@@ -17,12 +17,14 @@
 
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
-#include "tests/support/accuracy_scenes.hpp"
+#include "scenes/accuracy_scenes.hpp"
+#include "scenes/packings.hpp"
 #include "tests/support/brute_force.hpp"
-#include "tests/support/packings.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
 using namespace dem::test;
+using namespace dem::scenes;
 
 namespace {
 

@@ -10,10 +10,12 @@
 #include <vector>
 
 #include "kernel/simulation.hpp"
-#include "tests/support/accuracy_scenes.hpp"
+#include "scenes/accuracy_scenes.hpp"
+#include "tests/support/thread_count.hpp"
 
 using namespace dem;
 using namespace dem::test;
+using namespace dem::scenes;
 
 namespace {
 

@@ -5,10 +5,10 @@ find_package(ZLIB REQUIRED)
 # The chute driver's parts (scenes, configuration, measurements, checkpoints, outputs), one job
 # per file; every .cpp here but the command's main belongs to the library the tests link.
 file(GLOB DEM_CHUTE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-list(FILTER DEM_CHUTE_SOURCES EXCLUDE REGEX "(chute_main|atomic_file)\\.cpp$")
+list(FILTER DEM_CHUTE_SOURCES EXCLUDE REGEX "chute_main\\.cpp$")
 add_library(dem_chute STATIC ${DEM_CHUTE_SOURCES})
 add_library(dem::chute ALIAS dem_chute)
-target_link_libraries(dem_chute PUBLIC dem::tools tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json ZLIB::ZLIB)
+target_link_libraries(dem_chute PUBLIC dem::io dem::scenes tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
 # Version and commit for each run's metadata.json (the commit as of the last CMake configure).
 execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}

@@ -12,7 +12,7 @@
 #include <limits>
 #include <type_traits>
 
-#include "tools/chute/atomic_file.hpp"
+#include "io/atomic_file.hpp"
 
 namespace dem {
 namespace {

@@ -4,7 +4,7 @@
 // derivative columns), and two opaque strings (the driver's running averages and detector state,
 // the random generator's state). The layout, byte by byte, is in docs/checkpoint.md.
 //
-// A write replaces the file atomically (atomic_file.hpp), so a crash leaves the previous
+// A write replaces the file atomically (io/atomic_file.hpp), so a crash leaves the previous
 // checkpoint valid. A read checks magic, byte order, version, length, CRC-32 and dimension, then
 // that the columns agree in length and that every history contact names particles; every error
 // is a CheckpointError whose message names the file and the problem.

@@ -13,19 +13,19 @@
 
 #include <nlohmann/json.hpp>
 
+#include "io/atomic_file.hpp"
+#include "io/lammps_data.hpp"
+#include "io/memory_budget.hpp"
 #include "kernel/energy.hpp"
 #include "kernel/primitives/thread_range.hpp"
-#include "tools/chute/atomic_file.hpp"
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
-#include "tools/chute/memory_budget.hpp"
 #include "tools/chute/progress_line.hpp"
+#include "tools/chute/run_outputs.hpp"
 #include "tools/chute/state_guard.hpp"
 #include "tools/chute/thread_governor.hpp"
-#include "tools/chute/run_outputs.hpp"
 #include "tools/chute/vtu_writer.hpp"
-#include "tools/lammps_data.hpp"
 
 #ifndef DEM_GIT_COMMIT
 #define DEM_GIT_COMMIT "unknown"

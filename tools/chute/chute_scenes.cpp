@@ -12,8 +12,8 @@
 #include <sstream>
 #include <stdexcept>
 
-#include "tools/chute/random_close_packing.hpp"
-#include "tools/lammps_data.hpp"
+#include "io/lammps_data.hpp"
+#include "scenes/random_close_packing.hpp"
 
 namespace dem {
 

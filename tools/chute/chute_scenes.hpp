@@ -4,7 +4,7 @@
 //
 // Bases (SceneConfig::base):
 //   rcp_slice (3D): the spheres whose centres lie in a slab of height base_thickness cut from a
-//     random close packing (random_close_packing.hpp) made with the chute's own L_x and L_y, so
+//     random close packing (scenes/random_close_packing.hpp) made with the chute's own L_x and L_y, so
 //     the base is periodic in x and y without a seam. Shifted so that its lowest centre is at
 //     z = 0. Diameter 1, mass 1, frozen.
 //   row (2D): n = round(L_x / base_diameter) frozen disks of diameter base_diameter (the paper:
@@ -19,7 +19,7 @@
 //     length). The fill then spans H + 1 d: the paper's 8000 spheres at 0.3 fill 80.7 + 1 d, a
 //     packing fraction of 0.296. Insertion stalls near its jamming limit (0.38 in 3D, 0.55 in
 //     2D), so the fraction is capped at 0.35 (3D) and 0.5 (2D).
-//   data_file (3D only): a LAMMPS data file (tools/lammps_data.hpp), atoms of frozen_type frozen.
+//   data_file (3D only): a LAMMPS data file (io/lammps_data.hpp), atoms of frozen_type frozen.
 //     The file's box, ids (LAMMPS atom ids, so dumps compare by id) and order are kept; `flowing`,
 //     `base` and the config's lengths are not used (a mismatch of lengths is reported).
 // Generated scenes number ids base first, then flowing, consecutively from 0. Everything is

@@ -13,7 +13,7 @@
 #include <system_error>
 #include <utility>
 
-#include "tools/chute/atomic_file.hpp"
+#include "io/atomic_file.hpp"
 
 namespace dem {
 namespace {

@@ -6,7 +6,7 @@
 #include <optional>
 #include <stdexcept>
 
-#include "tools/chute/atomic_file.hpp"
+#include "io/atomic_file.hpp"
 
 namespace dem {
 namespace {

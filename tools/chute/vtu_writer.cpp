@@ -14,7 +14,7 @@
 #include <type_traits>
 #include <vector>
 
-#include "tools/chute/atomic_file.hpp"
+#include "io/atomic_file.hpp"
 
 namespace dem {
 namespace {

@@ -20,7 +20,7 @@ namespace dem {
 
 enum class VtuEncoding { ascii, binary };
 
-// Writes `path` atomically (atomic_file.hpp: a temporary file beside it, renamed over it), so a
+// Writes `path` atomically (io/atomic_file.hpp: a temporary file beside it, renamed over it), so a
 // reader (or a crash) never sees a partial snapshot. Throws std::runtime_error naming the file on
 // any I/O failure.
 template <int Dim>

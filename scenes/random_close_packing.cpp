@@ -2,7 +2,7 @@
 // Verlet pair list and a FIRE minimiser (Bitzek et al., PRL 97, 170201 (2006), with the
 // half-step back-off of FIRE 2.0, Guenole et al., Comput. Mater. Sci. 175, 109584 (2020)).
 // Scene generation, not the hot kernel: serial, simple, a few seconds at most for a chute base.
-#include "tools/chute/random_close_packing.hpp"
+#include "scenes/random_close_packing.hpp"
 
 #include <algorithm>
 #include <cmath>

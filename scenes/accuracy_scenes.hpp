@@ -14,16 +14,8 @@
 #include <numbers>
 
 #include "kernel/simulation.hpp"
-#include "tests/support/thread_count.hpp"
 
-namespace dem::test {
-
-// Runs its scope on one OpenMP thread. For the two-particle scenes, whose thousands of tiny steps
-// would otherwise be dominated by fork-join time (and on a busy machine by descheduled spinning
-// threads); the dense-packing tests keep the suite's thread count.
-struct SingleThreaded : ScopedThreadCount {
-  SingleThreaded() : ScopedThreadCount(1) {}
-};
+namespace dem::scenes {
 
 struct ContactOutcome {
   double restitution = 0.0;   // -(v_n after) / (v_n before)
@@ -157,4 +149,4 @@ inline SimulationSettings settings_for(const ContactModel& model, double dt, Int
   return s;
 }
 
-}  // namespace dem::test
+}  // namespace dem::scenes

@@ -6,7 +6,7 @@
 
 #include "soa/particle_columns.hpp"
 
-namespace dem::test {
+namespace dem::scenes {
 
 // Spheres (or disks) on a jittered cubic lattice of spacing `spacing` (< 1 gives overlaps) filling
 // nx x ny x nz sites, random velocities and spins, the bottom layer frozen if asked.
@@ -42,4 +42,4 @@ ParticleColumns<Dim> jittered_lattice(int nx, int ny, int nz, double spacing, do
   return p;
 }
 
-}  // namespace dem::test
+}  // namespace dem::scenes

@@ -43,7 +43,7 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type);
 // ix, iy the periodic image counts (iz 0: z is open). Ids are the particle ids, shifted by one when
 // they start at 0 (LAMMPS's read_dump refuses id 0), as `chute export` numbers the atoms.
 // Box bounds are "pp pp ss": [0, L) in x and y, and the particles' z extent (z is open).
-// Atomic (tools/chute/atomic_file.hpp): an existing good file is never replaced by a partial one.
+// Atomic (io/atomic_file.hpp): an existing good file is never replaced by a partial one.
 // Throws std::runtime_error (std::system_error) naming the file on any I/O failure.
 void write_lammps_dump(const std::string& path, const ParticleColumns<3>& particles, const PeriodicBox& box,
                        std::uint64_t step);

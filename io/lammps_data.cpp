@@ -1,7 +1,7 @@
-#include "tools/lammps_data.hpp"
+#include "io/lammps_data.hpp"
 
-#include "tools/chute/atomic_file.hpp"
-#include "tools/chute/memory_budget.hpp"
+#include "io/atomic_file.hpp"
+#include "io/memory_budget.hpp"
 
 
 #include <algorithm>
