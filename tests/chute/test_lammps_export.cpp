@@ -76,10 +76,10 @@ Energies run_lammps(const fs::path& dir, std::uint64_t steps) {
   return e;
 }
 
-SimulationSettings settings_for(const ContactModel& contact, const BodyForce& g) {
+SimulationSettings settings_for(const ContactModel& contact, double tilt_degrees) {
   SimulationSettings s;
   s.contact = contact;
-  s.body_force = g;
+  s.body_force = BodyForce::chute(tilt_degrees);
   s.dt = 1e-4;
   return s;
 }
@@ -94,11 +94,11 @@ struct Scene3 {
   PeriodicBox box;
 };
 
-Scene3 running_scene(const ContactModel& contact, const BodyForce& g) {
+Scene3 running_scene(const ContactModel& contact, double tilt_degrees) {
   const int nx = 8, ny = 8, nz = 10;
   const double spacing = 1.0;
   const PeriodicBox box(nx * spacing, ny * spacing);
-  Simulation<3> sim(scenes::jittered_lattice<3>(nx, ny, nz, spacing, 0.01, true, 11), box, settings_for(contact, g));
+  Simulation<3> sim(scenes::jittered_lattice<3>(nx, ny, nz, spacing, 0.01, true, 11), box, settings_for(contact, tilt_degrees));
   sim.run(200);
   ParticleColumns<3> p = sim.particles();
   p.image_x[3] += 2;
@@ -133,12 +133,12 @@ struct Agreement {
 
 // Exports `scene`, runs LAMMPS and our kernel (from the data file read back) 100 steps, and returns
 // the relative kinetic-energy differences.
-Agreement compare_3d(const Scene3& scene, const ContactModel& contact, const BodyForce& g) {
+Agreement compare_3d(const Scene3& scene, const ContactModel& contact, double tilt_degrees) {
   TempDir dir;
-  const LammpsExportSummary summary = export_lammps_scene(dir.path, scene.particles, scene.box, contact, g, 1e-4);
+  const LammpsExportSummary summary = export_lammps_scene(dir.path, scene.particles, scene.box, contact, tilt_degrees, 1e-4);
   const Energies lammps = run_lammps(dir.path, 100);
   LammpsData back = read_lammps_data(summary.data_file.string(), 2);
-  Simulation<3> ours(std::move(back.particles), back.box, settings_for(contact, g));
+  Simulation<3> ours(std::move(back.particles), back.box, settings_for(contact, tilt_degrees));
   const double overlap = mean_overlap(ours);
   ours.run(100);
   const KineticEnergy e = kinetic_energy(ours.particles());
@@ -286,11 +286,11 @@ TEST_CASE("the paper's law differs from its LAMMPS mapping only by the spin leve
 
 TEST_CASE("the exported data file reads back to the same particles; in.scene says what it runs") {
   const ContactModel contact = contact_preset("lammps-chute-hertz");
-  const Scene3 scene = running_scene(contact, BodyForce::chute(24.0));
+  const Scene3 scene = running_scene(contact, 24.0);
   const ParticleColumns<3>& p = scene.particles;
   TempDir dir;
   const LammpsExportSummary summary =
-      export_lammps_scene(dir.path / "nested", p, scene.box, contact, BodyForce::chute(24.0), 1e-4);
+      export_lammps_scene(dir.path / "nested", p, scene.box, contact, 24.0, 1e-4);
   CHECK(summary.atoms == p.size());
   CHECK(summary.frozen == 64);
   CHECK(summary.id_offset == 1);  // the packing numbers from 0, LAMMPS from 1
@@ -327,7 +327,7 @@ TEST_CASE("the exported data file reads back to the same particles; in.scene say
   const std::string in = slurp(summary.input_file);
   CHECK(in.find("pair_style    " + summary.mapping.pair_style() + "\n") != std::string::npos);
   CHECK(in.find("fix           hold base freeze\n") != std::string::npos);
-  CHECK(in.find("fix           gravity all gravity 1 chute 24") != std::string::npos);
+  CHECK(in.find("fix           gravity all gravity 1 chute 24\n") != std::string::npos);
   CHECK(in.find("boundary      p p m\n") != std::string::npos);
   CHECK(in.find("comm_modify   vel yes\n") != std::string::npos);
   CHECK(in.find("newton        off\n") != std::string::npos);
@@ -335,13 +335,48 @@ TEST_CASE("the exported data file reads back to the same particles; in.scene say
 
   // The paper's law holds the base without fix freeze and writes it with the mobile mass.
   const LammpsExportSummary paper =
-      export_lammps_scene(dir.path, p, scene.box, contact_preset("3d-hertz"), BodyForce::chute(24.0), 1e-4);
+      export_lammps_scene(dir.path, p, scene.box, contact_preset("3d-hertz"), 24.0, 1e-4);
   CHECK(slurp(paper.input_file).find("fix           hold base freeze") == std::string::npos);
   CHECK(slurp(paper.input_file).find("spin lever") != std::string::npos);
 
-  CHECK_THROWS_AS(export_lammps_scene(dir.path, ParticleColumns<3>{}, scene.box, contact, BodyForce{}, 1e-4),
+  CHECK_THROWS_AS(export_lammps_scene(dir.path, ParticleColumns<3>{}, scene.box, contact, 24.0, 1e-4),
                   std::invalid_argument);
-  CHECK_THROWS_AS(export_lammps_scene(dir.path, p, scene.box, contact, BodyForce{}, 0.0), std::invalid_argument);
+  CHECK_THROWS_AS(export_lammps_scene(dir.path, p, scene.box, contact, 24.0, 0.0), std::invalid_argument);
+}
+
+// The tilt goes to LAMMPS as the config gives it, in degrees. The double just above 20.9 makes
+// the same gravity vector as 20.9 itself (sin and cos of the angle in radians round alike), so a
+// tilt recovered from the vector would come out as 20.9, not as the run was configured.
+TEST_CASE("in.scene says the configured tilt in degrees, every digit of it") {
+  const ContactModel contact = contact_preset("lammps-chute-hooke");
+  const Scene3 scene = running_scene(contact, 24.0);
+  TempDir dir;
+  const double tilt = std::nextafter(20.9, 90.0);
+  REQUIRE(BodyForce::chute(tilt).g_x == BodyForce::chute(20.9).g_x);
+  REQUIRE(BodyForce::chute(tilt).g_z == BodyForce::chute(20.9).g_z);
+  const std::string in = slurp(export_lammps_scene(dir.path, scene.particles, scene.box, contact, tilt, 1e-4).input_file);
+  CHECK(in.find("fix           gravity all gravity 1 chute 20.900000000000002\n") != std::string::npos);
+  CHECK(slurp(export_lammps_scene(dir.path, scene.particles, scene.box, contact, 23.7, 1e-4).input_file)
+            .find("fix           gravity all gravity 1 chute 23.7\n") != std::string::npos);
+  CHECK(slurp(export_lammps_scene(dir.path, scene.particles, scene.box, contact, 0.0, 1e-4).input_file)
+            .find("fix           gravity all gravity 1 chute 0\n") != std::string::npos);
+
+  // 2D: LAMMPS's plane has no chute style; the comment names the tilt, the vector is the gravity.
+  const PeriodicBox box(10.0, 1.0);
+  const ParticleColumns<2> disks = scenes::jittered_lattice<2>(10, 1, 3, 1.0, 0.01, true, 5);
+  const std::string in2 = slurp(export_lammps_scene(dir.path, disks, box, contact, tilt, 1e-4).input_file);
+  CHECK(in2.find("# gravity 1 tilted 20.900000000000002 degrees from -y towards +x\n") != std::string::npos);
+  const BodyForce g = BodyForce::chute(tilt);
+  std::istringstream vector(in2.substr(in2.find("gravity 1 vector ") + 17));
+  double lammps_x = 0.0, lammps_y = 0.0, lammps_z = 1.0;
+  vector >> lammps_x >> lammps_y >> lammps_z;
+  CHECK(lammps_x == g.g_x);
+  CHECK(lammps_y == g.g_z);  // our z is LAMMPS's y in 2D
+  CHECK(lammps_z == 0.0);
+
+  for (double bad : {-1.0, 90.0, std::nan("")})
+    CHECK_THROWS_WITH_AS(export_lammps_scene(dir.path, scene.particles, scene.box, contact, bad, 1e-4),
+                         doctest::Contains("LAMMPS export: the tilt must be in [0, 90) degrees"), std::invalid_argument);
 }
 
 TEST_CASE("LAMMPS runs the exported scene of its own law to the same kinetic energy as ours") {
@@ -349,10 +384,10 @@ TEST_CASE("LAMMPS runs the exported scene of its own law to the same kinetic ene
     MESSAGE("lmp is not on PATH: the LAMMPS comparison is skipped");
     return;
   }
-  const BodyForce g = BodyForce::chute(24.0);
+  const double tilt = 24.0;
   for (const char* preset : {"lammps-chute-hooke", "lammps-chute-hertz"}) {
     const ContactModel contact = contact_preset(preset);
-    const Agreement a = compare_3d(running_scene(contact, g), contact, g);
+    const Agreement a = compare_3d(running_scene(contact, tilt), contact, tilt);
     // Forces agree to ~1e-12 per step (tests/regression/test_data_chute.cpp); 100 steps of a
     // colliding packing amplify rounding a little (measured 1e-15), far from 1e-9.
     CHECK(a.translational < 1e-9);
@@ -365,17 +400,17 @@ TEST_CASE("LAMMPS runs the paper's law mapped: exact without friction, close wit
     MESSAGE("lmp is not on PATH: the LAMMPS comparison is skipped");
     return;
   }
-  const BodyForce g = BodyForce::chute(24.0);
+  const double tilt = 24.0;
   for (const char* preset : {"3d-hertz", "3d-linear"}) {
     ContactModel frictionless = contact_preset(preset);
     frictionless.mu = 0.0;
-    const Agreement a = compare_3d(running_scene(frictionless, g), frictionless, g);
+    const Agreement a = compare_3d(running_scene(frictionless, tilt), frictionless, tilt);
     CHECK(a.translational < 1e-9);  // the normal law, its damping and the base's m_eff map exactly
     CHECK(a.rotational < 1e-12);    // no torque at all: the spins stay as exported
   }
   for (const char* preset : {"3d-hertz", "3d-linear"}) {
     const ContactModel contact = contact_preset(preset);
-    const Agreement a = compare_3d(running_scene(contact, g), contact, g);
+    const Agreement a = compare_3d(running_scene(contact, tilt), contact, tilt);
     check_lever_sized(a);
   }
 }
@@ -385,18 +420,18 @@ TEST_CASE("a 2D scene runs in LAMMPS's x-y plane with disc inertia") {
     MESSAGE("lmp is not on PATH: the LAMMPS comparison is skipped");
     return;
   }
-  const BodyForce g = BodyForce::chute(20.0);
+  const double tilt = 20.0;
   for (const char* preset : {"lammps-chute-hooke", "2d-linear"}) {
     const ContactModel contact = contact_preset(preset);
     const int nx = 40, nz = 12;
     const double spacing = 1.0;
     const PeriodicBox box(nx * spacing, 1.0);
-    Simulation<2> warm(scenes::jittered_lattice<2>(nx, 1, nz, spacing, 0.01, true, 5), box, settings_for(contact, g));
+    Simulation<2> warm(scenes::jittered_lattice<2>(nx, 1, nz, spacing, 0.01, true, 5), box, settings_for(contact, tilt));
     warm.run(200);
     TempDir dir;
-    export_lammps_scene(dir.path, warm.particles(), box, contact, g, 1e-4);
+    export_lammps_scene(dir.path, warm.particles(), box, contact, tilt, 1e-4);
     const Energies lammps = run_lammps(dir.path, 100);
-    Simulation<2> ours(warm.particles(), box, settings_for(contact, g));  // zero history, like LAMMPS
+    Simulation<2> ours(warm.particles(), box, settings_for(contact, tilt));  // zero history, like LAMMPS
     const double overlap = mean_overlap(ours);
     ours.run(100);
     const KineticEnergy e = kinetic_energy(ours.particles());

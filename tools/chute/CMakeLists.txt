@@ -16,7 +16,7 @@ execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJEC
 if(NOT DEM_GIT_COMMIT)
   set(DEM_GIT_COMMIT unknown)
 endif()
-set_source_files_properties(chute_run.cpp PROPERTIES COMPILE_DEFINITIONS
+set_source_files_properties(run_outputs.cpp PROPERTIES COMPILE_DEFINITIONS
                             "DEM_GIT_COMMIT=\"${DEM_GIT_COMMIT}\";DEM_VERSION=\"${PROJECT_VERSION}\"")
 # `chute --version`: the commit and how this binary was built.
 string(TOUPPER "${CMAKE_BUILD_TYPE}" DEM_BUILD_TYPE_UPPER)

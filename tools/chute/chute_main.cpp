@@ -127,7 +127,7 @@ void export_state(const ParticleColumns<Dim>& p, const PeriodicBox& box, const C
   LammpsExportOptions options;
   options.steps = steps;
   const LammpsExportSummary s =
-      export_lammps_scene<Dim>(to, p, box, c.contact, BodyForce::chute(c.run.tilt_degrees), c.run.dt, options);
+      export_lammps_scene<Dim>(to, p, box, c.contact, c.run.tilt_degrees, c.run.dt, options);
   std::printf("wrote %s and %s (%zu atoms, %zu frozen)\n", s.data_file.string().c_str(), s.input_file.string().c_str(),
               s.atoms, s.frozen);
   for (const std::string& note : s.mapping.inexact) std::printf("note: %s\n", note.c_str());

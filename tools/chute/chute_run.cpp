@@ -3,15 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
 #include <tuple>
 
 #ifdef _OPENMP
 #include <omp.h>
 #endif
-
-#include <nlohmann/json.hpp>
 
 #include "io/atomic_file.hpp"
 #include "io/lammps_data.hpp"
@@ -26,13 +22,6 @@
 #include "tools/chute/state_guard.hpp"
 #include "tools/chute/thread_governor.hpp"
 #include "tools/chute/vtu_writer.hpp"
-
-#ifndef DEM_GIT_COMMIT
-#define DEM_GIT_COMMIT "unknown"
-#endif
-#ifndef DEM_VERSION
-#define DEM_VERSION "unknown"
-#endif
 
 namespace dem {
 namespace {
@@ -81,17 +70,6 @@ ParticleColumns<3> as_three_dimensional(const ParticleColumns<Dim>& p) {
   }
 }
 
-std::string machine_description() {
-  std::ifstream cpu("/proc/cpuinfo");
-  std::string line, model = "unknown CPU";
-  while (std::getline(cpu, line))
-    if (line.rfind("model name", 0) == 0) {
-      model = line.substr(line.find(':') + 2);
-      break;
-    }
-  return model;
-}
-
 // Keys a resume may change: how long it runs and where it writes; not the physics.
 void check_resume_overrides(const std::vector<std::string>& overrides) {
   for (const std::string& o : overrides) {
@@ -126,16 +104,6 @@ bool holds_run_files(const fs::path& dir) {
   for (const char* f : k_run_files)
     if (fs::exists(dir / f)) return true;
   return false;
-}
-
-// What a run directory without a checkpoint still says about its run (for the warning on reuse).
-std::string leftover_status(const fs::path& dir) {
-  std::ifstream in(dir / "metadata.json");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto at = text.find("\"status\": \"");
-  if (at == std::string::npos) return "unknown";
-  const auto from = at + 11;
-  return text.substr(from, text.find('"', from) - from);
 }
 
 std::string describe(const ChuteSceneReport& r, int dim) {
@@ -185,7 +153,7 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     // Nothing can resume a run that never wrote a checkpoint (a bad state at the start, a kill
     // before the first one): its leftovers are replaced by the new run's.
     std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
-                 dir.string().c_str(), leftover_status(dir).c_str());
+                 dir.string().c_str(), recorded_status(dir / "metadata.json").c_str());
     for (const char* f : {"metadata.json", "timeseries.csv", "config.toml", "profiles.csv"}) fs::remove(dir / f);
   }
   use_threads(config);
@@ -495,71 +463,16 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     s.flux = flux.mean;
     s.flux_error = flux.error;
   }
-  switch (s.flow) {
-    case FlowState::stopped: s.verdict = "the flow stopped: the tilt is below the angle of repose"; break;
-    case FlowState::accelerating:
-      s.verdict = "the flow keeps accelerating: the tilt is above the range of steady flow"; break;
-    case FlowState::steady:
-      s.verdict = "steady flow, reached at step " + std::to_string(steady_at_ > 0 ? steady_at_ : s.steps); break;
-    case FlowState::developing:
-      if (config_.run.mode == RunMode::fixed)
-        s.verdict = "not judged steady by the detector (fixed-length run)";
-      else if (steady_at_ > 0 && !averager_.complete())
-        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
-                    "; run.max_steps came before the averaging window was complete";
-      else if (steady_at_ > 0)  // steady, averaged, and then the detector saw the flow drift again
-        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
-                    ", drifting again by the end of the averaging window (the averages include the drift)";
-      else
-        s.verdict = "no steady state within run.max_steps";
-      break;
-  }
+  s.verdict = flow_verdict({s.flow, config_.run.mode == RunMode::fixed, steady_at_, s.steps, averager_.complete()});
   return s;
 }
 
 template <int Dim>
 void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& status) const {
-  // Unmeasured values are NaN in the summary and null here (nlohmann writes a NaN as null).
-  auto step_or_null = [](std::uint64_t step) { return step > 0 ? nlohmann::json(step) : nlohmann::json(nullptr); };
-  nlohmann::ordered_json summary;
-  summary["flow_state"] = flow_state_name(s.flow);
-  summary["verdict"] = s.verdict;
-  summary["steps"] = s.steps;
-  summary["steady_at_step"] = step_or_null(s.steady_at_step);
-  summary["base_top"] = s.base_top;
-  summary["surface_height"] = s.surface_height;
-  summary["bulk_packing_fraction"] = s.bulk_phi.mean;
-  summary["bulk_packing_fraction_error"] = s.bulk_phi.error;
-  summary["surface_velocity"] = s.surface_vx.mean;
-  summary["surface_velocity_error"] = s.surface_vx.error;
-  summary["bulk_from_z"] = s.bulk_low;
-  summary["bulk_to_z"] = s.bulk_high;
-  summary["bulk_sigma_xz_over_sigma_zz"] = s.shear_ratio.mean;
-  summary["bulk_sigma_xz_over_sigma_zz_error"] = s.shear_ratio.error;
-  summary["bulk_normal_stress_anomaly"] = s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : k_unmeasured;
-  summary["bulk_normal_stress_anomaly_error"] = s.xx_ratio.error;
-  summary["bulk_sigma_yy_over_sigma_zz"] = s.yy_ratio.mean;
-  summary["bulk_sigma_yy_over_sigma_zz_error"] = s.yy_ratio.error;
-  summary["averaged_from_step"] = step_or_null(s.averaged_from_step);
-  summary["mass_flux"] = s.flux;
-  summary["mass_flux_error"] = s.flux_error;
-  summary["steps_per_second"] = s.steps_per_second;
-  nlohmann::ordered_json meta;
-  meta["program"] = "chute (dem_chute)";
-  meta["version"] = DEM_VERSION;
-  meta["commit"] = DEM_GIT_COMMIT;
-  meta["status"] = status;
-  meta["dimension"] = Dim;
-  meta["tilt_degrees"] = config_.run.tilt_degrees;
-  meta["particles"] = sim_->particles().size();
-  meta["threads"] = max_threads();
-  meta["neighbor_builds"] = sim_->neighbors().builds();
-  meta["machine"] = machine_description();
-  meta["scene"] = scene_description_;
-  meta["summary"] = summary;
-  meta["units"] = run_output_units(Dim);
-  meta["config"] = to_toml(config_);
-  write_file_atomically(directory() / "metadata.json", meta.dump(2) + "\n");
+  write_run_metadata(directory() / "metadata.json",
+                     {status, Dim, config_.run.tilt_degrees, sim_->particles().size(), max_threads(),
+                      sim_->neighbors().builds(), scene_description_, to_toml(config_)},
+                     s);
 }
 
 template <int Dim>

@@ -12,7 +12,6 @@
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
-#include <limits>
 #include <memory>
 #include <string>
 
@@ -25,29 +24,6 @@
 #include "tools/chute/steady_state.hpp"
 
 namespace dem {
-
-inline constexpr double k_unmeasured = std::numeric_limits<double>::quiet_NaN();
-
-// What a finished (or stopped) run says.
-struct RunSummary {
-  FlowState flow = FlowState::developing;
-  bool interrupted = false;
-  bool steady_reached = false;
-  // Values the run did not measure (no averaging window, no steady state) are NaN, or 0 for the
-  // steps; metadata.json writes them as null.
-  std::uint64_t steps = 0, steady_at_step = 0;
-  double base_top = 0.0, surface_height = k_unmeasured;
-  BulkValue bulk_phi{k_unmeasured, k_unmeasured, 0}, surface_vx{k_unmeasured, k_unmeasured, 0};
-  // Bulk stress ratios, block by block: sigma_xz/sigma_zz (tan(theta) in steady flow),
-  // sigma_xx/sigma_zz (1 + the normal stress anomaly), sigma_yy/sigma_zz (3D).
-  BulkValue shear_ratio{k_unmeasured, k_unmeasured, 0}, xx_ratio{k_unmeasured, k_unmeasured, 0},
-      yy_ratio{k_unmeasured, k_unmeasured, 0};
-  double bulk_low = k_unmeasured, bulk_high = k_unmeasured;
-  std::uint64_t averaged_from_step = 0;  // 0: no averaging window
-  double flux = k_unmeasured, flux_error = k_unmeasured;
-  double steps_per_second = 0.0;
-  std::string verdict;  // one sentence on what the flow did
-};
 
 // Raised when the state goes bad (NaN/Inf, an overlap above the guard): names particle and step.
 struct RunStateError : std::runtime_error {

@@ -14,6 +14,7 @@
 #include <utility>
 
 #include "io/atomic_file.hpp"
+#include "kernel/primitives/body_force.hpp"
 
 namespace dem {
 namespace {
@@ -42,20 +43,6 @@ std::string exact(double v) {
   int digits = 1;
   while (digits < 17 && std::strtod(with_digits(v, digits).c_str(), nullptr) != v) ++digits;
   return readable(v, digits);
-}
-
-// A tilted gravity as LAMMPS's chute style says it: the shortest tilt (degrees) and magnitude
-// from which BodyForce::chute rebuilds exactly (g_x, g_z), or 17-digit values if none does.
-std::pair<std::string, std::string> chute_tilt_and_magnitude(double g_x, double g_z) {
-  const double theta = std::atan2(g_x, -g_z) * 180.0 / std::numbers::pi, magnitude = std::hypot(g_x, g_z);
-  for (int digits = 1; digits <= 17; ++digits) {
-    const std::string t = readable(theta, digits), m = readable(magnitude, digits);
-    const double tilt = std::strtod(t.c_str(), nullptr), g = std::strtod(m.c_str(), nullptr);
-    if (!(tilt >= 0.0 && tilt < 90.0 && g > 0.0)) continue;
-    const BodyForce rebuilt = BodyForce::chute(tilt, g);
-    if (rebuilt.g_x == g_x && rebuilt.g_z == g_z) return {exact(tilt), exact(g)};
-  }
-  return {with_digits(theta, 17), with_digits(magnitude, 17)};
 }
 
 // `text` as '#' comment lines of at most 100 characters (longer words stay whole), continuation
@@ -197,8 +184,10 @@ LammpsContactMapping map_contact_model_to_lammps(const ContactModel& model, cons
 template <int Dim>
 LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, const ParticleColumns<Dim>& p,
                                         const PeriodicBox& box, const ContactModel& model,
-                                        const BodyForce& body_force, double dt, const LammpsExportOptions& options) {
+                                        double tilt_degrees, double dt, const LammpsExportOptions& options) {
   if (!(dt > 0.0 && std::isfinite(dt))) throw std::invalid_argument("LAMMPS export: dt must be finite and > 0, got " + exact(dt));
+  if (!(tilt_degrees >= 0.0 && tilt_degrees < 90.0))
+    throw std::invalid_argument("LAMMPS export: the tilt must be in [0, 90) degrees, got " + exact(tilt_degrees));
   if (!(options.skin >= 0.0)) throw std::invalid_argument("LAMMPS export: skin must be >= 0, got " + exact(options.skin));
   if (options.thermo_every == 0) throw std::invalid_argument("LAMMPS export: thermo_every must be > 0");
   LammpsExportSummary summary;
@@ -305,23 +294,17 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
   in += "group         mobile type 1\n";
   in += "group         base type 2\n";
   in += "neigh_modify  exclude group base base\n";
-  const BodyForce& b = body_force;
-  const bool tilted = b.g_y == 0.0 && b.g_z < 0.0 && b.g_x >= 0.0;  // what BodyForce::chute makes
-  if (tilted && Dim == 3) {
-    // LAMMPS's chute style: magnitude g, tilted by theta from -z towards +x, as BodyForce::chute.
-    const auto [theta, magnitude] = chute_tilt_and_magnitude(b.g_x, b.g_z);
-    in += "fix           gravity all gravity " + magnitude + " chute " + theta + "\n";
-  } else if (b.g_x != 0.0 || b.g_y != 0.0 || b.g_z != 0.0) {
-    // LAMMPS normalises the vector; the chute style is for 3D only.
+  // Gravity of magnitude g = 1 tilted by the configured angle, which is written as configured
+  // (LAMMPS turns it into the same sine and cosine as BodyForce::chute).
+  if constexpr (Dim == 3) {
+    in += "fix           gravity all gravity 1 chute " + exact(tilt_degrees) + "\n";
+  } else {
+    // The chute style is for 3D only; in LAMMPS's 2D plane the same gravity is a vector (LAMMPS
+    // normalises it).
+    const BodyForce b = BodyForce::chute(tilt_degrees);
     const Vec3 g = to_lammps<Dim>(b.g_x, b.g_y, b.g_z);
-    std::string magnitude = exact(std::sqrt(dot(g, g)));
-    if (tilted) {
-      const auto [theta, short_magnitude] = chute_tilt_and_magnitude(b.g_x, b.g_z);
-      in += "# gravity " + short_magnitude + " tilted " + theta + " degrees from -y towards +x\n";
-      magnitude = short_magnitude;
-    }
-    in += "fix           gravity all gravity " + magnitude + " vector " + exact(g.x) + ' ' + exact(g.y) + ' ' +
-          exact(g.z) + "\n";
+    in += "# gravity 1 tilted " + exact(tilt_degrees) + " degrees from -y towards +x\n";
+    in += "fix           gravity all gravity 1 vector " + exact(g.x) + ' ' + exact(g.y) + ' ' + exact(g.z) + "\n";
   }
   if (map.freeze_base)
     in += "fix           hold base freeze\n";
@@ -354,10 +337,10 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
 template LammpsContactMapping map_contact_model_to_lammps<2>(const ContactModel&, const ParticleColumns<2>&);
 template LammpsContactMapping map_contact_model_to_lammps<3>(const ContactModel&, const ParticleColumns<3>&);
 template LammpsExportSummary export_lammps_scene<2>(const std::filesystem::path&, const ParticleColumns<2>&,
-                                                    const PeriodicBox&, const ContactModel&, const BodyForce&, double,
+                                                    const PeriodicBox&, const ContactModel&, double, double,
                                                     const LammpsExportOptions&);
 template LammpsExportSummary export_lammps_scene<3>(const std::filesystem::path&, const ParticleColumns<3>&,
-                                                    const PeriodicBox&, const ContactModel&, const BodyForce&, double,
+                                                    const PeriodicBox&, const ContactModel&, double, double,
                                                     const LammpsExportOptions&);
 
 }  // namespace dem

@@ -3,7 +3,8 @@
 //   directory/data.scene  atom_style sphere: Atoms (id type diameter density x y z ix iy iz) and
 //                         Velocities (id vx vy vz wx wy wz); type 1 mobile, type 2 frozen
 //   directory/in.scene    units lj, the mapped pair style, fix nve/sphere on type 1, the base held,
-//                         tilted gravity, the time step, thermo of the mobile kinetic energy, run N
+//                         gravity g = 1 tilted by the chute's angle (in degrees, as configured),
+//                         the time step, thermo of the mobile kinetic energy, run N
 // Run it with  cd directory && mpirun --allow-run-as-root -np 2 lmp -in in.scene [-var steps N].
 //
 // Units are the simulation's (the paper's reduced units, d = m = g = 1; LAMMPS `units lj`).
@@ -34,7 +35,6 @@
 #include <string>
 #include <vector>
 
-#include "kernel/primitives/body_force.hpp"
 #include "kernel/models/contact_model.hpp"
 #include "kernel/neighbor_list.hpp"
 #include "kernel/primitives/periodic_box.hpp"
@@ -87,11 +87,11 @@ struct LammpsExportSummary {
 // The last line LAMMPS prints is
 //   dem_export final step <N> ke_trans <E_t> ke_rot <E_r>
 // with the kinetic energies of the mobile particles (%.17g). Throws std::invalid_argument for a
-// scene it cannot write (empty, dt <= 0, ids that overflow LAMMPS's 32-bit signed ids) and
-// std::runtime_error naming the file on an I/O failure.
+// scene it cannot write (empty, dt <= 0, a tilt outside [0, 90) degrees, ids that overflow
+// LAMMPS's 32-bit signed ids) and std::runtime_error naming the file on an I/O failure.
 template <int Dim>
 LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, const ParticleColumns<Dim>& particles,
                                         const PeriodicBox& box, const ContactModel& model,
-                                        const BodyForce& body_force, double dt, const LammpsExportOptions& options = {});
+                                        double tilt_degrees, double dt, const LammpsExportOptions& options = {});
 
 }  // namespace dem

@@ -2,11 +2,18 @@
 
 #include <cmath>
 #include <cstdio>
-#include <sstream>
 #include <optional>
+#include <sstream>
 #include <stdexcept>
 
 #include "io/atomic_file.hpp"
+
+#ifndef DEM_GIT_COMMIT
+#define DEM_GIT_COMMIT "unknown"
+#endif
+#ifndef DEM_VERSION
+#define DEM_VERSION "unknown"
+#endif
 
 namespace dem {
 namespace {
@@ -27,7 +34,36 @@ constexpr const char* k_series_preamble =
     "(totals over mobile particles; kinetic_per_particle is the translational one per mobile particle), "
     "mass_flux per unit width (m/(d t_0); m/t_0 in 2D), max_overlap in d, steps_per_second of the wall clock\n";
 
+// The CPU's model name from /proc/cpuinfo (metadata.json's "machine"), "unknown CPU" without one.
+std::string cpu_model_name() {
+  std::ifstream cpu("/proc/cpuinfo");
+  std::string line;
+  while (std::getline(cpu, line))
+    if (line.rfind("model name", 0) == 0) {
+      const auto from = line.find_first_not_of(" \t", line.find(':') + 1);
+      if (line.find(':') != std::string::npos && from != std::string::npos) return line.substr(from);
+    }
+  return "unknown CPU";
+}
+
 }  // namespace
+
+std::string flow_verdict(const FlowHistory& h) {
+  switch (h.flow) {
+    case FlowState::stopped: return "the flow stopped: the tilt is below the angle of repose";
+    case FlowState::accelerating: return "the flow keeps accelerating: the tilt is above the range of steady flow";
+    case FlowState::steady: return "steady flow, reached at step " + std::to_string(h.steady_at > 0 ? h.steady_at : h.steps);
+    case FlowState::developing: break;
+  }
+  if (h.fixed_length) return "not judged steady by the detector (fixed-length run)";
+  if (h.steady_at > 0 && !h.averaged)
+    return "judged steady at step " + std::to_string(h.steady_at) +
+           "; run.max_steps came before the averaging window was complete";
+  if (h.steady_at > 0)  // steady, averaged, and then the detector saw the flow drift again
+    return "judged steady at step " + std::to_string(h.steady_at) +
+           ", drifting again by the end of the averaging window (the averages include the drift)";
+  return "no steady state within run.max_steps";
+}
 
 void write_profiles_csv(const std::filesystem::path& file, const Profiles& profiles,
                         const std::vector<std::string>& comments) {
@@ -160,6 +196,58 @@ nlohmann::ordered_json run_output_units(int dimension) {
   units["summary"] = summary;
   units["tilt_degrees"] = "degrees";
   return units;
+}
+
+void write_run_metadata(const std::filesystem::path& file, const RunMetadata& m, const RunSummary& s) {
+  // Unmeasured values are NaN in the summary and null here (nlohmann writes a NaN as null).
+  auto step_or_null = [](std::uint64_t step) { return step > 0 ? nlohmann::json(step) : nlohmann::json(nullptr); };
+  nlohmann::ordered_json summary;
+  summary["flow_state"] = flow_state_name(s.flow);
+  summary["verdict"] = s.verdict;
+  summary["steps"] = s.steps;
+  summary["steady_at_step"] = step_or_null(s.steady_at_step);
+  summary["base_top"] = s.base_top;
+  summary["surface_height"] = s.surface_height;
+  summary["bulk_packing_fraction"] = s.bulk_phi.mean;
+  summary["bulk_packing_fraction_error"] = s.bulk_phi.error;
+  summary["surface_velocity"] = s.surface_vx.mean;
+  summary["surface_velocity_error"] = s.surface_vx.error;
+  summary["bulk_from_z"] = s.bulk_low;
+  summary["bulk_to_z"] = s.bulk_high;
+  summary["bulk_sigma_xz_over_sigma_zz"] = s.shear_ratio.mean;
+  summary["bulk_sigma_xz_over_sigma_zz_error"] = s.shear_ratio.error;
+  summary["bulk_normal_stress_anomaly"] = s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : k_unmeasured;
+  summary["bulk_normal_stress_anomaly_error"] = s.xx_ratio.error;
+  summary["bulk_sigma_yy_over_sigma_zz"] = s.yy_ratio.mean;
+  summary["bulk_sigma_yy_over_sigma_zz_error"] = s.yy_ratio.error;
+  summary["averaged_from_step"] = step_or_null(s.averaged_from_step);
+  summary["mass_flux"] = s.flux;
+  summary["mass_flux_error"] = s.flux_error;
+  summary["steps_per_second"] = s.steps_per_second;
+  nlohmann::ordered_json meta;
+  meta["program"] = "chute (dem_chute)";
+  meta["version"] = DEM_VERSION;
+  meta["commit"] = DEM_GIT_COMMIT;
+  meta["status"] = m.status;
+  meta["dimension"] = m.dimension;
+  meta["tilt_degrees"] = m.tilt_degrees;
+  meta["particles"] = m.particles;
+  meta["threads"] = m.threads;
+  meta["neighbor_builds"] = m.neighbor_builds;
+  meta["machine"] = cpu_model_name();
+  meta["scene"] = m.scene;
+  meta["summary"] = summary;
+  meta["units"] = run_output_units(m.dimension);
+  meta["config"] = m.config_toml;
+  write_file_atomically(file, meta.dump(2) + "\n");
+}
+
+std::string recorded_status(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  const nlohmann::json meta = nlohmann::json::parse(in, nullptr, false);
+  if (meta.is_discarded() || !meta.is_object() || !meta.contains("status") || !meta["status"].is_string())
+    return "unknown";
+  return meta["status"].get<std::string>();
 }
 
 }  // namespace dem
