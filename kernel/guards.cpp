@@ -8,6 +8,20 @@
 #include "kernel/primitives/thread_range.hpp"
 
 namespace dem {
+namespace {
+
+// What the report can say of the state before the fault: how it was at the last check that
+// passed, or, when none has (last_good = 0), only that. The periodic checks run every
+// check_every steps; the starting state (step 0, or the step a run resumes from) is checked only
+// when the caller asks (Simulation::check_guards before the first step), and a fault found then
+// is in the starting state itself.
+std::string since_last_check(const char* state, std::uint64_t step, std::uint64_t last_good) {
+  if (step == last_good) return " (in the state the run starts from)";
+  if (last_good == 0) return " (no periodic check had passed since step 0)";
+  return std::string(" (") + state + " at the check of step " + std::to_string(last_good) + ")";
+}
+
+}  // namespace
 
 template <int Dim>
 void check_finite(const ParticleColumns<Dim>& p, std::uint64_t step, std::uint64_t last_good, bool before_build) {
@@ -38,8 +52,7 @@ void check_finite(const ParticleColumns<Dim>& p, std::uint64_t step, std::uint64
       r.value = v;
       std::ostringstream msg;
       msg << "non-finite " << name << " = " << v << " of particle id " << p.id[i].value << " at step " << r.step
-          << (before_build ? ", before its neighbour build" : "") << " (all finite at the check of step "
-          << last_good << ")";
+          << (before_build ? ", before its neighbour build" : "") << since_last_check("all finite", step, last_good);
       throw SimulationFault(r, msg.str());
     }
 }
@@ -84,7 +97,7 @@ void check_overlap(const ParticleColumns<Dim>& p, const ContactTable& table, con
   std::ostringstream msg;
   msg << "overlap " << o.fraction << " of the contact diameter between particle ids " << r.first.value << " and "
       << r.second.value << " at step " << step << " exceeds the guard's limit " << limit
-      << " (all below it at the check of step " << last_good << ")";
+      << since_last_check("all below it", step, last_good);
   throw SimulationFault(r, msg.str());
 }
 

@@ -253,6 +253,8 @@ TEST_CASE("impacts at 10 and 100 sqrt(g d): the overlap guard reports the pair a
         CHECK(r.step > 10);  // the contact begins after 10.5 steps
         CHECK(r.last_good == r.step - 1);
         CHECK(std::string(fault.what()).find("step " + std::to_string(r.step)) != std::string::npos);
+        CHECK(std::string(fault.what()).find("(all below it at the check of step " + std::to_string(r.step - 1) + ")") !=
+              std::string::npos);
       }
       // With the guard off the same impact runs to its end, well outside the contact model's
       // small-overlap regime: what the guard exists to flag.
@@ -261,6 +263,56 @@ TEST_CASE("impacts at 10 and 100 sqrt(g d): the overlap guard reports the pair a
       MESSAGE("  unguarded at 100: max overlap " << fast.max_overlap << ", e_n " << fast.restitution);
       CHECK(fast.max_overlap > 0.14);
     }
+  }
+}
+
+// A state that starts with an overlap above the limit: the periodic check at step 10 finds it, and
+// no check had passed before (the starting state is checked only when asked), so the report must
+// not claim one did; asked for, the check of the starting state says that is where it is.
+TEST_CASE("an overlap in the starting state: the report says no check had passed, or that it is the start") {
+  auto overlapping_pair = [] {
+    ParticleColumns<3> p;
+    p.add(ParticleId{0}, 5.0, 5.0, 5.0, 1.0, 1.0);
+    p.add(ParticleId{1}, 5.8, 5.0, 5.0, 1.0, 1.0);  // overlap 0.2 of the contact diameter
+    SimulationSettings s = settings_for(contact_preset("3d-linear"), 1e-4, k_vv);
+    s.guard.overlap_limit = 0.05;
+    s.guard.check_every = 10;
+    return Simulation<3>(std::move(p), PeriodicBox(20.0, 20.0), s);
+  };
+  Simulation<3> unchecked = overlapping_pair();
+  try {
+    unchecked.run(50);
+    FAIL("the guard let an overlap of 0.2 pass");
+  } catch (const SimulationFault& fault) {
+    const std::string what = fault.what();
+    MESSAGE(what);
+    CHECK(fault.report().step == 10);
+    CHECK(fault.report().last_good == 0);
+    CHECK(what.find("(no periodic check had passed since step 0)") != std::string::npos);
+    CHECK(what.find("at the check of step") == std::string::npos);
+  }
+  Simulation<3> checked = overlapping_pair();
+  try {
+    checked.check_guards();
+    FAIL("the check of the starting state let an overlap of 0.2 pass");
+  } catch (const SimulationFault& fault) {
+    const std::string what = fault.what();
+    MESSAGE(what);
+    CHECK(fault.report().step == 0);
+    CHECK(what.find("at step 0 exceeds the guard's limit 0.05 (in the state the run starts from)") != std::string::npos);
+  }
+  // The same for a NaN: found at the first periodic check, none passed before it.
+  Simulation<3> not_finite = overlapping_pair();
+  not_finite.particles().vel_x[0] = std::numeric_limits<double>::quiet_NaN();
+  try {
+    not_finite.run(50);
+    FAIL("a NaN went unnoticed");
+  } catch (const SimulationFault& fault) {
+    const std::string what = fault.what();
+    MESSAGE(what);
+    CHECK(fault.report().kind == FaultReport::Kind::not_finite);
+    CHECK(what.find("(no periodic check had passed since step 0)") != std::string::npos);
+    CHECK(what.find("at the check of step") == std::string::npos);
   }
 }
 

@@ -209,6 +209,9 @@ int main(int argc, char** argv) {
   } catch (const RunStateError& e) {
     std::fprintf(stderr, "\nchute: %s\n", e.what());
     return 3;
+  } catch (const RunOutOfMemory& e) {
+    std::fprintf(stderr, "\nchute: %s\n", e.what());
+    return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "chute: %s\n", e.what());
     return 1;

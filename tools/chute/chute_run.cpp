@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <new>
 #include <tuple>
 
 #ifdef _OPENMP
@@ -267,6 +268,24 @@ std::string ChuteRun<Dim>::fault_epilogue() const {
 
 template <int Dim>
 RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
+  try {
+    return run_steps(stop, stop_after_step);
+  } catch (const std::bad_alloc& e) {
+    // Memory ran out after the setup (a grown pair list, a checkpoint's buffer): the run cannot
+    // go on, and its directory must not go on saying "running". Writing that needs a little
+    // memory too; if even that fails, the error below is still what the user sees.
+    const std::uint64_t step = sim_->steps_done();
+    try {
+      write_metadata(summarize(false), "failed");
+    } catch (const std::exception&) {
+    }
+    throw RunOutOfMemory("out of memory at step " + std::to_string(step) + " (" + e.what() +
+                         "); metadata.json says failed" + fault_epilogue());
+  }
+}
+
+template <int Dim>
+RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
   const RunConfig& rc = config_.run;
   const std::uint64_t every = config_.measure.sample_every;
   TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_, series_source_, mobile_);

@@ -30,6 +30,11 @@ struct RunStateError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// Raised when memory runs out after the setup; metadata.json then says "failed".
+struct RunOutOfMemory : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
 template <int Dim>
 class ChuteRun {
  public:
@@ -40,6 +45,8 @@ class ChuteRun {
                                           const std::vector<std::string>& overrides);
 
   // Runs until done or until `stop` is set (then checkpoints and returns, interrupted = true).
+  // Throws RunStateError when the state goes bad and RunOutOfMemory when memory runs out, each
+  // after metadata.json says "failed".
   // stop_after_step > 0 ends the run there as if interrupted, with a checkpoint (the scheduled one
   // if it falls there; only then does the resumed run repeat the uninterrupted one bit for bit).
   RunSummary run(const std::atomic<bool>& stop, std::uint64_t stop_after_step = 0);
@@ -51,6 +58,7 @@ class ChuteRun {
 
  private:
   ChuteRun(ChuteConfig config, std::unique_ptr<Simulation<Dim>> sim);
+  RunSummary run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step);
   void sample(bool& stop_now);
   void extend();
   void check_starting_state();
