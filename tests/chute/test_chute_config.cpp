@@ -2,6 +2,7 @@
 // is refused by name, and the written TOML reads back to the same config.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <map>
 #include <set>
@@ -121,20 +122,48 @@ std::map<std::string, std::set<std::string>> documented_keys(const std::string& 
   return keys;
 }
 
-}  // namespace
+// The keys a resume may change, as docs/chute.md's "A resume may change only ..." sentence lists
+// them: `table.key`, or `table.*` for every key of a table.
+std::set<std::string> documented_resumable(const std::string& markdown, const std::vector<ConfigKeyName>& declared) {
+  std::string flat = markdown;  // the sentence spans lines
+  std::replace(flat.begin(), flat.end(), '\n', ' ');
+  const auto from = flat.find("A resume may change only");
+  REQUIRE(from != std::string::npos);
+  const std::string sentence = flat.substr(from, flat.find(").", from) - from);
+  std::set<std::string> keys;
+  for (std::size_t at = sentence.find('`'); at != std::string::npos; at = sentence.find('`', sentence.find('`', at + 1) + 1)) {
+    const std::string name = sentence.substr(at + 1, sentence.find('`', at + 1) - at - 1);
+    if (name.size() > 2 && name.substr(name.size() - 2) == ".*") {
+      for (const ConfigKeyName& k : declared)
+        if (k.table == name.substr(0, name.size() - 2)) keys.insert(k.dotted());
+    } else {
+      keys.insert(name);
+    }
+  }
+  return keys;
+}
 
-TEST_CASE("docs/chute.md documents exactly the keys a config holds, table by table") {
+std::string docs_text() {
   std::ifstream docs(std::string(DEM_SOURCE_DIR) + "/docs/chute.md");
   REQUIRE(docs);
   std::ostringstream text;
   text << docs.rdbuf();
-  const auto documented = documented_keys(text.str());
-  // Both parametrisations' damping keys: the 3D default is the paper's (tau_n, tau_s), the
-  // lammps-chute presets use gamma_n, gamma_t.
-  auto written = written_keys(to_toml(parse_chute_config("", "defaults")));
-  for (const auto& [table, keys] : written_keys(to_toml(parse_chute_config("", "lammps", {"contact.preset=\"lammps-chute-hooke\""}))))
-    written[table].insert(keys.begin(), keys.end());
-  for (const auto& [table, keys] : written) {
+  return text.str();
+}
+
+}  // namespace
+
+TEST_CASE("docs/chute.md documents exactly the declared keys, table by table, and which a resume may change") {
+  const std::string text = docs_text();
+  const auto documented = documented_keys(text);
+  const std::vector<ConfigKeyName> declared_keys = config_keys();
+  std::map<std::string, std::set<std::string>> declared;
+  std::set<std::string> resumable;
+  for (const ConfigKeyName& k : declared_keys) {
+    CHECK(declared[k.table].insert(k.name).second);  // declared once
+    if (k.resumable) resumable.insert(k.dotted());
+  }
+  for (const auto& [table, keys] : declared) {
     CAPTURE(table);
     REQUIRE(documented.count(table));
     for (const std::string& key : keys) {
@@ -146,5 +175,26 @@ TEST_CASE("docs/chute.md documents exactly the keys a config holds, table by tab
       CHECK(keys.count(key) == 1);
     }
   }
-  CHECK(documented.size() == written.size());
+  CHECK(documented.size() == declared.size());
+  CHECK(documented_resumable(text, declared_keys) == resumable);
+
+  // `chute config` writes every declared key a config holds: both parametrisations together
+  // hold them all (the 3D default is the paper's, tau_n and tau_s; lammps-chute-* use gamma_n and
+  // gamma_t).
+  auto written = written_keys(to_toml(parse_chute_config("", "defaults")));
+  for (const auto& [table, keys] : written_keys(to_toml(parse_chute_config("", "lammps", {"contact.preset=\"lammps-chute-hooke\""}))))
+    written[table].insert(keys.begin(), keys.end());
+  CHECK(written == declared);
+}
+
+TEST_CASE("a resume may change how long it runs and where it writes, and nothing else") {
+  CHECK_NOTHROW(check_resume_overrides({"run.steps=30000", "run.max_steps=100", "run.threads=1", "output.directory=x",
+                                        "output.snapshot_every=100", "output.snapshot_formats=[\"vtu\"]"}));
+  CHECK_NOTHROW(check_resume_overrides({"output.no_such_key=1"}));  // unknown: the config reader names it
+  for (const char* physics : {"run.tilt=30", "run.dt=1e-5", "contact.mu=0.3", "scene.flowing=10", "measure.blocks=5"})
+    CHECK_THROWS_WITH_AS(check_resume_overrides({physics}),
+                         doctest::Contains("cannot change in a resumed run (only run.steps, run.max_steps, run.threads, "
+                                           "output.directory, output.checkpoint_every, output.snapshot_every, "
+                                           "output.snapshot_formats, output.progress_every)"),
+                         std::invalid_argument);
 }

@@ -3,8 +3,8 @@
 #include <toml++/toml.h>
 
 #include <cmath>
+#include <functional>
 #include <limits>
-#include <map>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -166,42 +166,234 @@ std::string name_of(Enum value, const std::vector<std::pair<std::string, Enum>>&
 
 constexpr std::int64_t k_max_count = std::numeric_limits<std::int64_t>::max();
 
-void read_scene(TableReader& t, SceneConfig& s) {
-  t.read("dimension", s.dimension, 2, 3);
-  t.read("length_x", s.length_x, 0.0, 1e6, true);
-  t.read("length_y", s.length_y, 0.0, 1e6, true);
-  t.read("flowing", s.flowing, 1, 100000000);
-  t.read_choice("base", s.base, k_bases);
-  t.read("base_thickness", s.base_thickness, 0.0, 100.0, true);
-  t.read("base_diameter", s.base_diameter, 0.0, 100.0, true);
-  // Random insertion jams near 0.38 (3D) and 0.55 (2D); the scene builder stops short of that.
-  t.read("loose_packing_fraction", s.loose_packing_fraction, 0.0, s.dimension == 3 ? 0.35 : 0.5, true);
-  t.read("seed", s.seed, 0, k_max_count);
-  t.read_choice("start", s.start, k_starts);
-  t.read("data_file", s.data_file);
-  t.read("frozen_type", s.frozen_type, 1, 1000000);
-  t.read("checkpoint", s.checkpoint);
-  if (s.dimension == 2 && s.base == BaseKind::rcp_slice) t.fail("base", "'rcp-slice' is a 3D base; 2D uses 'row'", nullptr);
-  if (s.dimension == 3 && s.base == BaseKind::row) t.fail("base", "'row' is a 2D base; 3D uses 'rcp-slice'", nullptr);
-  if (s.start == StartKind::data_file && s.data_file.empty())
-    t.fail("data_file", "must name a LAMMPS data file when start = 'data-file'", nullptr);
-  if (s.start == StartKind::checkpoint && s.checkpoint.empty())
-    t.fail("checkpoint", "must name a checkpoint file when start = 'checkpoint'", nullptr);
+std::string quoted(const std::string& text) {
+  std::ostringstream q;
+  q << toml::value<std::string>(text);
+  return q.str();
+}
+
+// One key, declared once: its name, whether a resume may change it, how it is read (type, range,
+// checks) and how it is written back (a TOML value).
+struct KeyDeclaration {
+  ConfigKeyName key;
+  std::function<void(TableReader&, ChuteConfig&)> read;
+  std::function<std::string(const ChuteConfig&)> write;
+  // Whether this config holds the key (the damping keys belong to one parametrisation each).
+  std::function<bool(const ChuteConfig&)> held = [](const ChuteConfig&) { return true; };
+};
+
+enum class Resume { fixed, may_change };
+
+// The factories below take `get`, a generic lambda from the config to the member
+// ([](auto& c) -> auto& { return c.run.dt; }), so that one accessor serves reading and writing.
+template <class Get>
+KeyDeclaration real_key(const char* table, const char* name, Get get, double min, double max, bool min_open = false) {
+  return {{table, name, false},
+          [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c), min, max, min_open); },
+          [=](const ChuteConfig& c) { return exact_text(get(c)); }};
+}
+
+template <class Get>
+KeyDeclaration count_key(const char* table, const char* name, Get get, std::int64_t min, std::int64_t max,
+                         Resume resume = Resume::fixed) {
+  return {{table, name, resume == Resume::may_change},
+          [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c), min, max); },
+          [=](const ChuteConfig& c) { return std::to_string(get(c)); }};
+}
+
+template <class Get>
+KeyDeclaration flag_key(const char* table, const char* name, Get get) {
+  return {{table, name, false}, [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c)); },
+          [=](const ChuteConfig& c) { return std::string(get(c) ? "true" : "false"); }};
+}
+
+template <class Get>
+KeyDeclaration text_key(const char* table, const char* name, Get get, Resume resume = Resume::fixed) {
+  return {{table, name, resume == Resume::may_change}, [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c)); },
+          [=](const ChuteConfig& c) { return quoted(get(c)); }};
+}
+
+template <class Get, class Enum>
+KeyDeclaration choice_key(const char* table, const char* name, Get get,
+                          const std::vector<std::pair<std::string, Enum>>& choices) {
+  return {{table, name, false}, [=](TableReader& t, ChuteConfig& c) { t.read_choice(name, get(c), choices); },
+          [=](const ChuteConfig& c) { return "\"" + name_of(get(c), choices) + "\""; }};
+}
+
+bool paper_parametrisation(const ChuteConfig& c) { return c.contact.parametrization == Parametrization::paper; }
+
+// A damping key: the parametrisation's own quantity, so that a number cannot be misread; the
+// other parametrisation's keys are refused by name.
+KeyDeclaration damping_key(const char* name, bool paper, double ContactModel::*member) {
+  KeyDeclaration d{{"contact", name, false},
+                   [=](TableReader& t, ChuteConfig& c) {
+                     if (paper_parametrisation(c) == paper) {
+                       t.read(name, c.contact.*member, 0.0, 1e15);
+                     } else if (t.has(name)) {
+                       t.fail(name, std::string("belongs to the ") + (paper ? "paper" : "LAMMPS") +
+                                        " parametrisation; preset '" + c.contact_preset_name + "' uses " +
+                                        (paper ? "gamma_n, gamma_t" : "tau_n, tau_s"),
+                              nullptr);
+                     }
+                   },
+                   [=](const ChuteConfig& c) { return exact_text(c.contact.*member); }};
+  d.held = [=](const ChuteConfig& c) { return paper_parametrisation(c) == paper; };
+  return d;
+}
+
+// Every key of a config, table by table, in the order they are read and written.
+const std::vector<KeyDeclaration>& declarations() {
+  static const std::vector<KeyDeclaration> keys = [] {
+    std::vector<KeyDeclaration> k;
+    // [scene]
+    k.push_back(count_key("scene", "dimension", [](auto& c) -> auto& { return c.scene.dimension; }, 2, 3));
+    k.push_back(real_key("scene", "length_x", [](auto& c) -> auto& { return c.scene.length_x; }, 0.0, 1e6, true));
+    k.push_back(real_key("scene", "length_y", [](auto& c) -> auto& { return c.scene.length_y; }, 0.0, 1e6, true));
+    k.push_back(count_key("scene", "flowing", [](auto& c) -> auto& { return c.scene.flowing; }, 1, 100000000));
+    k.push_back(choice_key("scene", "base", [](auto& c) -> auto& { return c.scene.base; }, k_bases));
+    k.push_back(real_key("scene", "base_thickness", [](auto& c) -> auto& { return c.scene.base_thickness; }, 0.0, 100.0, true));
+    k.push_back(real_key("scene", "base_diameter", [](auto& c) -> auto& { return c.scene.base_diameter; }, 0.0, 100.0, true));
+    KeyDeclaration loose = real_key("scene", "loose_packing_fraction",
+                                    [](auto& c) -> auto& { return c.scene.loose_packing_fraction; }, 0.0, 0.5, true);
+    // Random insertion jams near 0.38 (3D) and 0.55 (2D); the scene builder stops short of that.
+    loose.read = [](TableReader& t, ChuteConfig& c) {
+      t.read("loose_packing_fraction", c.scene.loose_packing_fraction, 0.0, c.scene.dimension == 3 ? 0.35 : 0.5, true);
+    };
+    k.push_back(loose);
+    k.push_back(count_key("scene", "seed", [](auto& c) -> auto& { return c.scene.seed; }, 0, k_max_count));
+    k.push_back(choice_key("scene", "start", [](auto& c) -> auto& { return c.scene.start; }, k_starts));
+    k.push_back(text_key("scene", "data_file", [](auto& c) -> auto& { return c.scene.data_file; }));
+    k.push_back(count_key("scene", "frozen_type", [](auto& c) -> auto& { return c.scene.frozen_type; }, 1, 1000000));
+    k.push_back(text_key("scene", "checkpoint", [](auto& c) -> auto& { return c.scene.checkpoint; }));
+    // [contact]: the preset first, then any keys over it.
+    KeyDeclaration preset = text_key("contact", "preset", [](auto& c) -> auto& { return c.contact_preset_name; });
+    preset.read = [](TableReader& t, ChuteConfig& c) {
+      t.read("preset", c.contact_preset_name);
+      try {
+        c.contact = contact_preset(c.contact_preset_name);
+      } catch (const std::invalid_argument& e) {
+        t.fail("preset", e.what(), nullptr);
+      }
+    };
+    k.push_back(preset);
+    k.push_back(choice_key("contact", "shape", [](auto& c) -> auto& { return c.contact.shape; }, k_shapes));
+    k.push_back(real_key("contact", "k_n", [](auto& c) -> auto& { return c.contact.k_n; }, 0.0, 1e15, true));
+    k.push_back(real_key("contact", "k_t", [](auto& c) -> auto& { return c.contact.k_t; }, 0.0, 1e15));
+    k.push_back(real_key("contact", "mu", [](auto& c) -> auto& { return c.contact.mu; }, 0.0, 1e3));
+    k.push_back(damping_key("tau_n", true, &ContactModel::damping_n));
+    k.push_back(damping_key("tau_s", true, &ContactModel::damping_t));
+    k.push_back(damping_key("gamma_n", false, &ContactModel::damping_n));
+    k.push_back(damping_key("gamma_t", false, &ContactModel::damping_t));
+    // [run]
+    KeyDeclaration tilt = real_key("run", "tilt", [](auto& c) -> auto& { return c.run.tilt_degrees; }, 0.0, 90.0);
+    tilt.read = [](TableReader& t, ChuteConfig& c) {
+      t.read("tilt", c.run.tilt_degrees, 0.0, 90.0);
+      if (c.run.tilt_degrees >= 90.0) t.fail("tilt", "must be below 90 degrees", nullptr);
+    };
+    k.push_back(tilt);
+    k.push_back(real_key("run", "dt", [](auto& c) -> auto& { return c.run.dt; }, 0.0, 1.0, true));
+    k.push_back(choice_key("run", "integrator", [](auto& c) -> auto& { return c.run.integrator; }, k_integrators));
+    k.push_back(flag_key("run", "allow_large_dt", [](auto& c) -> auto& { return c.run.allow_unstable_dt; }));
+    k.push_back(choice_key("run", "mode", [](auto& c) -> auto& { return c.run.mode; }, k_modes));
+    k.push_back(count_key("run", "steps", [](auto& c) -> auto& { return c.run.steps; }, 0, k_max_count, Resume::may_change));
+    k.push_back(count_key("run", "max_steps", [](auto& c) -> auto& { return c.run.max_steps; }, 1, k_max_count,
+                          Resume::may_change));
+    k.push_back(count_key("run", "window_steps", [](auto& c) -> auto& { return c.run.window_steps; }, 1, k_max_count));
+    k.push_back(count_key("run", "average_steps", [](auto& c) -> auto& { return c.run.average_steps; }, 0, k_max_count));
+    k.push_back(real_key("run", "max_speed", [](auto& c) -> auto& { return c.run.max_speed; }, 0.0, 1e6, true));
+    k.push_back(count_key("run", "threads", [](auto& c) -> auto& { return c.run.threads; }, 0, 4096, Resume::may_change));
+    k.push_back(flag_key("run", "flow_frame", [](auto& c) -> auto& { return c.run.flow_frame; }));
+    // [measure]
+    k.push_back(real_key("measure", "slice_width", [](auto& c) -> auto& { return c.measure.slice_width; }, 0.0, 1000.0, true));
+    k.push_back(count_key("measure", "sample_every", [](auto& c) -> auto& { return c.measure.sample_every; }, 1, k_max_count));
+    k.push_back(count_key("measure", "blocks", [](auto& c) -> auto& { return c.measure.blocks; }, 2, 10000));
+    KeyDeclaration guard =
+        real_key("measure", "overlap_guard", [](auto& c) -> auto& { return c.measure.overlap_guard; }, 0.0, 1.0, true);
+    // The kernel's guard takes a fraction below 1 (an overlap of a whole contact diameter is no contact).
+    guard.read = [](TableReader& t, ChuteConfig& c) {
+      t.read("overlap_guard", c.measure.overlap_guard, 0.0, 1.0, true);
+      if (c.measure.overlap_guard >= 1.0)
+        t.fail("overlap_guard", "must be below 1, got " + exact_text(c.measure.overlap_guard), nullptr);
+    };
+    k.push_back(guard);
+    // [output]: a resume may change every key.
+    KeyDeclaration directory =
+        text_key("output", "directory", [](auto& c) -> auto& { return c.output.directory; }, Resume::may_change);
+    directory.read = [](TableReader& t, ChuteConfig& c) {
+      t.read("directory", c.output.directory);
+      if (c.output.directory.empty()) t.fail("directory", "must not be empty", nullptr);
+    };
+    k.push_back(directory);
+    k.push_back(count_key("output", "checkpoint_every", [](auto& c) -> auto& { return c.output.checkpoint_every; }, 0,
+                          k_max_count, Resume::may_change));
+    k.push_back(count_key("output", "snapshot_every", [](auto& c) -> auto& { return c.output.snapshot_every; }, 0,
+                          k_max_count, Resume::may_change));
+    k.push_back({{"output", "snapshot_formats", true},
+                 [](TableReader& t, ChuteConfig& c) {
+                   if (!t.has("snapshot_formats")) return;
+                   std::vector<std::string> formats;
+                   t.read_strings("snapshot_formats", formats);
+                   c.output.snapshot_vtu = c.output.snapshot_dump = false;
+                   for (const std::string& f : formats) {
+                     if (f == "vtu") c.output.snapshot_vtu = true;
+                     else if (f == "dump") c.output.snapshot_dump = true;
+                     else t.fail("snapshot_formats", "has '" + f + "', not one of: vtu, dump", nullptr);
+                   }
+                 },
+                 [](const ChuteConfig& c) {
+                   return std::string("[") + (c.output.snapshot_vtu ? "\"vtu\"" : "") +
+                          (c.output.snapshot_vtu && c.output.snapshot_dump ? ", " : "") +
+                          (c.output.snapshot_dump ? "\"dump\"" : "") + "]";
+                 }});
+    k.push_back(count_key("output", "progress_every", [](auto& c) -> auto& { return c.output.progress_every; }, 1,
+                          k_max_count, Resume::may_change));
+    return k;
+  }();
+  return keys;
+}
+
+constexpr const char* k_tables[] = {"scene", "contact", "run", "measure", "output"};
+
+// The checks that join keys of one table, after all of them are read.
+void check_table(const std::string& table, TableReader& t, ChuteConfig& c) {
+  if (table == "scene") {
+    const SceneConfig& s = c.scene;
+    if (s.dimension == 2 && s.base == BaseKind::rcp_slice) t.fail("base", "'rcp-slice' is a 3D base; 2D uses 'row'", nullptr);
+    if (s.dimension == 3 && s.base == BaseKind::row) t.fail("base", "'row' is a 2D base; 3D uses 'rcp-slice'", nullptr);
+    if (s.start == StartKind::data_file && s.data_file.empty())
+      t.fail("data_file", "must name a LAMMPS data file when start = 'data-file'", nullptr);
+    if (s.start == StartKind::checkpoint && s.checkpoint.empty())
+      t.fail("checkpoint", "must name a checkpoint file when start = 'checkpoint'", nullptr);
+  } else if (table == "contact") {
+    try {
+      c.contact.validate();
+    } catch (const std::invalid_argument& e) {
+      t.fail("preset", std::string("gives an invalid model: ") + e.what(), nullptr);
+    }
+  } else if (table == "run") {
+    // The averaging starts at a sample after step run.steps - average_steps, and no sample is
+    // taken at step 0: a fixed run must develop for at least one step before it averages.
+    const RunConfig& r = c.run;
+    if (r.mode == RunMode::fixed && r.average_steps > 0 && r.average_steps >= r.steps)
+      t.fail("average_steps",
+             "(" + std::to_string(r.average_steps) + ") must be below run.steps (" + std::to_string(r.steps) +
+                 ") in a fixed run: averaging begins at a sample after the first step",
+             nullptr);
+  }
 }
 
 // Keys the file sets that the scene it describes does not use: said aloud rather than ignored.
 // A key left at its default is not worth a word (a config written by `chute config` sets them all).
-std::vector<std::string> unused_scene_keys(const TableReader& t, const SceneConfig& s, const SceneConfig& d) {
-  const std::map<std::string, bool> changed = {
-      {"length_x", s.length_x != d.length_x}, {"length_y", s.length_y != d.length_y}, {"flowing", s.flowing != d.flowing},
-      {"base", s.base != d.base}, {"base_thickness", s.base_thickness != d.base_thickness},
-      {"base_diameter", s.base_diameter != d.base_diameter},
-      {"loose_packing_fraction", s.loose_packing_fraction != d.loose_packing_fraction}, {"seed", s.seed != d.seed},
-      {"data_file", s.data_file != d.data_file}, {"frozen_type", s.frozen_type != d.frozen_type},
-      {"checkpoint", s.checkpoint != d.checkpoint}};
+std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConfig& c, const ChuteConfig& defaults) {
+  auto changed = [&](const std::string& name) {
+    for (const KeyDeclaration& d : declarations())
+      if (d.key.table == "scene" && d.key.name == name) return d.write(c) != d.write(defaults);
+    throw std::logic_error("scene." + name + " is not a declared key");
+  };
+  const SceneConfig& s = c.scene;
   std::vector<std::string> unused;
   auto note = [&](const char* key, const std::string& why) {
-    if (t.has(key) && changed.at(key)) unused.push_back(std::string("scene.") + key + " has no effect: " + why);
+    if (t.has(key) && changed(key)) unused.push_back(std::string("scene.") + key + " has no effect: " + why);
   };
   if (s.start != StartKind::loose) {
     const std::string why = s.start == StartKind::checkpoint ? "the particles and the box come from the checkpoint"
@@ -218,86 +410,6 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const SceneConf
   if (s.start != StartKind::data_file) note("frozen_type", "scene.start is not 'data-file'");
   if (s.start != StartKind::checkpoint) note("checkpoint", "scene.start is not 'checkpoint'");
   return unused;
-}
-
-void read_contact(TableReader& t, ChuteConfig& c) {
-  t.read("preset", c.contact_preset_name);
-  try {
-    c.contact = contact_preset(c.contact_preset_name);
-  } catch (const std::invalid_argument& e) {
-    t.fail("preset", e.what(), nullptr);
-  }
-  ContactModel& m = c.contact;
-  const bool paper = m.parametrization == Parametrization::paper;
-  t.read_choice("shape", m.shape, k_shapes);
-  t.read("k_n", m.k_n, 0.0, 1e15, true);
-  t.read("k_t", m.k_t, 0.0, 1e15);
-  t.read("mu", m.mu, 0.0, 1e3);
-  // Damping keys name the parametrisation's own quantity, so a number cannot be misread.
-  t.read(paper ? "tau_n" : "gamma_n", m.damping_n, 0.0, 1e15);
-  t.read(paper ? "tau_s" : "gamma_t", m.damping_t, 0.0, 1e15);
-  const std::vector<std::string> others = paper ? std::vector<std::string>{"gamma_n", "gamma_t"}
-                                                 : std::vector<std::string>{"tau_n", "tau_s"};
-  for (const std::string& other : others)
-    if (t.has(other))
-      t.fail(other, std::string("belongs to the ") + (paper ? "LAMMPS" : "paper") + " parametrisation; preset '" +
-                        c.contact_preset_name + "' uses " + (paper ? "tau_n, tau_s" : "gamma_n, gamma_t"),
-             nullptr);
-  try {
-    m.validate();
-  } catch (const std::invalid_argument& e) {
-    t.fail("preset", std::string("gives an invalid model: ") + e.what(), nullptr);
-  }
-}
-
-void read_run(TableReader& t, RunConfig& r) {
-  t.read("tilt", r.tilt_degrees, 0.0, 90.0);
-  if (r.tilt_degrees >= 90.0) t.fail("tilt", "must be below 90 degrees", nullptr);
-  t.read("dt", r.dt, 0.0, 1.0, true);
-  t.read_choice("integrator", r.integrator, k_integrators);
-  t.read("allow_large_dt", r.allow_unstable_dt);
-  t.read_choice("mode", r.mode, k_modes);
-  t.read("steps", r.steps, 0, k_max_count);
-  t.read("max_steps", r.max_steps, 1, k_max_count);
-  t.read("window_steps", r.window_steps, 1, k_max_count);
-  t.read("average_steps", r.average_steps, 0, k_max_count);
-  t.read("max_speed", r.max_speed, 0.0, 1e6, true);
-  t.read("threads", r.threads, 0, 4096);
-  t.read("flow_frame", r.flow_frame);
-  // The averaging starts at a sample after step run.steps - average_steps, and no sample is taken
-  // at step 0: a fixed run must develop for at least one step before it averages.
-  if (r.mode == RunMode::fixed && r.average_steps > 0 && r.average_steps >= r.steps)
-    t.fail("average_steps",
-           "(" + std::to_string(r.average_steps) + ") must be below run.steps (" + std::to_string(r.steps) +
-               ") in a fixed run: averaging begins at a sample after the first step",
-           nullptr);
-}
-
-void read_measure(TableReader& t, MeasureConfig& m) {
-  t.read("slice_width", m.slice_width, 0.0, 1000.0, true);
-  t.read("sample_every", m.sample_every, 1, k_max_count);
-  t.read("blocks", m.blocks, 2, 10000);
-  // The kernel's guard takes a fraction below 1 (an overlap of a whole contact diameter is no contact).
-  t.read("overlap_guard", m.overlap_guard, 0.0, 1.0, true);
-  if (m.overlap_guard >= 1.0) t.fail("overlap_guard", "must be below 1, got " + exact_text(m.overlap_guard), nullptr);
-}
-
-void read_output(TableReader& t, OutputConfig& o) {
-  t.read("directory", o.directory);
-  if (o.directory.empty()) t.fail("directory", "must not be empty", nullptr);
-  t.read("checkpoint_every", o.checkpoint_every, 0, k_max_count);
-  t.read("snapshot_every", o.snapshot_every, 0, k_max_count);
-  std::vector<std::string> formats;
-  if (t.has("snapshot_formats")) {
-    t.read_strings("snapshot_formats", formats);
-    o.snapshot_vtu = o.snapshot_dump = false;
-    for (const std::string& f : formats) {
-      if (f == "vtu") o.snapshot_vtu = true;
-      else if (f == "dump") o.snapshot_dump = true;
-      else t.fail("snapshot_formats", "has '" + f + "', not one of: vtu, dump", nullptr);
-    }
-  }
-  t.read("progress_every", o.progress_every, 1, k_max_count);
 }
 
 // A step that resolves a collision in fewer than 20 steps is refused (velocity Verlet goes unstable
@@ -363,67 +475,50 @@ ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& 
       throw std::invalid_argument(source_name + ": '" + k +
                                   "' is not a known table (known: [scene], [contact], [run], [measure], [output])");
   }
-  TableReader scene(subtable(root, "scene", source_name), "scene", source_name);
   int dimension = 3;
-  scene.read("dimension", dimension, 2, 3);
+  TableReader(subtable(root, "scene", source_name), "scene", source_name).read("dimension", dimension, 2, 3);
   ChuteConfig c = defaults_for(dimension);
-  read_scene(scene, c.scene);
-  scene.finish();
-  c.warnings = unused_scene_keys(scene, c.scene, defaults_for(dimension).scene);
-  if (root.empty()) c.warnings.push_back(source_name + " sets no key: the paper's " + std::to_string(dimension) + "D scene, every key at its default");
-  TableReader contact(subtable(root, "contact", source_name), "contact", source_name);
-  read_contact(contact, c);
-  contact.finish();
-  TableReader run(subtable(root, "run", source_name), "run", source_name);
-  read_run(run, c.run);
-  run.finish();
-  TableReader measure(subtable(root, "measure", source_name), "measure", source_name);
-  read_measure(measure, c.measure);
-  measure.finish();
-  TableReader output(subtable(root, "output", source_name), "output", source_name);
-  read_output(output, c.output);
-  output.finish();
+  for (const std::string table : k_tables) {
+    TableReader reader(subtable(root, table, source_name), table, source_name);
+    for (const KeyDeclaration& d : declarations())
+      if (d.key.table == table) d.read(reader, c);
+    check_table(table, reader, c);
+    reader.finish();
+    if (table == "scene") c.warnings = unused_scene_keys(reader, c, defaults_for(dimension));
+  }
+  if (root.empty())
+    c.warnings.push_back(source_name + " sets no key: the paper's " + std::to_string(dimension) + "D scene, every key at its default");
   check_time_step(c, source_name);
   check_schedule(c, source_name);
   return c;
 }
 
 std::string to_toml(const ChuteConfig& c) {
-  const SceneConfig& s = c.scene;
-  const RunConfig& r = c.run;
-  const MeasureConfig& m = c.measure;
-  const OutputConfig& o = c.output;
-  const bool paper = c.contact.parametrization == Parametrization::paper;
-  auto quoted = [](const std::string& text) {
-    std::ostringstream q;
-    q << toml::value<std::string>(text);
-    return q.str();
-  };
-  std::ostringstream t;
-  t.precision(17);
-  t << "[scene]\n"
-    << "dimension = " << s.dimension << "\nlength_x = " << exact_text(s.length_x) << "\nlength_y = " << exact_text(s.length_y)
-    << "\nflowing = " << s.flowing << "\nbase = \"" << name_of(s.base, k_bases) << "\"\nbase_thickness = "
-    << exact_text(s.base_thickness) << "\nbase_diameter = " << exact_text(s.base_diameter)
-    << "\nloose_packing_fraction = " << exact_text(s.loose_packing_fraction) << "\nseed = " << s.seed << "\nstart = \""
-    << name_of(s.start, k_starts) << "\"\ndata_file = " << quoted(s.data_file) << "\nfrozen_type = " << s.frozen_type << "\ncheckpoint = " << quoted(s.checkpoint)
-    << "\n\n[contact]\npreset = " << quoted(c.contact_preset_name) << "\nshape = \""
-    << name_of(c.contact.shape, k_shapes) << "\"\nk_n = " << exact_text(c.contact.k_n) << "\nk_t = " << exact_text(c.contact.k_t)
-    << "\nmu = " << exact_text(c.contact.mu) << '\n'
-    << (paper ? "tau_n" : "gamma_n") << " = " << exact_text(c.contact.damping_n) << '\n'
-    << (paper ? "tau_s" : "gamma_t") << " = " << exact_text(c.contact.damping_t) << "\n\n[run]\ntilt = "
-    << exact_text(r.tilt_degrees) << "\ndt = " << exact_text(r.dt) << "\nintegrator = \"" << name_of(r.integrator, k_integrators)
-    << "\"\nallow_large_dt = " << (r.allow_unstable_dt ? "true" : "false") << "\nmode = \"" << name_of(r.mode, k_modes)
-    << "\"\nsteps = " << r.steps << "\nmax_steps = " << r.max_steps << "\nwindow_steps = " << r.window_steps
-    << "\naverage_steps = " << r.average_steps << "\nmax_speed = " << exact_text(r.max_speed) << "\nthreads = " << r.threads
-    << "\nflow_frame = " << (r.flow_frame ? "true" : "false") << "\n\n[measure]\nslice_width = "
-    << exact_text(m.slice_width) << "\nsample_every = " << m.sample_every << "\nblocks = " << m.blocks
-    << "\noverlap_guard = " << exact_text(m.overlap_guard) << "\n\n[output]\ndirectory = " << quoted(o.directory)
-    << "\ncheckpoint_every = " << o.checkpoint_every << "\nsnapshot_every = " << o.snapshot_every
-    << "\nsnapshot_formats = [" << (o.snapshot_vtu ? "\"vtu\"" : "")
-    << (o.snapshot_vtu && o.snapshot_dump ? ", " : "") << (o.snapshot_dump ? "\"dump\"" : "")
-    << "]\nprogress_every = " << o.progress_every << '\n';
-  return t.str();
+  std::string text;
+  for (const std::string table : k_tables) {
+    text += (text.empty() ? "[" : "\n[") + table + "]\n";
+    for (const KeyDeclaration& d : declarations())
+      if (d.key.table == table && d.held(c)) text += d.key.name + " = " + d.write(c) + "\n";
+  }
+  return text;
+}
+
+std::vector<ConfigKeyName> config_keys() {
+  std::vector<ConfigKeyName> keys;
+  for (const KeyDeclaration& d : declarations()) keys.push_back(d.key);
+  return keys;
+}
+
+void check_resume_overrides(const std::vector<std::string>& overrides) {
+  std::string may_change;
+  for (const KeyDeclaration& d : declarations())
+    if (d.key.resumable) may_change += (may_change.empty() ? "" : ", ") + d.key.dotted();
+  for (const std::string& o : overrides) {
+    const std::string key = o.substr(0, o.find('='));
+    for (const KeyDeclaration& d : declarations())
+      if (d.key.dotted() == key && !d.key.resumable)
+        throw std::invalid_argument("resume: '" + key + "' cannot change in a resumed run (only " + may_change + ")");
+  }
 }
 
 }  // namespace dem

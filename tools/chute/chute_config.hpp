@@ -1,6 +1,8 @@
 // The chute driver's configuration: what a TOML file (and the command line's --set key=value)
-// can say, with the defaults of the paper's 3D scene. Every key is documented in docs/chute.md;
-// parse_chute_config() rejects unknown keys, wrong types and out-of-range values by name.
+// can say, with the defaults of the paper's 3D scene. Each key is declared once, in
+// chute_config.cpp's table of keys (its member, its range, whether a resume may change it); the
+// reader, to_toml and the resume check come from that table, and a test checks docs/chute.md
+// against it. parse_chute_config() rejects unknown keys, wrong types and out-of-range values by name.
 #pragma once
 
 #include <cstdint>
@@ -94,5 +96,22 @@ ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& 
 // The config as TOML, every key written: stored in checkpoints and run metadata, and read back by
 // parse_chute_config to the same values.
 std::string to_toml(const ChuteConfig& config);
+
+// A config key as declared: [table] and name, and whether a resumed run may change it (how long
+// it runs, where it writes; never the physics).
+struct ConfigKeyName {
+  std::string table, name;
+  bool resumable = false;
+  std::string dotted() const { return table + "." + name; }
+};
+
+// Every declared key, in the order a config is read and written. The damping keys of both
+// parametrisations are listed (tau_n, tau_s for the paper's; gamma_n, gamma_t for LAMMPS's), though
+// a config holds one pair.
+std::vector<ConfigKeyName> config_keys();
+
+// Throws std::invalid_argument for an override ("table.key=value") of a declared key that a
+// resumed run may not change, naming the keys it may.
+void check_resume_overrides(const std::vector<std::string>& overrides);
 
 }  // namespace dem

@@ -71,18 +71,6 @@ ParticleColumns<3> as_three_dimensional(const ParticleColumns<Dim>& p) {
   }
 }
 
-// Keys a resume may change: how long it runs and where it writes; not the physics.
-void check_resume_overrides(const std::vector<std::string>& overrides) {
-  for (const std::string& o : overrides) {
-    const std::string key = o.substr(0, o.find('='));
-    const bool allowed = key == "run.steps" || key == "run.max_steps" || key == "run.threads" ||
-                         key.rfind("output.", 0) == 0;
-    if (!allowed)
-      throw std::invalid_argument("resume: '" + key +
-                                  "' cannot change in a resumed run (only run.steps, run.max_steps, run.threads, output.*)");
-  }
-}
-
 // The particles of a loose scene: the flowing ones and the base (3D: a slab cut from a packing at
 // phi ~ 0.64; 2D: a row of touching disks).
 double expected_particles(const ChuteConfig& c) {
