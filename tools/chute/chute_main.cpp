@@ -87,16 +87,8 @@ ChuteConfig load_config(const std::string& path, const std::vector<std::string>&
 
 template <int Dim>
 void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
-  std::printf("%s\n", s.verdict.c_str());
-  if (s.bulk_phi.slices > 0)
-    std::printf("summary: bulk packing fraction %.4f +- %.4f, surface at z = %.1f d with v_x = %.3f +- %.3f sqrt(g d), "
-                "mass flux %.3f +- %.3f m/(d t_0) per unit width, %.0f steps/s (%d threads)\n",
-                s.bulk_phi.mean, s.bulk_phi.error, s.surface_height, s.surface_vx.mean, s.surface_vx.error, s.flux,
-                s.flux_error, s.steps_per_second, max_threads());
-  else
-    std::printf("summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)\n",
-                static_cast<unsigned long long>(s.steps), s.steps_per_second);
-  std::printf("outputs in %s\n", run.config().output.directory.c_str());
+  std::printf("%s\n%s\noutputs in %s\n", s.verdict.c_str(), summary_line(s, max_threads()).c_str(),
+              run.config().output.directory.c_str());
 }
 
 template <int Dim>

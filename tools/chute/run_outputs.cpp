@@ -198,6 +198,21 @@ nlohmann::ordered_json run_output_units(int dimension) {
   return units;
 }
 
+std::string summary_line(const RunSummary& s, int threads) {
+  char text[512];
+  if (s.bulk_phi.slices > 0)
+    std::snprintf(text, sizeof text,
+                  "summary: bulk packing fraction %.4f +- %.4f, surface at z = %.1f d with v_x = %.3f +- %.3f sqrt(g d), "
+                  "mass flux %.3f +- %.3f m/(d t_0) per unit width, %.0f steps/s (%d threads)",
+                  s.bulk_phi.mean, s.bulk_phi.error, s.surface_height, s.surface_vx.mean, s.surface_vx.error, s.flux,
+                  s.flux_error, s.steps_per_second, threads);
+  else
+    std::snprintf(text, sizeof text,
+                  "summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)",
+                  static_cast<unsigned long long>(s.steps), s.steps_per_second);
+  return text;
+}
+
 void write_run_metadata(const std::filesystem::path& file, const RunMetadata& m, const RunSummary& s) {
   // Unmeasured values are NaN in the summary and null here (nlohmann writes a NaN as null).
   auto step_or_null = [](std::uint64_t step) { return step > 0 ? nlohmann::json(step) : nlohmann::json(nullptr); };

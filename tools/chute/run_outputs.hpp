@@ -54,6 +54,10 @@ struct FlowHistory {
 // One sentence on what the flow did (RunSummary::verdict).
 std::string flow_verdict(const FlowHistory& history);
 
+// The summary line the command prints after the verdict: the bulk values with their errors, or,
+// without an averaging window, the steps and the speed.
+std::string summary_line(const RunSummary& summary, int threads);
+
 // What metadata.json says besides the summary.
 struct RunMetadata {
   std::string status;  // running, interrupted, failed, finished
