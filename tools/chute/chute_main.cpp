@@ -87,16 +87,8 @@ ChuteConfig load_config(const std::string& path, const std::vector<std::string>&
 
 template <int Dim>
 void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
-  std::printf("%s\n", s.verdict.c_str());
-  if (s.bulk_phi.slices > 0)
-    std::printf("summary: bulk packing fraction %.4f +- %.4f, surface at z = %.1f d with v_x = %.3f +- %.3f sqrt(g d), "
-                "mass flux %.3f +- %.3f m/(d t_0) per unit width, %.0f steps/s (%d threads)\n",
-                s.bulk_phi.mean, s.bulk_phi.error, s.surface_height, s.surface_vx.mean, s.surface_vx.error, s.flux,
-                s.flux_error, s.steps_per_second, max_threads());
-  else
-    std::printf("summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)\n",
-                static_cast<unsigned long long>(s.steps), s.steps_per_second);
-  std::printf("outputs in %s\n", run.config().output.directory.c_str());
+  std::printf("%s\n%s\noutputs in %s\n", s.verdict.c_str(), summary_line(s, max_threads()).c_str(),
+              run.config().output.directory.c_str());
 }
 
 template <int Dim>
@@ -127,7 +119,7 @@ void export_state(const ParticleColumns<Dim>& p, const PeriodicBox& box, const C
   LammpsExportOptions options;
   options.steps = steps;
   const LammpsExportSummary s =
-      export_lammps_scene<Dim>(to, p, box, c.contact, BodyForce::chute(c.run.tilt_degrees), c.run.dt, options);
+      export_lammps_scene<Dim>(to, p, box, c.contact, c.run.tilt_degrees, c.run.dt, options);
   std::printf("wrote %s and %s (%zu atoms, %zu frozen)\n", s.data_file.string().c_str(), s.input_file.string().c_str(),
               s.atoms, s.frozen);
   for (const std::string& note : s.mapping.inexact) std::printf("note: %s\n", note.c_str());
@@ -209,6 +201,9 @@ int main(int argc, char** argv) {
   } catch (const RunStateError& e) {
     std::fprintf(stderr, "\nchute: %s\n", e.what());
     return 3;
+  } catch (const RunOutOfMemory& e) {
+    std::fprintf(stderr, "\nchute: %s\n", e.what());
+    return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "chute: %s\n", e.what());
     return 1;
