@@ -3,36 +3,26 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <sstream>
+#include <new>
 #include <tuple>
 
 #ifdef _OPENMP
 #include <omp.h>
 #endif
 
-#include <nlohmann/json.hpp>
-
+#include "io/atomic_file.hpp"
+#include "io/lammps_data.hpp"
+#include "io/memory_budget.hpp"
 #include "kernel/energy.hpp"
 #include "kernel/primitives/thread_range.hpp"
-#include "tools/chute/atomic_file.hpp"
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
-#include "tools/chute/memory_budget.hpp"
 #include "tools/chute/progress_line.hpp"
+#include "tools/chute/run_outputs.hpp"
 #include "tools/chute/state_guard.hpp"
 #include "tools/chute/thread_governor.hpp"
-#include "tools/chute/run_outputs.hpp"
 #include "tools/chute/vtu_writer.hpp"
-#include "tools/lammps_data.hpp"
-
-#ifndef DEM_GIT_COMMIT
-#define DEM_GIT_COMMIT "unknown"
-#endif
-#ifndef DEM_VERSION
-#define DEM_VERSION "unknown"
-#endif
 
 namespace dem {
 namespace {
@@ -81,29 +71,6 @@ ParticleColumns<3> as_three_dimensional(const ParticleColumns<Dim>& p) {
   }
 }
 
-std::string machine_description() {
-  std::ifstream cpu("/proc/cpuinfo");
-  std::string line, model = "unknown CPU";
-  while (std::getline(cpu, line))
-    if (line.rfind("model name", 0) == 0) {
-      model = line.substr(line.find(':') + 2);
-      break;
-    }
-  return model;
-}
-
-// Keys a resume may change: how long it runs and where it writes; not the physics.
-void check_resume_overrides(const std::vector<std::string>& overrides) {
-  for (const std::string& o : overrides) {
-    const std::string key = o.substr(0, o.find('='));
-    const bool allowed = key == "run.steps" || key == "run.max_steps" || key == "run.threads" ||
-                         key.rfind("output.", 0) == 0;
-    if (!allowed)
-      throw std::invalid_argument("resume: '" + key +
-                                  "' cannot change in a resumed run (only run.steps, run.max_steps, run.threads, output.*)");
-  }
-}
-
 // The particles of a loose scene: the flowing ones and the base (3D: a slab cut from a packing at
 // phi ~ 0.64; 2D: a row of touching disks).
 double expected_particles(const ChuteConfig& c) {
@@ -126,16 +93,6 @@ bool holds_run_files(const fs::path& dir) {
   for (const char* f : k_run_files)
     if (fs::exists(dir / f)) return true;
   return false;
-}
-
-// What a run directory without a checkpoint still says about its run (for the warning on reuse).
-std::string leftover_status(const fs::path& dir) {
-  std::ifstream in(dir / "metadata.json");
-  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  const auto at = text.find("\"status\": \"");
-  if (at == std::string::npos) return "unknown";
-  const auto from = at + 11;
-  return text.substr(from, text.find('"', from) - from);
 }
 
 std::string describe(const ChuteSceneReport& r, int dim) {
@@ -185,7 +142,7 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     // Nothing can resume a run that never wrote a checkpoint (a bad state at the start, a kill
     // before the first one): its leftovers are replaced by the new run's.
     std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
-                 dir.string().c_str(), leftover_status(dir).c_str());
+                 dir.string().c_str(), recorded_status(dir / "metadata.json").c_str());
     for (const char* f : {"metadata.json", "timeseries.csv", "config.toml", "profiles.csv"}) fs::remove(dir / f);
   }
   use_threads(config);
@@ -299,6 +256,24 @@ std::string ChuteRun<Dim>::fault_epilogue() const {
 
 template <int Dim>
 RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
+  try {
+    return run_steps(stop, stop_after_step);
+  } catch (const std::bad_alloc& e) {
+    // Memory ran out after the setup (a grown pair list, a checkpoint's buffer): the run cannot
+    // go on, and its directory must not go on saying "running". Writing that needs a little
+    // memory too; if even that fails, the error below is still what the user sees.
+    const std::uint64_t step = sim_->steps_done();
+    try {
+      write_metadata(summarize(false), "failed");
+    } catch (const std::exception&) {
+    }
+    throw RunOutOfMemory("out of memory at step " + std::to_string(step) + " (" + e.what() +
+                         "); metadata.json says failed" + fault_epilogue());
+  }
+}
+
+template <int Dim>
+RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
   const RunConfig& rc = config_.run;
   const std::uint64_t every = config_.measure.sample_every;
   TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_, series_source_, mobile_);
@@ -495,71 +470,16 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     s.flux = flux.mean;
     s.flux_error = flux.error;
   }
-  switch (s.flow) {
-    case FlowState::stopped: s.verdict = "the flow stopped: the tilt is below the angle of repose"; break;
-    case FlowState::accelerating:
-      s.verdict = "the flow keeps accelerating: the tilt is above the range of steady flow"; break;
-    case FlowState::steady:
-      s.verdict = "steady flow, reached at step " + std::to_string(steady_at_ > 0 ? steady_at_ : s.steps); break;
-    case FlowState::developing:
-      if (config_.run.mode == RunMode::fixed)
-        s.verdict = "not judged steady by the detector (fixed-length run)";
-      else if (steady_at_ > 0 && !averager_.complete())
-        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
-                    "; run.max_steps came before the averaging window was complete";
-      else if (steady_at_ > 0)  // steady, averaged, and then the detector saw the flow drift again
-        s.verdict = "judged steady at step " + std::to_string(steady_at_) +
-                    ", drifting again by the end of the averaging window (the averages include the drift)";
-      else
-        s.verdict = "no steady state within run.max_steps";
-      break;
-  }
+  s.verdict = flow_verdict({s.flow, config_.run.mode == RunMode::fixed, steady_at_, s.steps, averager_.complete()});
   return s;
 }
 
 template <int Dim>
 void ChuteRun<Dim>::write_metadata(const RunSummary& s, const std::string& status) const {
-  // Unmeasured values are NaN in the summary and null here (nlohmann writes a NaN as null).
-  auto step_or_null = [](std::uint64_t step) { return step > 0 ? nlohmann::json(step) : nlohmann::json(nullptr); };
-  nlohmann::ordered_json summary;
-  summary["flow_state"] = flow_state_name(s.flow);
-  summary["verdict"] = s.verdict;
-  summary["steps"] = s.steps;
-  summary["steady_at_step"] = step_or_null(s.steady_at_step);
-  summary["base_top"] = s.base_top;
-  summary["surface_height"] = s.surface_height;
-  summary["bulk_packing_fraction"] = s.bulk_phi.mean;
-  summary["bulk_packing_fraction_error"] = s.bulk_phi.error;
-  summary["surface_velocity"] = s.surface_vx.mean;
-  summary["surface_velocity_error"] = s.surface_vx.error;
-  summary["bulk_from_z"] = s.bulk_low;
-  summary["bulk_to_z"] = s.bulk_high;
-  summary["bulk_sigma_xz_over_sigma_zz"] = s.shear_ratio.mean;
-  summary["bulk_sigma_xz_over_sigma_zz_error"] = s.shear_ratio.error;
-  summary["bulk_normal_stress_anomaly"] = s.xx_ratio.slices > 0 ? s.xx_ratio.mean - 1.0 : k_unmeasured;
-  summary["bulk_normal_stress_anomaly_error"] = s.xx_ratio.error;
-  summary["bulk_sigma_yy_over_sigma_zz"] = s.yy_ratio.mean;
-  summary["bulk_sigma_yy_over_sigma_zz_error"] = s.yy_ratio.error;
-  summary["averaged_from_step"] = step_or_null(s.averaged_from_step);
-  summary["mass_flux"] = s.flux;
-  summary["mass_flux_error"] = s.flux_error;
-  summary["steps_per_second"] = s.steps_per_second;
-  nlohmann::ordered_json meta;
-  meta["program"] = "chute (dem_chute)";
-  meta["version"] = DEM_VERSION;
-  meta["commit"] = DEM_GIT_COMMIT;
-  meta["status"] = status;
-  meta["dimension"] = Dim;
-  meta["tilt_degrees"] = config_.run.tilt_degrees;
-  meta["particles"] = sim_->particles().size();
-  meta["threads"] = max_threads();
-  meta["neighbor_builds"] = sim_->neighbors().builds();
-  meta["machine"] = machine_description();
-  meta["scene"] = scene_description_;
-  meta["summary"] = summary;
-  meta["units"] = run_output_units(Dim);
-  meta["config"] = to_toml(config_);
-  write_file_atomically(directory() / "metadata.json", meta.dump(2) + "\n");
+  write_run_metadata(directory() / "metadata.json",
+                     {status, Dim, config_.run.tilt_degrees, sim_->particles().size(), max_threads(),
+                      sim_->neighbors().builds(), scene_description_, to_toml(config_)},
+                     s);
 }
 
 template <int Dim>
