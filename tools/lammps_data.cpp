@@ -171,9 +171,9 @@ void parse_header_line(const LineReader& r, Header& h) {
   }
 }
 
-}  // namespace
-
-LammpsData read_lammps_data(const std::string& path, int frozen_type) {
+// The reader of both dimensions, in LAMMPS's frame. plane: a `dimension 2` file, whose y is open
+// (kept as written, its image flag ignored) and whose box is L_x by 1.
+LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) {
   LineReader r(path);
   if (!r.next()) throw std::runtime_error(path + ":1: expected a title line, the file is empty");
 
@@ -210,7 +210,7 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
                    path + ": a simulation of its " + std::to_string(h.atoms) + " atoms");
 
   LammpsData out;
-  out.box = PeriodicBox(h.x_hi - h.x_lo, h.y_hi - h.y_lo);
+  out.box = PeriodicBox(h.x_hi - h.x_lo, plane ? 1.0 : h.y_hi - h.y_lo);
   out.origin_x = h.x_lo;
   out.origin_y = h.y_lo;
   out.z_lo = h.z_lo;
@@ -294,7 +294,10 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
           iy = static_cast<std::int32_t>(jy);
         }
         wrap_periodic(r, x, ix, h.x_lo, out.box.length_x, "x");
-        wrap_periodic(r, y, iy, h.y_lo, out.box.length_y, "y");
+        if (plane)
+          iy = 0;
+        else
+          wrap_periodic(r, y, iy, h.y_lo, out.box.length_y, "y");
         const auto [it, fresh] = slot_of_id.try_emplace(id, static_cast<ParticleIndex>(p.size()));
         if (!fresh)
           r.fail("duplicate atom id " + std::to_string(id) + " (first on line " +
@@ -353,8 +356,15 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type) {
   return out;
 }
 
-void write_lammps_dump(const std::string& path, const ParticleColumns<3>& p, const PeriodicBox& box,
-                       std::uint64_t step) {
+// LAMMPS's 2D frame from ours: our (a, b, c) is LAMMPS's (a, c, -b); in 3D the frames are one.
+template <int Dim>
+Vec3 to_lammps_frame(double a, double b, double c) {
+  if constexpr (Dim == 3) return {a, b, c};
+  return {a, c, 0.0 - b};  // not -b: a zero y must stay +0, not print as "-0"
+}
+
+template <int Dim>
+void write_dump(const std::string& path, const ParticleColumns<Dim>& p, const PeriodicBox& box, std::uint64_t step) {
   const std::size_t n = p.size();
   std::vector<ParticleIndex> by_id(n);
   std::iota(by_id.begin(), by_id.end(), ParticleIndex{0});
@@ -375,21 +385,69 @@ void write_lammps_dump(const std::string& path, const ParticleColumns<3>& p, con
   };
   // LAMMPS atom ids start at 1: a scene numbered from 0 is written shifted by one, as the export does.
   const std::uint32_t id_offset = n > 0 && p.id[by_id.front()].value == 0 ? 1 : 0;
-  emit(std::snprintf(buf, sizeof buf,
-                     "ITEM: TIMESTEP\n%llu\nITEM: NUMBER OF ATOMS\n%zu\nITEM: BOX BOUNDS pp pp ss\n"
-                     "%.17g %.17g\n%.17g %.17g\n%.17g %.17g\n"
-                     "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz\n",
-                     static_cast<unsigned long long>(step), n, 0.0, box.length_x, 0.0, box.length_y, z_min, z_max));
+  emit(std::snprintf(buf, sizeof buf, "ITEM: TIMESTEP\n%llu\nITEM: NUMBER OF ATOMS\n%zu\n",
+                     static_cast<unsigned long long>(step), n));
+  if constexpr (Dim == 3)
+    emit(std::snprintf(buf, sizeof buf, "ITEM: BOX BOUNDS pp pp ss\n%.17g %.17g\n%.17g %.17g\n%.17g %.17g\n", 0.0,
+                       box.length_x, 0.0, box.length_y, z_min, z_max));
+  else
+    emit(std::snprintf(buf, sizeof buf, "ITEM: BOX BOUNDS pp ss pp\n%.17g %.17g\n%.17g %.17g\n%.17g %.17g\n", 0.0,
+                       box.length_x, z_min, z_max, -0.5, 0.5));
+  text += "ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz\n";
   for (const ParticleIndex i : by_id) {
+    const Vec3 x = to_lammps_frame<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i]);
+    const Vec3 v = to_lammps_frame<Dim>(p.vel_x[i], p.vel_y[i], p.vel_z[i]);
+    const Vec3 w = to_lammps_frame<Dim>(p.omega_x[i], p.omega_y[i], p.omega_z[i]);
+    const Vec3 f = to_lammps_frame<Dim>(p.force_x[i], p.force_y[i], p.force_z[i]);
+    const Vec3 t = to_lammps_frame<Dim>(p.torque_x[i], p.torque_y[i], p.torque_z[i]);
     emit(std::snprintf(buf, sizeof buf,
                        "%u %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g "
                        "%.17g %.17g %d %d 0\n",
-                       p.id[i].value + id_offset, p.frozen[i] ? 2 : 1, p.pos_x[i], p.pos_y[i], p.pos_z[i], p.vel_x[i],
-                       p.vel_y[i], p.vel_z[i], p.omega_x[i], p.omega_y[i], p.omega_z[i], p.force_x[i], p.force_y[i],
-                       p.force_z[i], p.torque_x[i], p.torque_y[i], p.torque_z[i], p.radius[i], p.image_x[i],
-                       p.image_y[i]));
+                       p.id[i].value + id_offset, p.frozen[i] ? 2 : 1, x.x, x.y, x.z, v.x, v.y, v.z, w.x, w.y, w.z, f.x,
+                       f.y, f.z, t.x, t.y, t.z, p.radius[i], p.image_x[i], Dim == 3 ? p.image_y[i] : 0));
   }
   write_file_atomically(path, text);
+}
+
+}  // namespace
+
+LammpsData read_lammps_data(const std::string& path, int frozen_type) { return read_data_file(path, frozen_type, false); }
+
+LammpsPlaneData read_lammps_data_2d(const std::string& path, int frozen_type) {
+  LammpsData d = read_data_file(path, frozen_type, true);
+  const ParticleColumns<3>& q = d.particles;
+  LammpsPlaneData out;
+  out.box = d.box;
+  out.origin_x = d.origin_x;
+  out.atom_types = d.atom_types;
+  out.frozen = d.frozen;
+  out.frozen_with_velocity = d.frozen_with_velocity;
+  ParticleColumns<2>& p = out.particles;
+  p.for_each_column([&](auto& column) { column.reserve(q.size()); });
+  for (std::size_t k = 0; k < q.size(); ++k) {
+    const std::string atom = path + ": atom " + std::to_string(q.id[k].value);
+    if (q.pos_z[k] != 0.0) throw std::runtime_error(atom + " has z = " + std::to_string(q.pos_z[k]) + ", off the 2D plane");
+    if (q.vel_z[k] != 0.0 || q.omega_x[k] != 0.0 || q.omega_y[k] != 0.0)
+      throw std::runtime_error(atom + " moves out of the 2D plane (vz, wx or wy is not 0)");
+    // LAMMPS (x, y, z) is our (x, z, -y): our y position and velocity are 0, our omega_y is -wz.
+    const ParticleIndex i = p.add(q.id[k], q.pos_x[k], 0.0, q.pos_y[k], 2.0 * q.radius[k], q.mass[k]);
+    p.image_x[i] = q.image_x[k];
+    p.vel_x[i] = q.vel_x[k];
+    p.vel_z[i] = q.vel_y[k];
+    p.omega_y[i] = 0.0 - q.omega_z[k];
+    if (q.frozen[k]) p.freeze(i);
+  }
+  return out;
+}
+
+void write_lammps_dump(const std::string& path, const ParticleColumns<3>& p, const PeriodicBox& box,
+                       std::uint64_t step) {
+  write_dump(path, p, box, step);
+}
+
+void write_lammps_dump(const std::string& path, const ParticleColumns<2>& p, const PeriodicBox& box,
+                       std::uint64_t step) {
+  write_dump(path, p, box, step);
 }
 
 }  // namespace dem

@@ -3,7 +3,12 @@
 // own tools, OVITO and bench/side_by_side.py read.
 //
 // Units are the file's own (LAMMPS `units lj` for data.chute: d = 1, density 1, so m = pi/6).
-// Mass = density * pi d^3 / 6, as atom_style sphere defines it.
+// Mass = density * pi d^3 / 6, as atom_style sphere defines it (LAMMPS's read_data uses the sphere
+// volume for `dimension 2` files too).
+//
+// 2D: LAMMPS's disks lie in its x-y plane, ours in x-z (spinning about y). The 2D reader and dump
+// map the axes by the proper rotation `chute export` uses (tools/chute/lammps_export.hpp): LAMMPS
+// (x, y, z) is our (x, z, -y), so LAMMPS's omega_z is our -omega_y.
 #pragma once
 
 #include <cstddef>
@@ -37,6 +42,22 @@ struct LammpsData {
 // header keyword, or a triclinic box.
 LammpsData read_lammps_data(const std::string& path, int frozen_type);
 
+// A `dimension 2` data file (as `chute export` writes for a 2D scene): x periodic, y open (our z),
+// every z exactly 0. Positions keep their y (our z) as written; the box is L_x by 1, as our 2D
+// scenes are (the y length of a 2D box is unused).
+struct LammpsPlaneData {
+  ParticleColumns<2> particles;  // ParticleId value = LAMMPS atom id
+  PeriodicBox box;
+  double origin_x = 0.0;  // xlo: subtracted from every x position
+  int atom_types = 0;
+  std::size_t frozen = 0;
+  std::size_t frozen_with_velocity = 0;  // as in LammpsData
+};
+
+// Reads a 2D data file as read_lammps_data reads a 3D one, with the same errors, and also refuses
+// an atom off the plane (z != 0) and a velocity or spin out of it (vz, wx, wy != 0).
+LammpsPlaneData read_lammps_data_2d(const std::string& path, int frozen_type);
+
 // Writes a LAMMPS `dump custom` snapshot, atoms sorted by id:
 //   ITEM: ATOMS id type x y z vx vy vz omegax omegay omegaz fx fy fz tqx tqy tqz radius ix iy iz
 // with every number printed %.17g (round-trips exactly); type is 2 for frozen particles, else 1;
@@ -46,6 +67,11 @@ LammpsData read_lammps_data(const std::string& path, int frozen_type);
 // Atomic (tools/chute/atomic_file.hpp): an existing good file is never replaced by a partial one.
 // Throws std::runtime_error (std::system_error) naming the file on any I/O failure.
 void write_lammps_dump(const std::string& path, const ParticleColumns<3>& particles, const PeriodicBox& box,
+                       std::uint64_t step);
+
+// The same dump of 2D disks in LAMMPS's 2D frame (x, our z, 0), every vector rotated as the
+// reader's (above): box bounds "pp ss pp" ([0, L_x), the z extent, [-0.5, 0.5]), iy = iz = 0.
+void write_lammps_dump(const std::string& path, const ParticleColumns<2>& particles, const PeriodicBox& box,
                        std::uint64_t step);
 
 }  // namespace dem

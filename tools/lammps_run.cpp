@@ -12,6 +12,11 @@
 //   fix freeze on type 2                          --frozen-type 2
 //   thermo 100                                    --thermo 100
 //
+// --dimension 2 reads a `dimension 2` data file (`chute export` of a 2D scene: disks in LAMMPS's
+// x-y plane, ours in x-z; tools/lammps_data.hpp maps the axes) and runs our 2D kernel; the gravity
+// is then the chute's tilt in our x-z plane (LAMMPS's `fix gravity ... vector sin -cos 0`), and the
+// dumps are written in LAMMPS's frame, so that they compare with its own.
+//
 // Output: thermo lines "step ke_trans ke_rot" (kinetic energies of the mobile particles; frozen
 // ones are at rest), then the loop time and atom-steps/s counting every atom, frozen or not, as
 // LAMMPS's "Loop time" and "Performance" lines do. Timing covers the stepping loop and the thermo
@@ -24,6 +29,7 @@
 #include <cstdio>
 #include <exception>
 #include <string>
+#include <type_traits>
 
 #include "kernel/energy.hpp"
 #include "kernel/simulation.hpp"
@@ -40,6 +46,7 @@ const dem::ContactModel k_in_hooke = dem::contact_preset("lammps-chute-hooke");
 struct Options {
   std::string data;
   std::string law = "hooke";
+  int dimension = 3;
   std::uint64_t steps = 1000;
   double k_n = k_in_hooke.k_n;
   double k_t = -1.0;  // < 0: 2/7 k_n, LAMMPS's NULL
@@ -63,15 +70,24 @@ struct BadState : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-void print_thermo(const dem::Simulation<3>& sim) {
+template <int Dim>
+void print_thermo(const dem::Simulation<Dim>& sim) {
   const dem::KineticEnergy e = dem::kinetic_energy(sim.particles());
   std::printf("%10llu %.15g %.15g\n", static_cast<unsigned long long>(sim.steps_done()), e.translational,
               e.rotational);
   std::fflush(stdout);
 }
 
+dem::LammpsData read_data(const Options& o, std::integral_constant<int, 3>) {
+  return dem::read_lammps_data(o.data, o.frozen_type);
+}
+dem::LammpsPlaneData read_data(const Options& o, std::integral_constant<int, 2>) {
+  return dem::read_lammps_data_2d(o.data, o.frozen_type);
+}
+
+template <int Dim>
 int run(const Options& o) {
-  dem::LammpsData data = dem::read_lammps_data(o.data, o.frozen_type);
+  auto data = read_data(o, std::integral_constant<int, Dim>{});
   if (data.frozen_with_velocity > 0)
     std::fprintf(stderr,
                  "warning: %zu frozen particles have non-zero velocities in %s; they are set to rest here, "
@@ -97,13 +113,15 @@ int run(const Options& o) {
   s.guard.overlap_limit = o.overlap_guard;
   s.guard.check_every = o.thermo;
 
-  std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %g x %g, %s, dt %g, angle %g, skin %g%s, "
+  const std::string box = Dim == 3 ? std::to_string(data.box.length_x) + " x " + std::to_string(data.box.length_y)
+                                    : std::to_string(data.box.length_x) + " (2D, x-z plane)";
+  std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %s, %s, dt %g, angle %g, skin %g%s, "
               "%d threads\n",
-              o.data.c_str(), atoms, data.frozen, data.box.length_x, data.box.length_y, s.contact.describe().c_str(),
-              o.dt, o.angle, o.skin, o.flow_frame ? " (flow frame)" : "", dem::max_threads());
+              o.data.c_str(), atoms, data.frozen, box.c_str(), s.contact.describe().c_str(), o.dt, o.angle, o.skin,
+              o.flow_frame ? " (flow frame)" : "", dem::max_threads());
 
   const auto t_setup = std::chrono::steady_clock::now();
-  dem::Simulation<3> sim(std::move(data.particles), data.box, s);
+  dem::Simulation<Dim> sim(std::move(data.particles), data.box, s);
   sim.contacts().plan.balance_by_time = !o.even_split;
   try {
     sim.check_guards();  // the data file's own state: the guard would otherwise first look at step thermo
@@ -160,6 +178,8 @@ int main(int argc, char** argv) {
   Options o;
   CLI::App app{"Run a LAMMPS data file with the parameters of in.hooke (LAMMPS parametrisation)"};
   app.add_option("--data", o.data, "LAMMPS data file (atom_style sphere)")->required();
+  app.add_option("--dimension", o.dimension, "3: spheres (default); 2: a dimension 2 data file, disks")
+      ->check(CLI::IsMember({2, 3}));
   app.add_option("--law", o.law, "contact law: hooke (gran/hooke/history) or hertz (gran/hertz/history)")
       ->check(CLI::IsMember({"hooke", "hertz"}));
   app.add_option("--steps", o.steps, "number of steps");
@@ -194,7 +214,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   try {
-    return run(o);
+    return o.dimension == 3 ? run<3>(o) : run<2>(o);
   } catch (const BadState& e) {
     std::fprintf(stderr, "dem_lammps_run: %s\n", e.what());
     return 3;

@@ -330,7 +330,10 @@ TEST_CASE("the exported data file reads back to the same particles; in.scene say
   CHECK(in.find("fix           gravity all gravity 1 chute 24") != std::string::npos);
   CHECK(in.find("boundary      p p m\n") != std::string::npos);
   CHECK(in.find("comm_modify   vel yes\n") != std::string::npos);
-  CHECK(in.find("newton        off\n") != std::string::npos);
+  CHECK(in.find("variable      newton index off\n") != std::string::npos);  // -var newton on changes it
+  CHECK(in.find("newton        ${newton}\n") != std::string::npos);
+  CHECK(in.find("variable      skin index 0.1\n") != std::string::npos);
+  CHECK(in.find("neighbor      ${skin} bin\n") != std::string::npos);
   CHECK(in.find("timestep      0.0001\n") != std::string::npos);
 
   // The paper's law holds the base without fix freeze and writes it with the mobile mass.
@@ -411,4 +414,53 @@ TEST_CASE("a 2D scene runs in LAMMPS's x-y plane with disc inertia") {
       check_lever_sized(a);
     }
   }
+}
+
+TEST_CASE("the paper's scenes run with their LAMMPS-parametrised law give LAMMPS's kinetic energy, 3D and 2D") {
+  // lammps_parametrised_model turns the paper's law into the LAMMPS law of its mapping: exported
+  // exactly (fix freeze, nothing inexact), read back (read_lammps_data, read_lammps_data_2d) and
+  // run by our kernel, it is LAMMPS's run, as bench/side_by_side.py --scene paper3d/paper2d needs.
+  ParticleColumns<3> unit;
+  unit.add(ParticleId{1}, 0, 0, 0, 1.0, 1.0);
+  const ContactModel hertz = lammps_parametrised_model(contact_preset("3d-hertz"), unit);
+  const LammpsContactMapping mapped = map_contact_model_to_lammps(contact_preset("3d-hertz"), unit);
+  CHECK(hertz.parametrization == Parametrization::lammps);
+  CHECK(hertz.k_n == mapped.k_n);
+  CHECK(hertz.k_t == mapped.k_t);
+  CHECK(hertz.damping_n == mapped.gamma_n);
+  CHECK(hertz.damping_t == 0.0);
+  CHECK(hertz.mu == 0.5);
+  const LammpsContactMapping again = map_contact_model_to_lammps(hertz, unit);
+  CHECK(again.freeze_base);
+  CHECK(again.inexact.empty());
+  CHECK(again.pair_style() == mapped.pair_style());
+  if (!have_lammps()) {
+    MESSAGE("lmp is not on PATH: the LAMMPS comparison is skipped");
+    return;
+  }
+  const BodyForce g3 = BodyForce::chute(24.0);
+  const Agreement a = compare_3d(running_scene(contact_preset("3d-hertz"), g3), hertz, g3);
+  CHECK(a.translational < 1e-9);
+  CHECK(a.rotational < 1e-9);
+
+  const BodyForce g2 = BodyForce::chute(20.0);
+  const ContactModel paper2 = contact_preset("2d-linear");
+  const PeriodicBox box(40.0, 1.0);
+  Simulation<2> warm(test::jittered_lattice<2>(40, 1, 12, 1.0, 0.01, true, 5), box, settings_for(paper2, g2));
+  warm.run(200);
+  const ContactModel linear = lammps_parametrised_model(paper2, warm.particles());
+  TempDir dir;
+  const LammpsExportSummary summary = export_lammps_scene(dir.path, warm.particles(), box, linear, g2, 1e-4);
+  CHECK(summary.mapping.inexact.empty());
+  const Energies lammps = run_lammps(dir.path, 100);
+  LammpsPlaneData back = read_lammps_data_2d(summary.data_file.string(), 2);
+  CHECK(back.frozen == summary.frozen);
+  Simulation<2> ours(std::move(back.particles), back.box, settings_for(linear, g2));
+  ours.run(100);
+  const KineticEnergy e = kinetic_energy(ours.particles());
+  MESSAGE("2D 2d-linear as its LAMMPS law: relative KE difference after 100 steps "
+          << relative(e.translational, lammps.translational) << " (translational), "
+          << relative(e.rotational, lammps.rotational) << " (rotational)");
+  CHECK(relative(e.translational, lammps.translational) < 1e-9);
+  CHECK(relative(e.rotational, lammps.rotational) < 1e-9);
 }

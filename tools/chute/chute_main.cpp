@@ -2,7 +2,7 @@
 // scene to LAMMPS.
 //   chute run [config.toml] [--set table.key=value]...      (no file: the paper's 3D Hertz scene)
 //   chute resume run-dir/checkpoint.bin [--set run.steps=N]...
-//   chute export (config.toml | checkpoint.bin) --to dir [--steps N]
+//   chute export (config.toml | checkpoint.bin) --to dir [--steps N] [--lammps-law]
 //   chute config [config.toml] [--set ...]                  (prints the full configuration)
 // Exit status: 0 finished (whatever the flow did), 1 bad input (the command line included) or an
 // I/O error, 3 the state went bad (NaN, overlap, a particle out of the chute), 130 interrupted (a
@@ -123,11 +123,14 @@ int with_dimension(int dimension, F&& f) {
 
 template <int Dim>
 void export_state(const ParticleColumns<Dim>& p, const PeriodicBox& box, const ChuteConfig& c, const std::string& to,
-                  std::uint64_t steps) {
+                  std::uint64_t steps, bool lammps_law) {
   LammpsExportOptions options;
   options.steps = steps;
+  const ContactModel model = lammps_law ? lammps_parametrised_model(c.contact, p) : c.contact;
+  if (lammps_law) std::printf("contact law: %s (the LAMMPS-parametrised law of %s)\n", model.describe().c_str(),
+                              c.contact.describe().c_str());
   const LammpsExportSummary s =
-      export_lammps_scene<Dim>(to, p, box, c.contact, BodyForce::chute(c.run.tilt_degrees), c.run.dt, options);
+      export_lammps_scene<Dim>(to, p, box, model, BodyForce::chute(c.run.tilt_degrees), c.run.dt, options);
   std::printf("wrote %s and %s (%zu atoms, %zu frozen)\n", s.data_file.string().c_str(), s.input_file.string().c_str(),
               s.atoms, s.frozen);
   for (const std::string& note : s.mapping.inexact) std::printf("note: %s\n", note.c_str());
@@ -146,6 +149,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   std::string config_path, checkpoint_path, export_source, export_to;
   std::uint64_t stop_after = 0, export_steps = 1000;
+  bool export_lammps_law = false;
 
   CLI::App* run_cmd = app.add_subcommand("run", "run a chute configured by a TOML file (docs/chute.md)");
   run_cmd->add_option("config", config_path, "TOML config (default: the paper's 3D Hertz scene)")->check(CLI::ExistingFile);
@@ -164,6 +168,9 @@ int main(int argc, char** argv) {
   export_cmd->add_option("--to", export_to, "directory for data.scene and in.scene")->required();
   export_cmd->add_option("--steps", export_steps, "steps the LAMMPS input runs")->check(k_positive_steps);
   export_cmd->add_option("--set", overrides, "override a config key (config sources only)");
+  export_cmd->add_flag("--lammps-law", export_lammps_law,
+                       "export the LAMMPS-parametrised law of the scene's law (base held by fix freeze), which "
+                       "dem_lammps_run runs force for force (docs/lammps_export.md)");
 
   CLI::App* config_cmd = app.add_subcommand("config", "print the full configuration a run would use");
   config_cmd->add_option("config", config_path, "TOML config")->check(CLI::ExistingFile);
@@ -199,10 +206,14 @@ int main(int argc, char** argv) {
       if (from_checkpoint) {
         const auto saved = read_checkpoint<Dim>(export_source);
         export_state(saved.particles, saved.box, parse_chute_config(saved.config_toml, export_source), export_to,
-                     export_steps);
+                     export_steps, export_lammps_law);
+      } else if (c.scene.start == StartKind::checkpoint) {
+        // A config that starts from another run's state exports that state, with the config's law.
+        const auto saved = read_checkpoint<Dim>(c.scene.checkpoint);
+        export_state(saved.particles, saved.box, c, export_to, export_steps, export_lammps_law);
       } else {
         const ChuteScene<Dim> scene = make_chute_scene<Dim>(c.scene);
-        export_state(scene.particles, scene.box, c, export_to, export_steps);
+        export_state(scene.particles, scene.box, c, export_to, export_steps, export_lammps_law);
       }
       return 0;
     });

@@ -195,6 +195,24 @@ LammpsContactMapping map_contact_model_to_lammps(const ContactModel& model, cons
 }
 
 template <int Dim>
+ContactModel lammps_parametrised_model(const ContactModel& model, const ParticleColumns<Dim>& p) {
+  if (model.parametrization == Parametrization::lammps) {
+    model.validate();
+    return model;
+  }
+  const LammpsContactMapping m = map_contact_model_to_lammps(model, p);
+  ContactModel lammps;
+  lammps.parametrization = Parametrization::lammps;
+  lammps.shape = m.shape;
+  lammps.k_n = m.k_n;
+  lammps.k_t = m.k_t;
+  lammps.damping_n = m.gamma_n;
+  lammps.damping_t = m.gamma_t;
+  lammps.mu = m.xmu;
+  return lammps;
+}
+
+template <int Dim>
 LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, const ParticleColumns<Dim>& p,
                                         const PeriodicBox& box, const ContactModel& model,
                                         const BodyForce& body_force, double dt, const LammpsExportOptions& options) {
@@ -290,16 +308,18 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
                   "base contacts as everywhere.");
   in += comment("No contact history is carried over: every contact starts with zero tangential displacement.");
   in += "variable      steps index " + std::to_string(options.steps) + "\n";
+  in += std::string("variable      newton index ") + (options.newton ? "on" : "off") + "\n";
+  in += "variable      skin index " + exact(options.skin) + "\n";
   in += "units         lj\n";
   in += "dimension     " + std::to_string(Dim) + "\n";
   in += "atom_style    sphere\n";
   in += Dim == 3 ? "boundary      p p m\n" : "boundary      p m p\n";
-  in += std::string("newton        ") + (options.newton ? "on" : "off") + "\n";
+  in += "newton        ${newton}\n";
   in += "comm_modify   vel yes\n";
   in += "read_data     data.scene\n";
   in += "pair_style    " + map.pair_style() + "\n";
   in += "pair_coeff    * *\n";
-  in += "neighbor      " + exact(options.skin) + " bin\n";
+  in += "neighbor      ${skin} bin\n";
   in += "neigh_modify  every 1 delay 0 check yes\n";
   in += "timestep      " + exact(dt) + "\n";
   in += "group         mobile type 1\n";
@@ -353,6 +373,8 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
 
 template LammpsContactMapping map_contact_model_to_lammps<2>(const ContactModel&, const ParticleColumns<2>&);
 template LammpsContactMapping map_contact_model_to_lammps<3>(const ContactModel&, const ParticleColumns<3>&);
+template ContactModel lammps_parametrised_model<2>(const ContactModel&, const ParticleColumns<2>&);
+template ContactModel lammps_parametrised_model<3>(const ContactModel&, const ParticleColumns<3>&);
 template LammpsExportSummary export_lammps_scene<2>(const std::filesystem::path&, const ParticleColumns<2>&,
                                                     const PeriodicBox&, const ContactModel&, const BodyForce&, double,
                                                     const LammpsExportOptions&);

@@ -4,7 +4,8 @@
 //                         Velocities (id vx vy vz wx wy wz); type 1 mobile, type 2 frozen
 //   directory/in.scene    units lj, the mapped pair style, fix nve/sphere on type 1, the base held,
 //                         tilted gravity, the time step, thermo of the mobile kinetic energy, run N
-// Run it with  cd directory && mpirun --allow-run-as-root -np 2 lmp -in in.scene [-var steps N].
+// Run it with  cd directory && mpirun --allow-run-as-root -np 2 lmp -in in.scene [-var steps N]
+// [-var newton on] [-var skin S].
 //
 // Units are the simulation's (the paper's reduced units, d = m = g = 1; LAMMPS `units lj`).
 // LAMMPS gets mass as density * (pi/6) d^3, so the density written is mass / ((pi/6) d^3), for 2D
@@ -66,11 +67,20 @@ struct LammpsContactMapping {
 template <int Dim>
 LammpsContactMapping map_contact_model_to_lammps(const ContactModel& model, const ParticleColumns<Dim>& particles);
 
+// The LAMMPS-parametrised law (Parametrization::lammps: our LammpsLaw, which is LAMMPS's own pair
+// style) with the coefficients map_contact_model_to_lammps gives `model` on these particles: a
+// LAMMPS-parametrised model is returned as it is. Exported, it is written exactly, its base held by
+// fix freeze, and LAMMPS and our kernel run the same law force for force (dem_lammps_run with these
+// numbers, bench/side_by_side.py). Against the paper's law itself it differs by the spin lever
+// (R = d/2, not |r12|/2) and at base contacts by m_eff (the mobile mass, not m/2).
+template <int Dim>
+ContactModel lammps_parametrised_model(const ContactModel& model, const ParticleColumns<Dim>& particles);
+
 struct LammpsExportOptions {
   std::uint64_t steps = 1000;        // in.scene's `variable steps index N` (-var steps overrides)
   std::uint64_t thermo_every = 100;  // thermo output interval (the last step is always printed)
-  double skin = NeighborSettings{}.skin;
-  bool newton = false;               // newton off, as LAMMPS's chute benchmark runs
+  double skin = NeighborSettings{}.skin;  // in.scene's `variable skin index S` (-var skin overrides)
+  bool newton = false;  // in.scene's `variable newton index off` (-var newton on), as LAMMPS's chute benchmark
   std::uint64_t dump_every = 0;      // > 0: dump custom to dump.scene.<step> every this many steps
 };
 
