@@ -1,5 +1,20 @@
 #!/usr/bin/env python3
-"""Side-by-side run of LAMMPS and dem_lammps_run on the chute benchmark state (data.chute).
+"""Side-by-side run of LAMMPS and dem_lammps_run on the chute benchmark (data.chute) or the paper's scenes.
+
+--scene chute (the default) runs data.chute as below. --scene paper3d runs the paper's 3D scene
+(8000 Hertz spheres on a rough base, 18.6 d x 9.3 d, about 40 d deep) from a flowing state,
+study/runs/3d-22's checkpoint, under the LAMMPS-parametrised laws of the paper's 3d-hertz (law
+hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of
+2 d disks, L_x = 100 d, about 100 d deep) from a flowing state (PAPER2D_STATE, or one built by the
+chute driver into the --keep directory) under that of 2d-linear (law hooke). Each paper scene is
+written by `chute export --lammps-law` (a config that starts from the checkpoint): the data file
+both programs read and the LAMMPS input, whose pair style, time step and gravity give
+dem_lammps_run its numbers, so both run one law (LAMMPS's gran/*/history, base held by fix
+freeze). It is the paper's law but for the spin lever (R, not |r12|/2) and m_eff at base contacts
+(docs/lammps_export.md). A data file carries no contact history: both start every contact afresh.
+--scene takes a list (chute,paper3d,paper2d: all in one invocation).
+
+For data.chute:
 
 For each contact law (hooke: gran/hooke/history, hertz: gran/hertz/history, both with in.hooke's
 numbers: kn 2e5, kt 2/7 kn, gamma_n 50, dampflag 0, mu 0.5, dt 1e-4, chute 26 degrees, skin 0.1,
@@ -43,10 +58,10 @@ side's configuration.
 Throughput counts every atom, frozen or not, as LAMMPS does: atoms * steps / loop seconds, where
 the loop time excludes setup (LAMMPS's "Loop time"; our "Loop time" likewise).
 
-Usage:  python3 bench/side_by_side.py [--data FILE] [--steps 1000] [--laws hooke,hertz]
+Usage:  python3 bench/side_by_side.py [--scene chute,paper3d,paper2d] [--data FILE] [--steps 1000] [--laws hooke,hertz]
             [--np 2] [--threads 2] [--repeat 1] [--foreign-max 0.1] [--newton on] [--frame flow]
             [--lammps-skin S] [--our-skin S] [--skin S] [--json FILE] [--keep DIR]
-        python3 bench/side_by_side.py --lammps-sweep [--sweep-skins 0.1,0.2,0.3] [--repeat 3]
+        python3 bench/side_by_side.py --lammps-sweep [--scene ...] [--sweep-skins 0.1,0.2,0.3] [--repeat 3]
 Exit status: 0 all checks pass, 1 a physics check failed, 2 usage, 3 a program failed.
 """
 
@@ -62,6 +77,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -77,12 +93,12 @@ LAMMPS_INPUT = """\
 units       lj
 atom_style  sphere
 boundary    p p fs
-newton      {newton}
+newton      ${{newton}}
 comm_modify vel yes
 read_data   "{data}"
 pair_style  {pair_style} {kn!r} NULL {gamma_n!r} NULL {mu!r} 0
 pair_coeff  * *
-neighbor    {skin!r} bin
+neighbor    ${{skin}} bin
 neigh_modify every 1 delay 0
 timestep    {dt!r}
 group       base type 2
@@ -95,13 +111,30 @@ compute     rot all erotate/sphere
 thermo_style custom step atoms ke c_rot
 thermo_modify norm no format float %.15g
 thermo      {thermo}
-{dumps}run         {steps}
+{dumps}run         ${{steps}}
 """
 
 LAMMPS_DUMPS = """\
 dump        d all custom 1 {pattern} id type x y z vx vy vz fx fy fz tqx tqy tqz
 dump_modify d sort id format float %.17g
 """
+
+
+# The paper's scenes: the flowing state each starts from (a run directory holding checkpoint.bin.xz or
+# checkpoint.bin and its config.toml, whose tilt is kept) and, per law, the preset of ours whose
+# LAMMPS-parametrised law is run.
+PAPER_SCENES = {
+    "paper3d": {"dimension": 3, "state": os.path.join(REPO, "study", "runs", "3d-22"),
+                "laws": {"hertz": "3d-hertz", "hooke": "3d-linear"}},
+    "paper2d": {"dimension": 2, "state": os.path.join(REPO, "bench", "paper2d"),
+                "laws": {"hooke": "2d-linear"}},
+}
+SCENES = ("chute", *PAPER_SCENES)
+
+# The 2D flowing state when bench/paper2d holds none: the chute driver runs examples/paper-2d-linear.toml
+# (10 000 disks, loose start) at this tilt for --paper2d-steps steps into the --keep directory, once.
+PAPER2D_TILT = 22.0
+PAPER2D_LOOSE_FRACTION = 0.5  # the densest loose start (2D): the layer lands sooner
 
 
 class Failure(Exception):
@@ -180,7 +213,8 @@ def parse_ours(out, log_path):
 
 
 def read_dump(path):
-    """Returns (step, box lengths (x, y), {id: {column: value}}) of a dump custom text file."""
+    """Returns (step, periodic lengths (x, y, z; None for a non-periodic axis), {id: {column: value}})
+    of a dump custom text file."""
     try:
         with open(path) as f:
             lines = f.read().splitlines()
@@ -189,7 +223,9 @@ def read_dump(path):
     try:
         step = int(lines[lines.index("ITEM: TIMESTEP") + 1])
         bounds = next(i for i, l in enumerate(lines) if l.startswith("ITEM: BOX BOUNDS"))
-        lengths = [float(lines[bounds + 1 + a].split()[1]) - float(lines[bounds + 1 + a].split()[0]) for a in (0, 1)]
+        flags = lines[bounds].split()[3:6]
+        lengths = [float(lines[bounds + 1 + a].split()[1]) - float(lines[bounds + 1 + a].split()[0]) for a in range(3)]
+        periodic = [length if flag == "pp" else None for flag, length in zip(flags, lengths)]
         header = next(i for i, l in enumerate(lines) if l.startswith("ITEM: ATOMS"))
         names = lines[header].split()[2:]
         atoms = {}
@@ -199,12 +235,13 @@ def read_dump(path):
             atoms[int(values[0])] = row
     except (ValueError, IndexError, StopIteration) as e:
         raise Failure(f"malformed dump {path}: {e}")
-    return step, lengths, atoms
+    return step, periodic, atoms
 
 
 def compare_vectors(ours, lammps, prefix, periodic=None):
     """Mobile atoms only (LAMMPS type 1). prefix 'f' compares fx fy fz, 'tq' tqx tqy tqz, '' x y z
-    (then periodic = (Lx, Ly): LAMMPS wraps positions only when it rebuilds its neighbour list)."""
+    (then periodic = the periodic length of each axis, None if open: LAMMPS wraps positions only
+    when it rebuilds its neighbour list)."""
     if set(ours) != set(lammps):
         raise Failure(f"the dumps hold different atom ids ({len(ours)} vs {len(lammps)})")
     keys = [prefix + a for a in "xyz"]
@@ -218,7 +255,7 @@ def compare_vectors(ours, lammps, prefix, periodic=None):
             continue
         delta = [ours[i][k] - row[k] for k in keys]
         if periodic:
-            delta[:2] = [d - length * round(d / length) for d, length in zip(delta[:2], periodic)]
+            delta = [d - length * round(d / length) if length else d for d, length in zip(delta, periodic)]
         d = math.sqrt(sum(x * x for x in delta))
         r = math.sqrt(sum(row[k] ** 2 for k in keys))
         diffs[i], refs[i] = d, r
@@ -231,69 +268,182 @@ def compare_vectors(ours, lammps, prefix, periodic=None):
             "max_diff": max_diff, "max_ref": max_ref, "floor": floor, "worst_id": worst_id, "atoms": len(diffs)}
 
 
-def lammps_cmd(args, input_name):
-    cmd = ["mpirun", "--allow-run-as-root", "-np", str(args.np), args.lmp, "-in", input_name, "-log", "none"]
-    return cmd if args.np > 0 else [args.lmp, "-in", input_name, "-log", "none"]
+class Case:
+    """One scene under one law, as both programs run it: LAMMPS runs an input in `directory` (its
+    steps, newton and skin given by -var), dem_lammps_run reads `data` with the options `ours`."""
+
+    def __init__(self, scene, law, directory, data, ours, input_text):
+        self.scene, self.law, self.directory, self.data, self.ours = scene, law, directory, data, ours
+        self.input_text = input_text  # a function: dump block ("" for none) -> the LAMMPS input
+        self.label = law if scene == "chute" else f"{scene} {law}"
+
+    def write_input(self, name, dump_pattern=None):
+        dumps = LAMMPS_DUMPS.format(pattern=dump_pattern) if dump_pattern else ""
+        with open(os.path.join(self.directory, name), "w") as f:
+            f.write(self.input_text(dumps))
+        return name
 
 
-def ours_cmd(args, law, steps, extra=()):
-    return [args.dem, "--data", args.data, "--law", law, "--steps", str(steps), "--kn", repr(args.kn),
-            "--gamma-n", repr(args.gamma_n), "--mu", repr(args.mu), "--dt", repr(args.dt), "--angle",
-            repr(args.angle), "--skin", repr(args.our_skin), "--frozen-type", "2", "--thermo", "100",
-            *(["--flow-frame"] if args.frame == "flow" else []), *extra]
+def chute_case(args, law, workdir):
+    """data.chute with in.hooke's numbers (LAMMPS_INPUT) and pair style `law`."""
+    def text(dumps):
+        return LAMMPS_INPUT.format(pair_style=PAIR_STYLE[law], data=args.data, kn=args.kn, gamma_n=args.gamma_n,
+                                   mu=args.mu, dt=args.dt, angle=args.angle, thermo=100, dumps=dumps)
+    ours = ["--law", law, "--kn", repr(args.kn), "--gamma-n", repr(args.gamma_n), "--mu", repr(args.mu),
+            "--dt", repr(args.dt), "--angle", repr(args.angle)]
+    return Case("chute", law, workdir, args.data, ours, text)
 
 
-def write_input(args, workdir, name, law, steps, dump_pattern=None):
-    dumps = LAMMPS_DUMPS.format(pattern=dump_pattern) if dump_pattern else ""
-    text = LAMMPS_INPUT.format(pair_style=PAIR_STYLE[law], newton=args.newton, data=args.data, kn=args.kn,
-                               gamma_n=args.gamma_n, mu=args.mu, skin=args.lammps_skin, dt=args.dt, angle=args.angle,
-                               thermo=100, dumps=dumps, steps=steps)
-    with open(os.path.join(workdir, name), "w") as f:
-        f.write(text)
-    return name
+def read_checkpoint_state(state, scene, into):
+    """The flowing state's checkpoint, unpacked into `into` (once; kept while the source is not
+    newer), and the tilt of the run that wrote it (its config.toml)."""
+    config = os.path.join(state, "config.toml")
+    packed, plain = os.path.join(state, "checkpoint.bin.xz"), os.path.join(state, "checkpoint.bin")
+    source = packed if os.path.isfile(packed) else plain
+    if not os.path.isfile(source) or not os.path.isfile(config):
+        raise Failure(f"{scene}: no flowing state in {state} (checkpoint.bin[.xz] and config.toml)")
+    try:
+        with open(config, "rb") as f:
+            tilt = float(tomllib.load(f)["run"]["tilt"])
+    except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError) as e:
+        raise Failure(f"{config}: no run.tilt ({e})")
+    target = os.path.join(into, "checkpoint.bin")
+    if source == plain:
+        return plain, tilt
+    if not os.path.isfile(target) or os.path.getmtime(target) < os.path.getmtime(source):
+        os.makedirs(into, exist_ok=True)
+        with open(target + ".tmp", "wb") as out:
+            if subprocess.run(["xz", "-dc", source], stdout=out).returncode != 0:
+                raise Failure(f"xz could not unpack {source}")
+        os.replace(target + ".tmp", target)
+    return target, tilt
 
 
-def side_by_side(args, law, workdir):
+def build_paper2d_state(args, into):
+    """A flowing 2D state made by the chute driver (paper-2d-linear.toml from a loose start, 1
+    thread, --paper2d-steps steps at PAPER2D_TILT), kept in `into` so that it is built once."""
+    run_dir = os.path.join(into, "run")
+    if os.path.isfile(os.path.join(run_dir, "checkpoint.bin")):
+        with open(os.path.join(run_dir, "metadata.json")) as f:
+            if json.load(f).get("summary", {}).get("steps", 0) >= args.paper2d_steps:
+                return run_dir
+    print(f"paper2d: building a flowing 2D state ({args.paper2d_steps} steps of the chute driver) in {run_dir}",
+          flush=True)
+    sets = [f"run.tilt={PAPER2D_TILT!r}", "run.mode=fixed", f"run.steps={args.paper2d_steps}", "run.average_steps=0",
+            "run.threads=1", f"output.directory={run_dir}", "output.checkpoint_every=0", "output.snapshot_every=0",
+            f"scene.loose_packing_fraction={PAPER2D_LOOSE_FRACTION!r}"]
+    cmd = [args.chute, "run", os.path.join(REPO, "examples", "paper-2d-linear.toml")]
+    for kv in sets:
+        cmd += ["--set", kv]
+    if os.path.isdir(run_dir):
+        shutil.rmtree(run_dir)
+    run(cmd, into, {}, os.path.join(into, "log.paper2d-state"))
+    return run_dir
+
+
+def parse_exported_input(path):
+    """pair style, coefficients, time step and tilt of an in.scene written by `chute export`."""
+    try:
+        with open(path) as f:
+            text = f.read()
+    except OSError as e:
+        raise Failure(f"cannot read {path}: {e}")
+    pair = re.search(r"^pair_style\s+gran/(hooke|hertz)/history (\S+) (\S+) (\S+) (\S+) (\S+) (\d)$", text, re.M)
+    dt = re.search(r"^timestep\s+(\S+)$", text, re.M)
+    if not pair or not dt or "fix           hold base freeze" not in text:
+        raise Failure(f"{path}: not an export of a LAMMPS-parametrised law (pair style, timestep, fix freeze)")
+    return {"law": pair.group(1), "kn": pair.group(2), "kt": pair.group(3), "gamma_n": pair.group(4),
+            "gamma_t": pair.group(5), "mu": pair.group(6), "dampflag": pair.group(7), "dt": dt.group(1), "text": text}
+
+
+def paper_case(args, scene, law, workdir):
+    """The paper's scene `scene` from its flowing state, exported with the LAMMPS-parametrised law of
+    the preset PAPER_SCENES gives `law`."""
+    spec = PAPER_SCENES[scene]
+    scene_dir = os.path.join(workdir, scene)
+    os.makedirs(scene_dir, exist_ok=True)
+    state = getattr(args, f"{scene}_state") or spec["state"]
+    if scene == "paper2d" and not args.paper2d_state and not os.path.isdir(state):
+        state = build_paper2d_state(args, scene_dir)
+    checkpoint, tilt = read_checkpoint_state(state, scene, scene_dir)
+    config = os.path.join(scene_dir, f"{law}.toml")
+    with open(config, "w") as f:
+        f.write(f'[scene]\ndimension = {spec["dimension"]}\nstart = "checkpoint"\ncheckpoint = "{checkpoint}"\n\n'
+                f'[contact]\npreset = "{spec["laws"][law]}"\n\n[run]\ntilt = {tilt!r}\n')
+    export_dir = os.path.join(scene_dir, law)
+    run([args.chute, "export", config, "--to", export_dir, "--lammps-law"], scene_dir, {},
+        os.path.join(scene_dir, f"log.export.{law}"))
+    exported = parse_exported_input(os.path.join(export_dir, "in.scene"))
+    if exported["law"] != law:
+        raise Failure(f"{scene}: the export of {spec['laws'][law]} has pair style {exported['law']}, expected {law}")
+    if exported["dampflag"] != "0":
+        raise Failure(f"{scene}: the export has dampflag 1; dem_lammps_run takes gamma_t, check the mapping")
+    run_line = "run           ${steps}\n"
+    if exported["text"].count(run_line) != 1:
+        raise Failure(f"{export_dir}/in.scene: expected one line {run_line!r}")
+
+    def text(dumps):
+        return exported["text"].replace(run_line, dumps + run_line)
+    ours = ["--dimension", str(spec["dimension"]), "--law", law, "--kn", exported["kn"], "--kt", exported["kt"],
+            "--gamma-n", exported["gamma_n"], "--gamma-t", exported["gamma_t"], "--mu", exported["mu"],
+            "--dt", exported["dt"], "--angle", repr(tilt)]
+    return Case(scene, law, export_dir, os.path.join(export_dir, "data.scene"), ours, text)
+
+
+def lammps_cmd(args, input_name, steps):
+    variables = ["-var", "steps", str(steps), "-var", "newton", args.newton, "-var", "skin", repr(args.lammps_skin)]
+    cmd = [args.lmp, "-in", input_name, "-log", "none", *variables]
+    return ["mpirun", "--allow-run-as-root", "-np", str(args.np), *cmd] if args.np > 0 else cmd
+
+
+def ours_cmd(args, case, steps, extra=()):
+    return [args.dem, "--data", case.data, *case.ours, "--steps", str(steps), "--skin", repr(args.our_skin),
+            "--frozen-type", "2", "--thermo", "100", *(["--flow-frame"] if args.frame == "flow" else []), *extra]
+
+
+def side_by_side(args, case):
     lmp_env = {"OMP_NUM_THREADS": "1"}
     our_env = {"OMP_NUM_THREADS": str(args.threads)}
-    result = {"law": law}
+    result = {"label": case.label, "scene": case.scene, "law": case.law}
+    tag = case.label.replace(" ", ".")
+    workdir = case.directory
 
     # Check run: one step, dumps at steps 0 and 1.
-    name = write_input(args, workdir, f"in.check.{law}", law, 1, dump_pattern=f"lammps.{law}.*.dump")
-    run(lammps_cmd(args, name), workdir, lmp_env, os.path.join(workdir, f"log.check.lammps.{law}"))
-    first, last = os.path.join(workdir, f"ours.{law}.0.dump"), os.path.join(workdir, f"ours.{law}.1.dump")
-    run(ours_cmd(args, law, 1, ["--dump-first", first, "--dump-last", last]), workdir, our_env,
-        os.path.join(workdir, f"log.check.ours.{law}"))
+    name = case.write_input(f"in.check.{tag}", dump_pattern=f"lammps.{tag}.*.dump")
+    run(lammps_cmd(args, name, 1), workdir, lmp_env, os.path.join(workdir, f"log.check.lammps.{tag}"))
+    first, last = os.path.join(workdir, f"ours.{tag}.0.dump"), os.path.join(workdir, f"ours.{tag}.1.dump")
+    run(ours_cmd(args, case, 1, ["--dump-first", first, "--dump-last", last]), workdir, our_env,
+        os.path.join(workdir, f"log.check.ours.{tag}"))
     for step, ours_path in ((0, first), (1, last)):
-        s_l, lengths, lammps = read_dump(os.path.join(workdir, f"lammps.{law}.{step}.dump"))
+        s_l, periodic, lammps = read_dump(os.path.join(workdir, f"lammps.{tag}.{step}.dump"))
         s_o, _, ours = read_dump(ours_path)
         if s_l != step or s_o != step:
             raise Failure(f"dump steps {s_l} (LAMMPS) and {s_o} (ours), expected {step}")
         result[f"force{step}"] = compare_vectors(ours, lammps, "f")
         if step == 1:
             result["torque1"] = compare_vectors(ours, lammps, "tq")
-            result["position1"] = compare_vectors(ours, lammps, "", periodic=lengths)
+            result["position1"] = compare_vectors(ours, lammps, "", periodic=periodic)
 
     # Timed runs, no dumps, alternating LAMMPS and ours. A run during which other processes held
     # more than --foreign-max cores is kept but not counted as clean; the runs go on until each
     # program has --repeat clean runs or 3 * --repeat runs are done. The first run of each gives
     # the thermo series (both programs are deterministic at a fixed process or thread count).
-    name = write_input(args, workdir, f"in.run.{law}", law, args.steps)
+    name = case.write_input(f"in.run.{tag}")
     runs = {"lammps": [], "ours": []}  # (seconds, foreign cores)
     for k in range(3 * args.repeat):
         clean = {p: sum(1 for _, f in v if not f > args.foreign_max) for p, v in runs.items()}
         if min(clean.values()) >= args.repeat:
             break
         if clean["lammps"] < args.repeat or k < args.repeat:
-            log = os.path.join(workdir, f"log.run.lammps.{law}.{k}")
-            out, foreign = run(lammps_cmd(args, name), workdir, lmp_env, log)
+            log = os.path.join(workdir, f"log.run.lammps.{tag}.{k}")
+            out, foreign = run(lammps_cmd(args, name, args.steps), workdir, lmp_env, log)
             thermo, (seconds, _steps, atoms) = parse_lammps(out, log)
             result.setdefault("lammps_thermo", thermo)
             result.setdefault("atoms", atoms)
             runs["lammps"].append((seconds, foreign))
         if clean["ours"] < args.repeat or k < args.repeat:
-            log = os.path.join(workdir, f"log.run.ours.{law}.{k}")
-            out, foreign = run(ours_cmd(args, law, args.steps), workdir, our_env, log)
+            log = os.path.join(workdir, f"log.run.ours.{tag}.{k}")
+            out, foreign = run(ours_cmd(args, case, args.steps), workdir, our_env, log)
             thermo, (seconds, _steps, atoms_ours) = parse_ours(out, log)
             result.setdefault("our_thermo", thermo)
             if atoms_ours != result["atoms"]:
@@ -350,70 +500,81 @@ def write_json(path, data):
     os.replace(f.name, path)
 
 
+def round_ratios(r):
+    """ours/LAMMPS throughput of each round in which both ran (LAMMPS seconds / our seconds)."""
+    return [tl / to for (tl, _), (to, _) in zip(r["lammps_all"], r["ours_all"])]
+
+
 def results_json(args, results):
-    laws = {}
+    cases = {}
     for r in results:
         work = r["atoms"] * args.steps
-        laws[r["law"]] = {"atoms": r["atoms"], "steps": args.steps, "lammps_seconds": r["lammps_seconds"],
-                          "ours_seconds": r["ours_seconds"], "lammps_clean": r["lammps_clean"],
-                          "ours_clean": r["ours_clean"],
-                          "ratio": (work / r["ours_seconds"]) / (work / r["lammps_seconds"])}
+        ratios = round_ratios(r)
+        cases[r["label"]] = {"scene": r["scene"], "law": r["law"], "atoms": r["atoms"], "steps": args.steps,
+                             "lammps_seconds": r["lammps_seconds"], "ours_seconds": r["ours_seconds"],
+                             "lammps_clean": r["lammps_clean"], "ours_clean": r["ours_clean"],
+                             "lammps_runs": r["lammps_all"], "ours_runs": r["ours_all"],
+                             "ratio": (work / r["ours_seconds"]) / (work / r["lammps_seconds"]),
+                             "round_ratio_range": [min(ratios), max(ratios)]}
     return {"lammps_version": args.lmp_version, "configuration": {"lammps": lammps_configuration(args),
                                                                   "ours": our_configuration(args)},
-            "host": host_context(), "laws": laws}
+            "host": host_context(), "laws": cases}
 
 
-def lammps_sweep(args, laws, workdir):
+def lammps_sweep(args, cases):
     """LAMMPS alone, newton on/off x each skin, rounds in rotating order; median loop seconds."""
     configs = [(newton, skin) for newton in ("on", "off") for skin in args.sweep_skins]
-    seconds = {(c, law): [] for c in configs for law in laws}
+    seconds = {(c, case.label): [] for c in configs for case in cases}
     for k in range(args.repeat):
         for c in configs[k % len(configs):] + configs[:k % len(configs)]:
             args.newton, args.lammps_skin = c
-            for law in laws:
-                name = write_input(args, workdir, f"in.sweep.{law}", law, args.steps)
-                log = os.path.join(workdir, f"log.sweep.{law}.{k}")
-                out, _foreign = run(lammps_cmd(args, name), workdir, {"OMP_NUM_THREADS": "1"}, log)
+            for case in cases:
+                tag = case.label.replace(" ", ".")
+                name = case.write_input(f"in.sweep.{tag}")
+                log = os.path.join(case.directory, f"log.sweep.{tag}.{k}")
+                out, _foreign = run(lammps_cmd(args, name, args.steps), case.directory, {"OMP_NUM_THREADS": "1"}, log)
                 _thermo, (loop, _steps, _atoms) = parse_lammps(out, log)
-                seconds[(c, law)].append(loop)
+                seconds[(c, case.label)].append(loop)
         print(f"round {k + 1}/{args.repeat} done (load average {os.getloadavg()[0]:.2f})", flush=True)
     processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
     print(f"\n{args.lmp_version}, {processes}, {args.steps} steps, median of {args.repeat} rounds "
           f"(seconds; every run in brackets)")
-    best = {law: min(configs, key=lambda c: statistics.median(seconds[(c, law)])) for law in laws}
+    labels = [case.label for case in cases]
+    best = {label: min(configs, key=lambda c: statistics.median(seconds[(c, label)])) for label in labels}
     for c in configs:
         cells = []
-        for law in laws:
-            ts = seconds[(c, law)]
-            mark = " *" if best[law] == c else ""
-            cells.append(f"{law} {statistics.median(ts):7.3f}{mark} [{', '.join(f'{t:.2f}' for t in ts)}]")
+        for label in labels:
+            ts = seconds[(c, label)]
+            mark = " *" if best[label] == c else ""
+            cells.append(f"{label} {statistics.median(ts):7.3f}{mark} [{', '.join(f'{t:.2f}' for t in ts)}]")
         print(f"  newton {c[0]:3s} skin {c[1]:<5g} " + "   ".join(cells))
-    print("  * the fastest of each law")
+    print("  * the fastest of each scene and law")
     if args.json:
         write_json(args.json, {"lammps_version": args.lmp_version, "np": args.np, "steps": args.steps,
-                               "host": host_context(), "seconds": {f"newton {c[0]} skin {c[1]:g} {law}": seconds[(c, law)]
-                                                                   for c in configs for law in laws}})
+                               "host": host_context(), "seconds": {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)]
+                                                                   for c in configs for label in labels}})
     return 0
 
 
 def report(args, results):
     ok = True
+    w = max(6, *(len(r["label"]) for r in results))
     print(f"\nphysics checks ({args.steps} steps; forces and torques: mobile atoms, "
           f"max_i |d_i| / max_i |ref_i|, tolerance {args.force_tol:g}; KE tolerance {args.ke_tol:g})")
     for r in results:
-        law = r["law"]
+        label = r["label"]
         for key, what in (("force0", "step-0 force"), ("force1", "step-1 force"), ("torque1", "step-1 torque")):
             c = r[key]
             passed = c["global"] <= args.force_tol
             ok &= passed
-            print(f"  {law:6s} {what:14s} {'ok  ' if passed else 'FAIL'} global {c['global']:.3e}  "
+            print(f"  {label:{w}s} {what:14s} {'ok  ' if passed else 'FAIL'} global {c['global']:.3e}  "
                   f"per-atom {c['per_atom']:.3e} (floor {c['floor']:.3g})  max|d| {c['max_diff']:.3e} at id "
                   f"{c['worst_id']}  max|ref| {c['max_ref']:.4g}  ({c['atoms']} atoms)")
         p = r["position1"]
-        print(f"  {law:6s} step-1 position     max|dx| {p['max_diff']:.3e}")
+        print(f"  {label:{w}s} step-1 position     max|dx| {p['max_diff']:.3e}")
         steps = args.steps
         if steps not in r["lammps_thermo"] or steps not in r["our_thermo"]:
-            print(f"  {law:6s} no thermo output at step {steps}")
+            print(f"  {label:{w}s} no thermo output at step {steps}")
             ok = False
             continue
         (ke_l, rot_l), (ke_o, rot_o) = r["lammps_thermo"][steps], r["our_thermo"][steps]
@@ -422,37 +583,51 @@ def report(args, results):
         passed = ke_rel <= args.ke_tol
         ok &= passed
         ke0_l, ke0_o = r["lammps_thermo"][0][0], r["our_thermo"][0][0]
-        print(f"  {law:6s} KE step 0          LAMMPS {ke0_l:.10g}  ours {ke0_o:.10g}  rel {abs(ke0_o - ke0_l) / ke0_l:.2e}")
-        print(f"  {law:6s} KE step {steps:<7d}{'ok  ' if passed else 'FAIL'} LAMMPS {ke_l:.10g}  ours {ke_o:.10g}  "
+        print(f"  {label:{w}s} KE step 0          LAMMPS {ke0_l:.10g}  ours {ke0_o:.10g}  rel {abs(ke0_o - ke0_l) / ke0_l:.2e}")
+        print(f"  {label:{w}s} KE step {steps:<7d}{'ok  ' if passed else 'FAIL'} LAMMPS {ke_l:.10g}  ours {ke_o:.10g}  "
               f"rel {ke_rel:.2e}")
-        print(f"  {law:6s} rot KE step {steps:<3d} LAMMPS {rot_l:.10g}  ours {rot_o:.10g}  rel {rot_rel:.2e} "
+        print(f"  {label:{w}s} rot KE step {steps:<3d} LAMMPS {rot_l:.10g}  ours {rot_o:.10g}  rel {rot_rel:.2e} "
               f"(not checked)")
         worst = max(abs(r["our_thermo"][s][0] - r["lammps_thermo"][s][0]) / r["lammps_thermo"][s][0]
                     for s in r["lammps_thermo"] if s in r["our_thermo"])
-        print(f"  {law:6s} KE series       max rel difference over the thermo steps {worst:.2e}")
+        print(f"  {label:{w}s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
     print(f"\nthroughput ({args.steps} steps; LAMMPS: {lammps_configuration(args)}; ours: {our_configuration(args)}; "
-          f"median of up to {args.repeat} clean runs, clean = other processes held <= {args.foreign_max:g} cores)")
-    print(f"  {'law':6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} {'ours atom-steps/s':>18s} "
-          f"{'ours/LAMMPS':>11s}")
+          f"median of up to {args.repeat} clean runs, clean = other processes held <= {args.foreign_max:g} cores; "
+          f"range: the ratio of each round, LAMMPS and ours back to back)")
+    print(f"  {'case':{w}s} {'atoms':>6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} "
+          f"{'ours atom-steps/s':>18s} {'ours/LAMMPS':>11s} {'range':>13s}")
     for r in results:
         work = r["atoms"] * args.steps
         rl, ro = work / r["lammps_seconds"], work / r["ours_seconds"]
         best = (work / r["ours_best"]) / (work / r["lammps_best"])
-        print(f"  {r['law']:6s} {r['lammps_seconds']:9.3f} {r['ours_seconds']:9.3f} {rl:20.4g} {ro:18.4g} {ro / rl:11.2f}"
-              f"   (best runs: {best:.2f})")
+        ratios = round_ratios(r)
+        print(f"  {r['label']:{w}s} {r['atoms']:6d} {r['lammps_seconds']:9.3f} {r['ours_seconds']:9.3f} {rl:20.4g} "
+              f"{ro:18.4g} {ro / rl:11.2f} {min(ratios):6.2f}-{max(ratios):<6.2f}   (best runs: {best:.2f})")
         for program, label in (("lammps", "LAMMPS"), ("ours", "ours")):
             runs = ", ".join(f"{t:.3f} s ({f:.2f})" for t, f in r[f"{program}_all"])
             warn = "" if r[f"{program}_clean"] else "  NO CLEAN RUN: timing distorted by other processes"
-            print(f"  {'':6s} {label} runs (foreign cores): {runs}{warn}")
+            print(f"  {'':{w}s} {label} runs (foreign cores): {runs}{warn}")
     return ok
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", default=os.path.join(REPO, "..", "shared", "reference", "lammps-chute", "data.chute"))
+    parser.add_argument("--scene", default="chute",
+                        help=f"scenes, separated by commas, among {', '.join(SCENES)} (default chute: data.chute)")
+    parser.add_argument("--data", default=os.path.join(REPO, "..", "shared", "reference", "lammps-chute", "data.chute"),
+                        help="the chute scene's data file")
+    parser.add_argument("--paper3d-state", help="a run directory (checkpoint.bin[.xz], config.toml) to start paper3d from "
+                                                "(default study/runs/3d-22)")
+    parser.add_argument("--paper2d-state", help="a run directory to start paper2d from (default bench/paper2d if "
+                                                "present, else one built into the work directory)")
+    parser.add_argument("--paper2d-steps", type=int, default=1500000,
+                        help="steps of the chute run that builds the 2D flowing state when none is given")
+    parser.add_argument("--chute", default=os.path.join(REPO, "build", "tools", "chute", "chute"),
+                        help="the chute driver (exports the paper's scenes)")
     parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--laws", default="hooke,hertz")
+    parser.add_argument("--laws", default="hooke,hertz", help="laws, each run on every scene that has it "
+                                                                "(paper2d: hooke only)")
     parser.add_argument("--np", type=int, default=2, help="MPI processes for LAMMPS (0: run lmp without mpirun)")
     parser.add_argument("--threads", type=int, default=2, help="OpenMP threads for dem_lammps_run")
     parser.add_argument("--repeat", type=int, default=1, help="clean timed runs per program; the median is reported")
@@ -490,12 +665,23 @@ def main():
     except ValueError:
         parser.error(f"--sweep-skins: numbers separated by commas (got {args.sweep_skins})")
     laws = [l for l in args.laws.split(",") if l]
+    scenes = [x for x in args.scene.split(",") if x]
     bad = [l for l in laws if l not in PAIR_STYLE]
     if bad or not laws or args.steps < 1 or args.repeat < 1 or args.threads < 1 or args.np < 0:
         parser.error(f"need laws among {', '.join(PAIR_STYLE)} (got {args.laws}), steps, repeat, threads >= 1")
+    if not scenes or any(x not in SCENES for x in scenes):
+        parser.error(f"--scene: scenes among {', '.join(SCENES)} (got {args.scene})")
+    pairs = [(x, l) for x in scenes for l in laws if x == "chute" or l in PAPER_SCENES[x]["laws"]]
+    if not pairs:
+        parser.error(f"no scene of {args.scene} has a law of {args.laws}")
+    if any(x != "chute" for x in scenes) and not os.access(args.chute, os.X_OK):
+        parser.error(f"{args.chute} is not built (the paper's scenes are exported by it): "
+                     f"cmake --build {REPO}/build --target chute, or pass --chute")
+    if args.paper2d_steps < 1:
+        parser.error("--paper2d-steps must be >= 1")
     if not (args.lammps_skin > 0.0 and args.our_skin > 0.0 and all(x > 0.0 for x in args.sweep_skins)):
         parser.error(f"skins must be positive (got LAMMPS {args.lammps_skin}, ours {args.our_skin}, sweep {args.sweep_skins})")
-    if not os.path.isfile(args.data):
+    if "chute" in scenes and not os.path.isfile(args.data):
         parser.error(f"data file {args.data} not found (pass --data)")
     if not args.lammps_sweep and not os.access(args.dem, os.X_OK):
         parser.error(f"{args.dem} is not built: cmake -S {REPO} -B {REPO}/build -G Ninja && ninja -C {REPO}/build")
@@ -505,12 +691,16 @@ def main():
     args.lmp_version = lammps_version(args)
     workdir = args.keep or tempfile.mkdtemp(prefix="side_by_side.")
     os.makedirs(workdir, exist_ok=True)
-    print(f"data {args.data}\nwork directory {workdir}")
+    print(f"work directory {workdir}")
     try:
+        cases = [chute_case(args, law, workdir) if scene == "chute" else paper_case(args, scene, law, workdir)
+                 for scene, law in pairs]
+        for case in cases:
+            print(f"{case.label}: {case.data}")
         if args.lammps_sweep:
-            return lammps_sweep(args, laws, workdir)
+            return lammps_sweep(args, cases)
         print(f"LAMMPS: {lammps_configuration(args)}\nours: {our_configuration(args)}")
-        results = [side_by_side(args, law, workdir) for law in laws]
+        results = [side_by_side(args, case) for case in cases]
         ok = report(args, results)
         if args.json:
             write_json(args.json, results_json(args, results))
