@@ -1,24 +1,23 @@
 #!/usr/bin/env python3
 """Side-by-side run of LAMMPS and dem_lammps_run on the chute benchmark (data.chute) or the paper's scenes.
 
---scene chute (the default) runs data.chute as below. --scene paper3d runs the paper's 3D scene
+--scene chute (the default) runs data.chute with each contact law (hooke: gran/hooke/history,
+hertz: gran/hertz/history, both with in.hooke's numbers: kn 2e5, kt 2/7 kn, gamma_n 50, dampflag
+0, mu 0.5, dt 1e-4, chute 26 degrees, type 2 frozen). --scene paper3d runs the paper's 3D scene
 (8000 Hertz spheres on a rough base, 18.6 d x 9.3 d, about 40 d deep) from a flowing state,
 study/runs/3d-22's checkpoint, under the LAMMPS-parametrised laws of the paper's 3d-hertz (law
 hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of
-2 d disks, L_x = 100 d, about 100 d deep) from a flowing state (PAPER2D_STATE, or one built by the
-chute driver into the --keep directory) under that of 2d-linear (law hooke). Each paper scene is
-written by `chute export --lammps-law` (a config that starts from the checkpoint): the data file
-both programs read and the LAMMPS input, whose pair style, time step and gravity give
-dem_lammps_run its numbers, so both run one law (LAMMPS's gran/*/history, base held by fix
-freeze). It is the paper's law but for the spin lever (R, not |r12|/2) and m_eff at base contacts
-(docs/lammps_export.md). A data file carries no contact history: both start every contact afresh.
---scene takes a list (chute,paper3d,paper2d: all in one invocation).
+2 d disks, L_x = 100 d, about 100 d deep) from a flowing state (bench/paper2d if it holds one,
+else one the chute driver builds into the work directory, once per --keep directory) under that
+of 2d-linear (law hooke). Each paper scene is written by `chute export --lammps-law` (a config
+that starts from the checkpoint): the data file both programs read and the LAMMPS input, whose
+pair style, time step and gravity give dem_lammps_run its numbers, so both run one law (LAMMPS's
+gran/*/history, base held by fix freeze). It is the paper's law but for the spin lever (R, not
+|r12|/2) and m_eff at base contacts (docs/lammps_export.md). A data file carries no contact
+history: both programs start every contact afresh. --scene takes a list (chute,paper3d,paper2d:
+all in one invocation).
 
-For data.chute:
-
-For each contact law (hooke: gran/hooke/history, hertz: gran/hertz/history, both with in.hooke's
-numbers: kn 2e5, kt 2/7 kn, gamma_n 50, dampflag 0, mu 0.5, dt 1e-4, chute 26 degrees, skin 0.1,
-type 2 frozen) it runs, in a temporary directory:
+For each scene and law it runs, in a temporary directory (or --keep):
 
   check run   both programs 1 step with per-atom dumps at steps 0 and 1 (%.17g);
   timed run   both programs --steps steps without dumps, alternating; the median of --repeat clean
@@ -31,8 +30,8 @@ and checks that both simulated the same thing:
       <= --force-tol (1e-9). Frozen atoms are skipped: fix freeze zeroes their force in LAMMPS.
       At step 0 there is no shear history yet, so these are normal forces and gravity only;
   (b) translational kinetic energy after `steps` steps agrees to --ke-tol (1e-3) relative.
-      LAMMPS's thermo `ke` (thermo_modify norm no) sums all atoms; the frozen ones are at rest
-      in data.chute, so it equals our sum over mobile atoms;
+      LAMMPS's thermo `ke` (thermo_modify norm no; the exports' c_ke_mobile) sums all atoms; the
+      frozen ones are at rest, so it equals our sum over mobile atoms;
   (c) step-1 forces and torques of the mobile atoms agree to --force-tol (same metric as (a)):
       after one step every contact has a shear displacement, so this tests the tangential law.
 
@@ -43,10 +42,10 @@ Our rebuild test runs in the mean flow's frame by default (--frame flow, kernel/
 with the same skin it keeps the same contacts at every step as LAMMPS's lab-frame test, and
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
-LAMMPS runs at its best configuration on this scene by default, as a ratio quoted against a peer
-must be: `newton on` and skin LAMMPS_BEST_SKIN, the fastest of newton on/off x skin 0.1/0.2/0.3
-at 2 MPI processes by --lammps-sweep (bench/README.md gives the measurement); in.hooke itself
-has newton off and skin 0.1. The skin is a parameter of the neighbour list, not of the physics:
+LAMMPS runs at its best configuration on each scene by default, as a ratio quoted against a peer
+must be: LAMMPS_BEST[scene], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
+--lammps-sweep (bench/README.md gives the measurement); in.hooke itself has newton off and skin
+0.1. --newton and --lammps-skin set every scene's. The skin is a parameter of the neighbour list, not of the physics:
 --lammps-skin sets LAMMPS's, --our-skin ours (in.hooke's 0.1 by default), --skin both. Every
 contact is found at any skin, so the checks apply unchanged. The throughput table names each
 side's configuration.
@@ -83,9 +82,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PAIR_STYLE = {"hooke": "gran/hooke/history", "hertz": "gran/hertz/history"}
 
-# LAMMPS's best configuration on data.chute at 2 MPI processes (--lammps-sweep; bench/README.md).
-LAMMPS_BEST_NEWTON = "on"
-LAMMPS_BEST_SKIN = 0.1
+# LAMMPS's best configuration (newton, skin) on each scene at 2 MPI processes (--lammps-sweep;
+# bench/README.md). The paper's scenes hold data.chute's until a sweep on a quiet host says otherwise.
+LAMMPS_BEST = {"chute": ("on", 0.1), "paper3d": ("on", 0.1), "paper2d": ("on", 0.1)}
 IN_HOOKE_SKIN = 0.1
 
 LAMMPS_INPUT = """\
@@ -276,6 +275,7 @@ class Case:
         self.scene, self.law, self.directory, self.data, self.ours = scene, law, directory, data, ours
         self.input_text = input_text  # a function: dump block ("" for none) -> the LAMMPS input
         self.label = law if scene == "chute" else f"{scene} {law}"
+        self.newton, self.lammps_skin = LAMMPS_BEST[scene]  # main() applies --newton, --lammps-skin
 
     def write_input(self, name, dump_pattern=None):
         dumps = LAMMPS_DUMPS.format(pattern=dump_pattern) if dump_pattern else ""
@@ -320,8 +320,8 @@ def read_checkpoint_state(state, scene, into):
 
 
 def build_paper2d_state(args, into):
-    """A flowing 2D state made by the chute driver (paper-2d-linear.toml from a loose start, 1
-    thread, --paper2d-steps steps at PAPER2D_TILT), kept in `into` so that it is built once."""
+    """A flowing 2D state made by the chute driver (paper-2d-linear.toml from a loose start on
+    --threads threads, --paper2d-steps steps at PAPER2D_TILT), kept in `into` so that it is built once."""
     run_dir = os.path.join(into, "run")
     if os.path.isfile(os.path.join(run_dir, "checkpoint.bin")):
         with open(os.path.join(run_dir, "metadata.json")) as f:
@@ -330,7 +330,7 @@ def build_paper2d_state(args, into):
     print(f"paper2d: building a flowing 2D state ({args.paper2d_steps} steps of the chute driver) in {run_dir}",
           flush=True)
     sets = [f"run.tilt={PAPER2D_TILT!r}", "run.mode=fixed", f"run.steps={args.paper2d_steps}", "run.average_steps=0",
-            "run.threads=1", f"output.directory={run_dir}", "output.checkpoint_every=0", "output.snapshot_every=0",
+            f"run.threads={args.threads}", f"output.directory={run_dir}", "output.checkpoint_every=0", "output.snapshot_every=0",
             f"scene.loose_packing_fraction={PAPER2D_LOOSE_FRACTION!r}"]
     cmd = [args.chute, "run", os.path.join(REPO, "examples", "paper-2d-linear.toml")]
     for kv in sets:
@@ -390,8 +390,8 @@ def paper_case(args, scene, law, workdir):
     return Case(scene, law, export_dir, os.path.join(export_dir, "data.scene"), ours, text)
 
 
-def lammps_cmd(args, input_name, steps):
-    variables = ["-var", "steps", str(steps), "-var", "newton", args.newton, "-var", "skin", repr(args.lammps_skin)]
+def lammps_cmd(args, case, input_name, steps):
+    variables = ["-var", "steps", str(steps), "-var", "newton", case.newton, "-var", "skin", repr(case.lammps_skin)]
     cmd = [args.lmp, "-in", input_name, "-log", "none", *variables]
     return ["mpirun", "--allow-run-as-root", "-np", str(args.np), *cmd] if args.np > 0 else cmd
 
@@ -404,13 +404,14 @@ def ours_cmd(args, case, steps, extra=()):
 def side_by_side(args, case):
     lmp_env = {"OMP_NUM_THREADS": "1"}
     our_env = {"OMP_NUM_THREADS": str(args.threads)}
-    result = {"label": case.label, "scene": case.scene, "law": case.law}
+    result = {"label": case.label, "scene": case.scene, "law": case.law,
+              "lammps_configuration": lammps_configuration(args, case)}
     tag = case.label.replace(" ", ".")
     workdir = case.directory
 
     # Check run: one step, dumps at steps 0 and 1.
     name = case.write_input(f"in.check.{tag}", dump_pattern=f"lammps.{tag}.*.dump")
-    run(lammps_cmd(args, name, 1), workdir, lmp_env, os.path.join(workdir, f"log.check.lammps.{tag}"))
+    run(lammps_cmd(args, case, name, 1), workdir, lmp_env, os.path.join(workdir, f"log.check.lammps.{tag}"))
     first, last = os.path.join(workdir, f"ours.{tag}.0.dump"), os.path.join(workdir, f"ours.{tag}.1.dump")
     run(ours_cmd(args, case, 1, ["--dump-first", first, "--dump-last", last]), workdir, our_env,
         os.path.join(workdir, f"log.check.ours.{tag}"))
@@ -436,7 +437,7 @@ def side_by_side(args, case):
             break
         if clean["lammps"] < args.repeat or k < args.repeat:
             log = os.path.join(workdir, f"log.run.lammps.{tag}.{k}")
-            out, foreign = run(lammps_cmd(args, name, args.steps), workdir, lmp_env, log)
+            out, foreign = run(lammps_cmd(args, case, name, args.steps), workdir, lmp_env, log)
             thermo, (seconds, _steps, atoms) = parse_lammps(out, log)
             result.setdefault("lammps_thermo", thermo)
             result.setdefault("atoms", atoms)
@@ -459,11 +460,10 @@ def side_by_side(args, case):
     return result
 
 
-def lammps_configuration(args):
-    best = (" (its best at 2 processes)" if (args.np, args.newton, args.lammps_skin) == (2, LAMMPS_BEST_NEWTON, LAMMPS_BEST_SKIN)
-            else "")
+def lammps_configuration(args, case):
+    best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene]) else ""
     processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
-    return f"{args.lmp_version}, {processes}, newton {args.newton}, skin {args.lammps_skin:g}{best}"
+    return f"{args.lmp_version}, {processes}, newton {case.newton}, skin {case.lammps_skin:g}{best}"
 
 
 def our_configuration(args):
@@ -505,6 +505,14 @@ def round_ratios(r):
     return [tl / to for (tl, _), (to, _) in zip(r["lammps_all"], r["ours_all"])]
 
 
+def lammps_configurations(results):
+    """LAMMPS's configuration, once if every case ran the same, else per case."""
+    distinct = list(dict.fromkeys(r["lammps_configuration"] for r in results))
+    if len(distinct) == 1:
+        return distinct[0]
+    return "; ".join(f"{r['label']}: {r['lammps_configuration']}" for r in results)
+
+
 def results_json(args, results):
     cases = {}
     for r in results:
@@ -515,8 +523,9 @@ def results_json(args, results):
                              "lammps_clean": r["lammps_clean"], "ours_clean": r["ours_clean"],
                              "lammps_runs": r["lammps_all"], "ours_runs": r["ours_all"],
                              "ratio": (work / r["ours_seconds"]) / (work / r["lammps_seconds"]),
-                             "round_ratio_range": [min(ratios), max(ratios)]}
-    return {"lammps_version": args.lmp_version, "configuration": {"lammps": lammps_configuration(args),
+                             "round_ratio_range": [min(ratios), max(ratios)],
+                             "lammps_configuration": r["lammps_configuration"]}
+    return {"lammps_version": args.lmp_version, "configuration": {"lammps": lammps_configurations(results),
                                                                   "ours": our_configuration(args)},
             "host": host_context(), "laws": cases}
 
@@ -527,12 +536,12 @@ def lammps_sweep(args, cases):
     seconds = {(c, case.label): [] for c in configs for case in cases}
     for k in range(args.repeat):
         for c in configs[k % len(configs):] + configs[:k % len(configs)]:
-            args.newton, args.lammps_skin = c
             for case in cases:
+                case.newton, case.lammps_skin = c
                 tag = case.label.replace(" ", ".")
                 name = case.write_input(f"in.sweep.{tag}")
                 log = os.path.join(case.directory, f"log.sweep.{tag}.{k}")
-                out, _foreign = run(lammps_cmd(args, name, args.steps), case.directory, {"OMP_NUM_THREADS": "1"}, log)
+                out, _foreign = run(lammps_cmd(args, case, name, args.steps), case.directory, {"OMP_NUM_THREADS": "1"}, log)
                 _thermo, (loop, _steps, _atoms) = parse_lammps(out, log)
                 seconds[(c, case.label)].append(loop)
         print(f"round {k + 1}/{args.repeat} done (load average {os.getloadavg()[0]:.2f})", flush=True)
@@ -592,7 +601,7 @@ def report(args, results):
                     for s in r["lammps_thermo"] if s in r["our_thermo"])
         print(f"  {label:{w}s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
-    print(f"\nthroughput ({args.steps} steps; LAMMPS: {lammps_configuration(args)}; ours: {our_configuration(args)}; "
+    print(f"\nthroughput ({args.steps} steps; LAMMPS: {lammps_configurations(results)}; ours: {our_configuration(args)}; "
           f"median of up to {args.repeat} clean runs, clean = other processes held <= {args.foreign_max:g} cores; "
           f"range: the ratio of each round, LAMMPS and ours back to back)")
     print(f"  {'case':{w}s} {'atoms':>6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} "
@@ -621,7 +630,7 @@ def main():
                                                 "(default study/runs/3d-22)")
     parser.add_argument("--paper2d-state", help="a run directory to start paper2d from (default bench/paper2d if "
                                                 "present, else one built into the work directory)")
-    parser.add_argument("--paper2d-steps", type=int, default=1500000,
+    parser.add_argument("--paper2d-steps", type=int, default=1000000,
                         help="steps of the chute run that builds the 2D flowing state when none is given")
     parser.add_argument("--chute", default=os.path.join(REPO, "build", "tools", "chute", "chute"),
                         help="the chute driver (exports the paper's scenes)")
@@ -633,8 +642,8 @@ def main():
     parser.add_argument("--repeat", type=int, default=1, help="clean timed runs per program; the median is reported")
     parser.add_argument("--foreign-max", type=float, default=0.1,
                         help="a timed run is clean if other processes held at most this many cores during it")
-    parser.add_argument("--newton", choices=["on", "off"], default=LAMMPS_BEST_NEWTON,
-                        help=f"LAMMPS newton setting (default {LAMMPS_BEST_NEWTON}, its best here; in.hooke: off)")
+    parser.add_argument("--newton", choices=["on", "off"],
+                        help="LAMMPS newton setting of every scene (default: LAMMPS_BEST, each scene's best; in.hooke: off)")
     parser.add_argument("--lmp", default="lmp")
     parser.add_argument("--dem", default=os.path.join(REPO, "build", "tools", "dem_lammps_run"))
     parser.add_argument("--keep", help="directory to keep inputs, logs and dumps in (default: a removed temp dir)")
@@ -647,7 +656,7 @@ def main():
     parser.add_argument("--angle", type=float, default=26.0)
     parser.add_argument("--skin", type=float, help="neighbour skin of both programs")
     parser.add_argument("--lammps-skin", type=float,
-                        help=f"LAMMPS's neighbour skin (default {LAMMPS_BEST_SKIN:g}, its best here; in.hooke: 0.1)")
+                        help="LAMMPS's neighbour skin of every scene (default: LAMMPS_BEST, each scene's best; in.hooke: 0.1)")
     parser.add_argument("--our-skin", type=float, help=f"our neighbour skin (default {IN_HOOKE_SKIN:g}, in.hooke's)")
     parser.add_argument("--lammps-sweep", action="store_true",
                         help="time LAMMPS alone at newton on/off x --sweep-skins and print the table")
@@ -658,7 +667,7 @@ def main():
                              "the same contacts at every step either way")
     args = parser.parse_args()
     args.data = os.path.abspath(args.data)
-    args.lammps_skin = args.lammps_skin or args.skin or LAMMPS_BEST_SKIN
+    args.lammps_skin = args.lammps_skin or args.skin
     args.our_skin = args.our_skin or args.skin or IN_HOOKE_SKIN
     try:
         args.sweep_skins = [float(x) for x in args.sweep_skins.split(",") if x]
@@ -679,7 +688,8 @@ def main():
                      f"cmake --build {REPO}/build --target chute, or pass --chute")
     if args.paper2d_steps < 1:
         parser.error("--paper2d-steps must be >= 1")
-    if not (args.lammps_skin > 0.0 and args.our_skin > 0.0 and all(x > 0.0 for x in args.sweep_skins)):
+    if not ((args.lammps_skin is None or args.lammps_skin > 0.0) and args.our_skin > 0.0
+            and all(x > 0.0 for x in args.sweep_skins)):
         parser.error(f"skins must be positive (got LAMMPS {args.lammps_skin}, ours {args.our_skin}, sweep {args.sweep_skins})")
     if "chute" in scenes and not os.path.isfile(args.data):
         parser.error(f"data file {args.data} not found (pass --data)")
@@ -699,7 +709,13 @@ def main():
             print(f"{case.label}: {case.data}")
         if args.lammps_sweep:
             return lammps_sweep(args, cases)
-        print(f"LAMMPS: {lammps_configuration(args)}\nours: {our_configuration(args)}")
+        for case in cases:
+            if args.newton:
+                case.newton = args.newton
+            if args.lammps_skin:
+                case.lammps_skin = args.lammps_skin
+            print(f"LAMMPS, {case.label}: {lammps_configuration(args, case)}")
+        print(f"ours: {our_configuration(args)}")
         results = [side_by_side(args, case) for case in cases]
         ok = report(args, results)
         if args.json:
