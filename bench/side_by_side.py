@@ -667,6 +667,8 @@ def main():
                              "the same contacts at every step either way")
     args = parser.parse_args()
     args.data = os.path.abspath(args.data)
+    # The programs run in the scenes' directories: a relative path must not depend on that.
+    args.dem, args.chute = (os.path.abspath(p) if os.sep in p else p for p in (args.dem, args.chute))
     args.lammps_skin = args.lammps_skin or args.skin
     args.our_skin = args.our_skin or args.skin or IN_HOOKE_SKIN
     try:

@@ -35,6 +35,13 @@ if(TARGET chute AND TARGET dem_lammps_run)
   set_tests_properties(chute_cli_py PROPERTIES LABELS chute TIMEOUT 300)
 endif()
 
+# bench/side_by_side.py on the paper's scenes, a few steps, checks only (skipped without lmp).
+if(TARGET chute AND TARGET dem_lammps_run)
+  add_test(NAME side_by_side_paper_py COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/test_side_by_side_paper.py
+                                              $<TARGET_FILE:chute> $<TARGET_FILE:dem_lammps_run> ${PROJECT_SOURCE_DIR})
+  set_tests_properties(side_by_side_paper_py PROPERTIES LABELS chute TIMEOUT 300)
+endif()
+
 # The study's analysis (tools/chute_analysis.py): Mohr-circle gap angle, fits, profile reader, bulk.
 add_test(NAME chute_analysis_py COMMAND /usr/bin/python3 ${PROJECT_SOURCE_DIR}/tests/chute/test_chute_analysis.py)
 set_tests_properties(chute_analysis_py PROPERTIES LABELS chute)
