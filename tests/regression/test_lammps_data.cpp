@@ -260,3 +260,68 @@ TEST_CASE("a dump of particles numbered from 0 starts its atom ids at 1, as LAMM
   while (std::getline(in, line)) ids.push_back(static_cast<std::uint32_t>(std::stoul(line.substr(0, line.find(' ')))));
   CHECK(ids == std::vector<std::uint32_t>{1, 2});
 }
+
+// Two disks in LAMMPS's x-y plane (as `chute export` writes a 2D scene) and a base disk.
+const char* const k_plane =
+    "LAMMPS data file, dimension 2\n\n3 atoms\n2 atom types\n\n"
+    "0 10 xlo xhi\n-2 30 ylo yhi\n-0.5 0.5 zlo zhi\n\n"
+    "Atoms # sphere\n\n"
+    "1 1 1 1.9098593171027443 11.5 3.25 0 0 0 0\n"
+    "2 1 1 1.9098593171027443 2 -1.5 0 -1 0 0\n"
+    "3 2 2 1 5 0.5 0 0 0 0\n\n"
+    "Velocities\n\n"
+    "1 0.5 -0.25 0 0 0 2\n"
+    "2 -1 3 0 0 0 -0.5\n"
+    "3 0 0 0 0 0 0\n";
+
+TEST_CASE("read_lammps_data_2d puts LAMMPS's x-y plane into our x-z plane; the 2D dump maps it back") {
+  TempDir dir;
+  LammpsPlaneData d = read_lammps_data_2d(dir.write("plane.data", k_plane), 2);
+  ParticleColumns<2>& p = d.particles;
+  REQUIRE(p.size() == 3);
+  CHECK(d.box.length_x == 10.0);
+  CHECK(d.frozen == 1);
+  // Atom 1: x wraps into the box (image +1), LAMMPS y is our z as written (the open axis is not
+  // shifted by ylo), LAMMPS (vx, vy) is our (vx, vz), its omega_z our -omega_y.
+  CHECK(p.id[0].value == 1);
+  CHECK(p.pos_x[0] == 1.5);
+  CHECK(p.image_x[0] == 1);
+  CHECK(p.pos_y[0] == 0.0);
+  CHECK(p.pos_z[0] == 3.25);
+  CHECK(p.vel_x[0] == 0.5);
+  CHECK(p.vel_z[0] == -0.25);
+  CHECK(p.omega_y[0] == -2.0);
+  CHECK(p.mass[0] == doctest::Approx(1.0).epsilon(1e-15));  // density 6/pi, the sphere volume's mass
+  CHECK(1.0 / p.inv_inertia[1] == doctest::Approx(0.5 * 0.25).epsilon(1e-15));  // a disk: m r^2 / 2
+  CHECK(p.image_x[1] == -1);
+  CHECK(p.omega_y[1] == 0.5);
+  CHECK(p.frozen[2]);
+
+  p.force_x[0] = 3.0;
+  p.force_z[0] = -7.0;
+  p.torque_y[0] = 0.25;
+  const std::string path = (dir.path / "plane.dump").string();
+  write_lammps_dump(path, p, d.box, 5);
+  std::ifstream in(path);
+  std::string line;
+  for (int k = 0; k < 5; ++k) std::getline(in, line);
+  CHECK(line == "ITEM: BOX BOUNDS pp ss pp");
+  std::getline(in, line);
+  std::getline(in, line);
+  CHECK(line == "-1.5 3.25");  // the z extent of the disk centres, as LAMMPS's y bounds
+  std::getline(in, line);
+  CHECK(line == "-0.5 0.5");
+  std::getline(in, line);
+  std::getline(in, line);
+  CHECK(line == "1 1 1.5 3.25 0 0.5 -0.25 0 0 0 2 3 -7 0 0 0 -0.25 0.5 1 0 0");
+
+  // Off the plane: a z or an out-of-plane motion is refused, naming the atom.
+  std::string lifted = k_plane;
+  lifted.replace(lifted.find("5 0.5 0 0 0 0"), 13, "5 0.5 0.1 0 0 0");
+  CHECK_THROWS_WITH_AS(read_lammps_data_2d(dir.write("lifted.data", lifted), 2),
+                       doctest::Contains("atom 3 has z = 0.1"), std::runtime_error);
+  std::string tumbling = k_plane;
+  tumbling.replace(tumbling.find("2 -1 3 0 0 0 -0.5"), 17, "2 -1 3 0 1 0 -0.5");
+  CHECK_THROWS_WITH_AS(read_lammps_data_2d(dir.write("tumbling.data", tumbling), 2),
+                       doctest::Contains("atom 2 moves out of the 2D plane"), std::runtime_error);
+}
