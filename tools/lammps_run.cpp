@@ -1,6 +1,7 @@
-// dem_lammps_run: runs a LAMMPS data file (the chute benchmark's data.chute) with the parameters
-// of shared/reference/lammps-chute/in.hooke, through ContactModel{Parametrization::lammps}, so
-// that bench/side_by_side.py can compare it with LAMMPS force for force and second for second.
+// dem_lammps_run: runs a LAMMPS data file (the chute benchmark's data.chute, or a scene written by
+// `chute export --lammps-law`) with the parameters of shared/reference/lammps-chute/in.hooke or
+// those given, through ContactModel{Parametrization::lammps}, so that bench/side_by_side.py can
+// compare it with LAMMPS force for force and second for second.
 //
 //   in.hooke                                     here
 //   pair_style gran/hooke/history 2e5 NULL 50 NULL 0.5 0   --law hooke --kn 2e5 (kt = 2/7 kn)
@@ -113,11 +114,14 @@ int run(const Options& o) {
   s.guard.overlap_limit = o.overlap_guard;
   s.guard.check_every = o.thermo;
 
-  const std::string box = Dim == 3 ? std::to_string(data.box.length_x) + " x " + std::to_string(data.box.length_y)
-                                    : std::to_string(data.box.length_x) + " (2D, x-z plane)";
+  char box[96];
+  if constexpr (Dim == 3)
+    std::snprintf(box, sizeof box, "%g x %g", data.box.length_x, data.box.length_y);
+  else
+    std::snprintf(box, sizeof box, "%g (2D, x-z plane)", data.box.length_x);
   std::printf("# dem_lammps_run: %s, %zu atoms (%zu frozen), box %s, %s, dt %g, angle %g, skin %g%s, "
               "%d threads\n",
-              o.data.c_str(), atoms, data.frozen, box.c_str(), s.contact.describe().c_str(), o.dt, o.angle, o.skin,
+              o.data.c_str(), atoms, data.frozen, box, s.contact.describe().c_str(), o.dt, o.angle, o.skin,
               o.flow_frame ? " (flow frame)" : "", dem::max_threads());
 
   const auto t_setup = std::chrono::steady_clock::now();
