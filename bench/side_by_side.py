@@ -342,18 +342,20 @@ def build_paper2d_state(args, into):
 
 
 def parse_exported_input(path):
-    """pair style, coefficients, time step and tilt of an in.scene written by `chute export`."""
+    """The pair style, its coefficients and the time step of an in.scene written by `chute export
+    --lammps-law`, and the text itself."""
     try:
         with open(path) as f:
             text = f.read()
     except OSError as e:
         raise Failure(f"cannot read {path}: {e}")
-    pair = re.search(r"^pair_style\s+gran/(hooke|hertz)/history (\S+) (\S+) (\S+) (\S+) (\S+) (\d)$", text, re.M)
+    # gran/{hooke,hertz}/history Kn Kt gamma_n gamma_t xmu dampflag (dampflag 1 iff gamma_t > 0, as ours)
+    pair = re.search(r"^pair_style\s+gran/(hooke|hertz)/history (\S+) (\S+) (\S+) (\S+) (\S+) [01]$", text, re.M)
     dt = re.search(r"^timestep\s+(\S+)$", text, re.M)
     if not pair or not dt or "fix           hold base freeze" not in text:
         raise Failure(f"{path}: not an export of a LAMMPS-parametrised law (pair style, timestep, fix freeze)")
     return {"law": pair.group(1), "kn": pair.group(2), "kt": pair.group(3), "gamma_n": pair.group(4),
-            "gamma_t": pair.group(5), "mu": pair.group(6), "dampflag": pair.group(7), "dt": dt.group(1), "text": text}
+            "gamma_t": pair.group(5), "mu": pair.group(6), "dt": dt.group(1), "text": text}
 
 
 def paper_case(args, scene, law, workdir):
@@ -368,7 +370,8 @@ def paper_case(args, scene, law, workdir):
     checkpoint, tilt = read_checkpoint_state(state, scene, scene_dir)
     config = os.path.join(scene_dir, f"{law}.toml")
     with open(config, "w") as f:
-        f.write(f'[scene]\ndimension = {spec["dimension"]}\nstart = "checkpoint"\ncheckpoint = "{checkpoint}"\n\n'
+        # json.dumps quotes a path as a TOML basic string reads it.
+        f.write(f'[scene]\ndimension = {spec["dimension"]}\nstart = "checkpoint"\ncheckpoint = {json.dumps(checkpoint)}\n\n'
                 f'[contact]\npreset = "{spec["laws"][law]}"\n\n[run]\ntilt = {tilt!r}\n')
     export_dir = os.path.join(scene_dir, law)
     run([args.chute, "export", config, "--to", export_dir, "--lammps-law"], scene_dir, {},
@@ -376,8 +379,6 @@ def paper_case(args, scene, law, workdir):
     exported = parse_exported_input(os.path.join(export_dir, "in.scene"))
     if exported["law"] != law:
         raise Failure(f"{scene}: the export of {spec['laws'][law]} has pair style {exported['law']}, expected {law}")
-    if exported["dampflag"] != "0":
-        raise Failure(f"{scene}: the export has dampflag 1; dem_lammps_run takes gamma_t, check the mapping")
     run_line = "run           ${steps}\n"
     if exported["text"].count(run_line) != 1:
         raise Failure(f"{export_dir}/in.scene: expected one line {run_line!r}")
