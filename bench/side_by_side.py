@@ -262,7 +262,8 @@ def compare_vectors(ours, lammps, prefix, periodic=None):
             max_diff, worst_id = d, i
         max_ref = max(max_ref, r)
     floor = statistics.fmean(refs.values())
-    per_atom = max(diffs[i] / max(refs[i], floor) for i in diffs)
+    # A scene without contacts has no torques at all: an absolute difference is then all there is.
+    per_atom = max(diffs[i] / max(refs[i], floor) if max(refs[i], floor) > 0 else diffs[i] for i in diffs)
     return {"global": max_diff / max_ref if max_ref > 0 else max_diff, "per_atom": per_atom,
             "max_diff": max_diff, "max_ref": max_ref, "floor": floor, "worst_id": worst_id, "atoms": len(diffs)}
 
