@@ -671,6 +671,8 @@ def main():
     args.data = os.path.abspath(args.data)
     # The programs run in the scenes' directories: a relative path must not depend on that.
     args.dem, args.chute = (os.path.abspath(p) if os.sep in p else p for p in (args.dem, args.chute))
+    args.keep, args.paper3d_state, args.paper2d_state = (os.path.abspath(p) if p else p
+                                                         for p in (args.keep, args.paper3d_state, args.paper2d_state))
     args.lammps_skin = args.lammps_skin or args.skin
     args.our_skin = args.our_skin or args.skin or IN_HOOKE_SKIN
     try:
