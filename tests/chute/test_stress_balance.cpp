@@ -1,11 +1,10 @@
 // Momentum balance on short chute runs, 3D and 2D: the measured stress carries the weight of the
-// material above, sigma_zz(z) = cos(theta) W(z) and sigma_xz(z) = sin(theta) W(z), with W(z) the
-// mass above height z per unit area (per unit length in 2D), itself measured from the
-// packing-fraction profile of the same run. Both sides are formed block by block, so the
+// material above, sigma_zz(z) = cos(theta) W(z) and sigma_xz(z) = sin(theta) W(z) - dP/dt, with
+// W(z) the mass above height z per unit area (per unit length in 2D) and P(z) its x momentum,
+// both measured from the profiles of the same run. Both sides are formed block by block, so the
 // comparison's error is the standard error of their difference over blocks, and that error must
 // itself be below a stated bound first. (The 3D flow is a few layers deep on 6 d x 6 d and close
-// to steady after 20 t_0; what acceleration remains shows in sigma_xz and is bounded by the
-// check: at half this length one realisation still accelerated by more than 4 standard errors.)
+// to steady after 20 t_0; what acceleration remains is the dP/dt term.)
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -74,6 +73,26 @@ void check_stress_balance(const BalanceScene& scene) {
       above += mass;
     }
   }
+  // The material above z may still speed up or slow down: its x momentum per unit area P(z)
+  // changes at dP/dt = sin(theta) W - sigma_xz (z carries no mean flow). dP/dt per block from the
+  // blocks' mean momenta, by central differences (one-sided at the first and last block); their
+  // mean over blocks is (P_last - P_first) / (time between those blocks' centres).
+  std::vector<std::vector<double>> momentum(blocks, std::vector<double>(slices, 0.0));
+  const ProfileColumn& vx = profiles.column("v_x");
+  for (std::size_t b = 0; b < blocks; ++b) {
+    double above = 0.0;
+    for (std::size_t s = slices; s-- > 0;) {
+      const double mass = phi.per_block[b][s] / scene.particle_volume * width;
+      const double p = mass > 0.0 ? mass * vx.per_block[b][s] : 0.0;  // v_x is undefined where no mass is
+      momentum[b][s] = above + 0.5 * p;
+      above += p;
+    }
+  }
+  const double block_time = static_cast<double>(config.run.average_steps) * config.run.dt / static_cast<double>(blocks);
+  auto momentum_rate = [&](std::size_t b, std::size_t s) {
+    const std::size_t lo = b == 0 ? 0 : b - 1, hi = b + 1 == blocks ? b : b + 1;
+    return (momentum[hi][s] - momentum[lo][s]) / (static_cast<double>(hi - lo) * block_time);
+  };
   std::size_t checked = 0;
   double worst_zz = 0.0, worst_xz = 0.0, largest_error_zz = 0.0, largest_error_xz = 0.0, kinetic_share = 0.0;
   for (std::size_t s = 0; s < slices; ++s) {
@@ -84,11 +103,11 @@ void check_stress_balance(const BalanceScene& scene) {
       stress_zz[b] = zz.per_block[b][s];
       stress_xz[b] = xz.per_block[b][s];
       load_z[b] = std::cos(theta) * weight[b][s];
-      load_x[b] = std::sin(theta) * weight[b][s];
+      load_x[b] = std::sin(theta) * weight[b][s] - momentum_rate(b, s);
     }
     const Difference dz = difference(stress_zz, load_z), dx = difference(stress_xz, load_x);
     const double scale = std::cos(theta) * weight[0][s], scale_x = std::tan(theta) * scale;
-    MESSAGE("z " << profiles.z[s] << ": sigma_zz - cos W = " << dz.mean << " +- " << dz.error << ", sigma_xz - sin W = "
+    MESSAGE("z " << profiles.z[s] << ": sigma_zz - cos W = " << dz.mean << " +- " << dz.error << ", sigma_xz - (sin W - dP/dt) = "
                  << dx.mean << " +- " << dx.error << " (cos W = " << scale << ", kinetic sigma_zz "
                  << zz_kinetic.mean[s] << ")");
     REQUIRE(4.0 * dz.error <= k_resolve_zz * scale);
