@@ -43,7 +43,7 @@ with the same skin it keeps the same contacts at every step as LAMMPS's lab-fram
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
 LAMMPS runs at its best configuration on each scene by default, as a ratio quoted against a peer
-must be: LAMMPS_BEST[scene], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
+must be: LAMMPS_BEST[scene, law], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
 --lammps-sweep (bench/README.md gives the measurement); in.hooke itself has newton off and skin
 0.1. --newton and --lammps-skin set every scene's. The skin is a parameter of the neighbour list, not of the physics:
 --lammps-skin sets LAMMPS's, --our-skin ours (in.hooke's 0.1 by default), --skin both. Every
@@ -82,9 +82,12 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PAIR_STYLE = {"hooke": "gran/hooke/history", "hertz": "gran/hertz/history"}
 
-# LAMMPS's best configuration (newton, skin) on each scene at 2 MPI processes (--lammps-sweep;
-# bench/README.md). The paper's scenes hold data.chute's until a sweep on a quiet host says otherwise.
-LAMMPS_BEST = {"chute": ("on", 0.1), "paper3d": ("on", 0.1), "paper2d": ("on", 0.1)}
+# LAMMPS's best configuration (newton, skin) for each scene and law at 2 MPI processes
+# (--lammps-sweep; bench/README.md gives the measurement). Skin 0.1 won everywhere; newton on and
+# off were within the rounds' spread where the off is named.
+LAMMPS_BEST = {("chute", "hooke"): ("off", 0.1), ("chute", "hertz"): ("on", 0.1),
+               ("paper3d", "hooke"): ("off", 0.1), ("paper3d", "hertz"): ("on", 0.1),
+               ("paper2d", "hooke"): ("on", 0.1)}
 IN_HOOKE_SKIN = 0.1
 
 LAMMPS_INPUT = """\
@@ -276,7 +279,7 @@ class Case:
         self.scene, self.law, self.directory, self.data, self.ours = scene, law, directory, data, ours
         self.input_text = input_text  # a function: dump block ("" for none) -> the LAMMPS input
         self.label = law if scene == "chute" else f"{scene} {law}"
-        self.newton, self.lammps_skin = LAMMPS_BEST[scene]  # main() applies --newton, --lammps-skin
+        self.newton, self.lammps_skin = LAMMPS_BEST[scene, law]  # main() applies --newton, --lammps-skin
 
     def write_input(self, name, dump_pattern=None):
         dumps = LAMMPS_DUMPS.format(pattern=dump_pattern) if dump_pattern else ""
@@ -463,7 +466,7 @@ def side_by_side(args, case):
 
 
 def lammps_configuration(args, case):
-    best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene]) else ""
+    best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene, case.law]) else ""
     processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
     return f"{args.lmp_version}, {processes}, newton {case.newton}, skin {case.lammps_skin:g}{best}"
 
@@ -645,7 +648,7 @@ def main():
     parser.add_argument("--foreign-max", type=float, default=0.1,
                         help="a timed run is clean if other processes held at most this many cores during it")
     parser.add_argument("--newton", choices=["on", "off"],
-                        help="LAMMPS newton setting of every scene (default: LAMMPS_BEST, each scene's best; in.hooke: off)")
+                        help="LAMMPS newton setting of every scene (default: LAMMPS_BEST, each scene's and law's best; in.hooke: off)")
     parser.add_argument("--lmp", default="lmp")
     parser.add_argument("--dem", default=os.path.join(REPO, "build", "tools", "dem_lammps_run"))
     parser.add_argument("--keep", help="directory to keep inputs, logs and dumps in (default: a removed temp dir)")
@@ -658,7 +661,7 @@ def main():
     parser.add_argument("--angle", type=float, default=26.0)
     parser.add_argument("--skin", type=float, help="neighbour skin of both programs")
     parser.add_argument("--lammps-skin", type=float,
-                        help="LAMMPS's neighbour skin of every scene (default: LAMMPS_BEST, each scene's best; in.hooke: 0.1)")
+                        help="LAMMPS's neighbour skin of every scene (default: LAMMPS_BEST, each scene's and law's best; in.hooke: 0.1)")
     parser.add_argument("--our-skin", type=float, help=f"our neighbour skin (default {IN_HOOKE_SKIN:g}, in.hooke's)")
     parser.add_argument("--lammps-sweep", action="store_true",
                         help="time LAMMPS alone at newton on/off x --sweep-skins and print the table")
