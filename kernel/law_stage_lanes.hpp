@@ -4,10 +4,10 @@
 // `store` in pair order. Defined only where lanes are (contact_lanes.hpp).
 //
 // Per group: the rows, partners and handles lane by lane (idle lanes repeat lane 0), and each
-// column's values by scalar loads paired into vectors (Lanes::gather), which is faster than the
-// gather instruction on the hosts measured (bench/bench_gather.cpp). The rows lie in slot order:
-// on Double8 one or two loads and a permute per column where they span fewer than 16 slots
-// (SlotWindow), which holds for most groups on a dense chute.
+// column's values by scalar loads paired into vectors (Lanes::gather), which for Double8 is
+// faster than the gather instruction on the hosts measured (bench/bench_gather.cpp). The rows lie
+// in slot order: on Double8 one or two loads and a permute per column where they span fewer than
+// 16 slots (SlotWindow), which holds for most groups on a dense chute.
 #pragma once
 
 #include <algorithm>

@@ -16,7 +16,7 @@
 namespace dem {
 
 // Four doubles base[index[l]] by four scalar loads paired into one vector, as load8 does for
-// Double8 (bench/bench_gather.cpp compares that with the gather instruction).
+// Double8 (AVX2's gather instruction has not been measured against it).
 [[gnu::always_inline]] inline __m256d load4(const std::uint32_t* index, const double* base) {
   const __m128d a = _mm_loadh_pd(_mm_load_sd(base + index[0]), base + index[1]);
   const __m128d b = _mm_loadh_pd(_mm_load_sd(base + index[2]), base + index[3]);

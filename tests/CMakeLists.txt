@@ -28,6 +28,7 @@ dem_add_suite(test_cell_order unit unit/test_cell_order.cpp)
 dem_add_suite(test_deferred_shares unit unit/test_deferred_shares.cpp)
 dem_add_suite(test_integrators unit unit/test_integrators.cpp)
 dem_add_suite(test_stability unit unit/test_stability.cpp)
+dem_add_suite(test_lanes unit unit/test_lanes.cpp)
 add_subdirectory(regression)
 add_subdirectory(chute)
 

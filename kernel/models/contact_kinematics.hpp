@@ -9,7 +9,8 @@
 
 namespace dem {
 
-// R is double, or Double8 for eight contacts at once (kernel/simd_double8.hpp).
+// R is double, or Double8 / Double4 for eight or four contacts at once (kernel/simd_double8.hpp,
+// kernel/simd_double4.hpp).
 template <class R>
 struct ContactKinematicsT {
   Vec3T<R> r12;      // r_i - r_j (minimum image)

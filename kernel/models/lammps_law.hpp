@@ -26,7 +26,7 @@ struct LammpsLaw {
 
   double k_n = 0.0, k_t = 0.0, gamma_n = 0.0, gamma_t = 0.0, mu = 0.0;
 
-  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select. Always
+  // Written once for R = double, Double8 and Double4; the Coulomb cap is a lane-wise select. Always
   // inlined, as PaperLaw::evaluate (there: why).
   template <bool UpdateHistory, class R>
   [[gnu::always_inline]] inline void evaluate(const ContactKinematicsT<R>& c, Vec3T<R>& shear, double dt,

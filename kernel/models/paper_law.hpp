@@ -17,7 +17,8 @@
 // component that a finite step leaves is then removed, so u_t stays in the tangent plane as the
 // continuous equation guarantees. The Coulomb cap truncates u_t so that the capped force is
 // exactly reproduced: u_t = -F_t / (k_s f) - tau_s v_t.
-// The law is written over a number type R (double, or eight contacts in a Double8).
+// The law is written over a number type R (double, or eight or four contacts in a Double8 or
+// Double4).
 //
 // Compile-time traits: Friction = false (mu = 0) removes the tangential force, the history and the
 // torque; TangentialDamping = false (tau_s = 0, Table I) removes the tangential dashpot.
@@ -37,7 +38,7 @@ struct PaperLaw {
 
   double k_n = 0.0, k_s = 0.0, tau_n = 0.0, tau_s = 0.0, mu = 0.0;
 
-  // Written once for R = double and R = Double8; the Coulomb cap is a lane-wise select.
+  // Written once for R = double, Double8 and Double4; the Coulomb cap is a lane-wise select.
   // flops: ~60 for the normal part, ~90 more with friction; no memory traffic of its own.
   // Always inlined: called out of line (GCC's choice for the Double8 form), the kinematics and
   // results pass through the stack, 20 vectors each way.

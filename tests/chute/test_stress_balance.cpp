@@ -75,8 +75,7 @@ void check_stress_balance(const BalanceScene& scene) {
   }
   // The material above z may still speed up or slow down: its x momentum per unit area P(z)
   // changes at dP/dt = sin(theta) W - sigma_xz (z carries no mean flow). dP/dt per block from the
-  // blocks' mean momenta, by central differences (one-sided at the first and last block); their
-  // mean over blocks is (P_last - P_first) / (time between those blocks' centres).
+  // blocks' mean momenta, by central differences (one-sided at the first and last block).
   std::vector<std::vector<double>> momentum(blocks, std::vector<double>(slices, 0.0));
   const ProfileColumn& vx = profiles.column("v_x");
   for (std::size_t b = 0; b < blocks; ++b) {
@@ -88,7 +87,9 @@ void check_stress_balance(const BalanceScene& scene) {
       above += p;
     }
   }
-  const double block_time = static_cast<double>(config.run.average_steps) * config.run.dt / static_cast<double>(blocks);
+  // A block's duration as the averager cuts it: whole samples, sample_every steps apart.
+  const std::uint64_t samples_per_block = config.run.average_steps / config.measure.sample_every / blocks;
+  const double block_time = static_cast<double>(samples_per_block * config.measure.sample_every) * config.run.dt;
   auto momentum_rate = [&](std::size_t b, std::size_t s) {
     const std::size_t lo = b == 0 ? 0 : b - 1, hi = b + 1 == blocks ? b : b + 1;
     return (momentum[hi][s] - momentum[lo][s]) / (static_cast<double>(hi - lo) * block_time);
@@ -145,7 +146,7 @@ void check_stress_balance(const BalanceScene& scene) {
 
 }  // namespace
 
-TEST_CASE("on a short 3D chute run the stress carries the weight above: sigma_zz = cos W, sigma_xz = sin W") {
+TEST_CASE("on a short 3D chute run the stress carries the weight above: sigma_zz = cos W, sigma_xz = sin W - dP/dt") {
   // Averaged over 400 000 steps (of 600 000): over 200 000 the sigma_zz error of the upper slices
   // sat at the resolution bound (5.3 % of the load against 5 %), passing or failing with the
   // last bit of the trajectory.
