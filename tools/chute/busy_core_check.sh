@@ -4,11 +4,14 @@
 # (dem_lammps_run). The governor (tools/chute/thread_governor.hpp) should keep the ratio at or
 # above 0.8. Not a CTest: it times things, and the answer depends on what else the machine runs.
 #
-# usage: tools/chute/busy_core_check.sh BUILD_DIR DATA_CHUTE [STEPS]
+# usage: tools/chute/busy_core_check.sh BUILD_DIR DATA_CHUTE [STEPS [LAMMPS_STEPS]]
+# STEPS (default 200000) of the quick start and LAMMPS_STEPS (default 6000) of data.chute are timed;
+# each run's first tenth of a second is on the full team, so a short stretch understates the ratio.
 set -euo pipefail
 build="$1"
 data="$2"
-steps="${3:-20000}"
+steps="${3:-200000}"
+lammps_steps="${4:-6000}"
 repo="$(cd "$(dirname "$0")/../.." && pwd)"
 work="$(mktemp -d /tmp/dem-busy-core-XXXXXX)"
 chute="$build/tools/chute/chute"
@@ -29,7 +32,7 @@ quickstart() {  # threads -> steps/s of a resumed stretch of $steps steps
 }
 
 lammps() {  # environment -> atom-steps/s
-  env $1 "$lammps_run" --data "$data" --steps 1000 2>/dev/null | sed -n 's/^Performance: \([0-9.e+]*\) atom-steps\/s/\1/p'
+  env $1 "$lammps_run" --data "$data" --steps "$lammps_steps" 2>/dev/null | sed -n 's/^Performance: \([0-9.e+]*\) atom-steps\/s/\1/p'
 }
 
 for attempt in 1 2; do
