@@ -420,9 +420,9 @@ def remaining_text(s: RunState) -> str:
     return "?"
 
 
-# One run on one idle core at the paper's size, the rates docs/results.md estimates from its
-# measurements (3D: half the 2-thread rate once flowing; 2D: one core).
-REFERENCE_RATE = {"3d": 1500, "2d": 1200}
+# One run on one core at the paper's size, two runs at once on an otherwise idle 2-core host, as
+# docs/results.md gives them (3D measured so; 2D from one run on one core).
+REFERENCE_RATE = {"3d": 1000, "2d": 1200}
 
 
 def unit_max_steps(plan: Plan, unit: Unit) -> int:
