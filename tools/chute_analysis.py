@@ -847,8 +847,9 @@ def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
     path = Path(path)
     opener = lzma.open if path.suffix == ".xz" else open
     with opener(path, "rt") as f:
-        header = f.readline().strip().split(",")
-        rows = [line.split(",") for line in f if line.strip()]
+        lines = [line for line in f if line.strip() and not line.startswith("#")]  # "#": the units line
+    header = lines[0].strip().split(",") if lines else []
+    rows = [line.split(",") for line in lines[1:]]
     table = np.array([[float(v) for v in row] for row in rows if len(row) == len(header)], float)
     table = table.reshape(len(table), len(header))
     return {name: table[:, k] for k, name in enumerate(header)}

@@ -822,13 +822,15 @@ def xz_file(source: Path, target: Path, level: str = "-6") -> None:
 
 
 def thinned_series(source: Path, target: Path, every: int) -> None:
-    """The time series with one row per `every` steps (the header kept), written atomically."""
+    """The time series with one row per `every` steps (the units line and the header kept),
+    written atomically."""
     tmp = target.with_name(target.name + ".tmp")
     with source.open() as f, tmp.open("w") as out:
-        out.write(f.readline())
         for line in f:
             head = line.split(",", 1)[0]
-            if head.isdigit() and int(head) % every == 0 and line.endswith("\n"):
+            if not head.isdigit():
+                out.write(line)  # the units line ("# ...") and the header
+            elif int(head) % every == 0 and line.endswith("\n"):
                 out.write(line)
     os.replace(tmp, target)
 

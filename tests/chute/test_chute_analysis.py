@@ -559,7 +559,9 @@ def test_save_and_restore_carry_a_run():
         meta = {"status": "running", "dimension": 3, "summary": {"flow_state": "developing", "steps": 0},
                 "config": (here / "config.toml").read_text()}
         (here / "metadata.json").write_text(json.dumps(meta))
-        rows = ["step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
+        # As the driver writes it: a units line first, then the header.
+        rows = ["# chute time series, one row per sample; units: step, time in t_0",
+                "step,time,kinetic_translational,kinetic_rotational,mass_flux,contacts,max_overlap,steps_per_second"]
         rows += [f"{k},{k * 1e-4:g},{k / 100:g},0,1,0,0,1000" for k in range(100, 124001, 100)]
         (here / "timeseries.csv").write_text("\n".join(rows) + "\n")
         args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(saved), all_checkpoints=False)
