@@ -64,29 +64,29 @@ void check_stress_balance(const BalanceScene& scene) {
   const ProfileColumn& zz_kinetic = profiles.column("sigma_zz_kinetic");
   // W(z) at each slice centre, per block: the mass of the slices above plus half of its own
   // (density = phi / particle volume for m = 1; the profile is linear across a slice to O(width^2)).
-  std::vector<std::vector<double>> weight(blocks, std::vector<double>(slices, 0.0));
-  for (std::size_t b = 0; b < blocks; ++b) {
-    double above = 0.0;
-    for (std::size_t s = slices; s-- > 0;) {
-      const double mass = phi.per_block[b][s] / scene.particle_volume * width;
-      weight[b][s] = above + 0.5 * mass;
-      above += mass;
+  // above(per_slice): per block and slice centre, the sum of per_slice(b, s) over the slices above
+  // plus half of its own.
+  auto above = [&](auto per_slice) {
+    std::vector<std::vector<double>> out(blocks, std::vector<double>(slices, 0.0));
+    for (std::size_t b = 0; b < blocks; ++b) {
+      double sum = 0.0;
+      for (std::size_t s = slices; s-- > 0;) {
+        const double own = per_slice(b, s);
+        out[b][s] = sum + 0.5 * own;
+        sum += own;
+      }
     }
-  }
+    return out;
+  };
+  auto mass = [&](std::size_t b, std::size_t s) { return phi.per_block[b][s] / scene.particle_volume * width; };
+  const std::vector<std::vector<double>> weight = above(mass);
   // The material above z may still speed up or slow down: its x momentum per unit area P(z)
   // changes at dP/dt = sin(theta) W - sigma_xz (z carries no mean flow). dP/dt per block from the
   // blocks' mean momenta, by central differences (one-sided at the first and last block).
-  std::vector<std::vector<double>> momentum(blocks, std::vector<double>(slices, 0.0));
   const ProfileColumn& vx = profiles.column("v_x");
-  for (std::size_t b = 0; b < blocks; ++b) {
-    double above = 0.0;
-    for (std::size_t s = slices; s-- > 0;) {
-      const double mass = phi.per_block[b][s] / scene.particle_volume * width;
-      const double p = mass > 0.0 ? mass * vx.per_block[b][s] : 0.0;  // v_x is undefined where no mass is
-      momentum[b][s] = above + 0.5 * p;
-      above += p;
-    }
-  }
+  const std::vector<std::vector<double>> momentum = above([&](std::size_t b, std::size_t s) {
+    return mass(b, s) > 0.0 ? mass(b, s) * vx.per_block[b][s] : 0.0;  // v_x is undefined where no mass is
+  });
   // A block's duration as the averager cuts it: whole samples, sample_every steps apart.
   const std::uint64_t samples_per_block = config.run.average_steps / config.measure.sample_every / blocks;
   const double block_time = static_cast<double>(samples_per_block * config.measure.sample_every) * config.run.dt;
