@@ -239,20 +239,25 @@ def read_pid(path: Path) -> int | None:
         return None
 
 
-def last_series_row(path: Path) -> list[str] | None:
-    """The last complete line of a time series, read from its end."""
+def last_series_row(path: Path) -> dict[str, str] | None:
+    """The last complete line of a time series, read from its end, by the column names of its
+    header (the line that starts with "step,")."""
     try:
         with path.open("rb") as f:
+            head = f.read(4096).decode(errors="replace").splitlines()
             f.seek(0, os.SEEK_END)
             size = f.tell()
             f.seek(max(0, size - 4096))
             lines = f.read().decode(errors="replace").splitlines()
     except OSError:
         return None
+    names = next((line.split(",") for line in head if line.startswith("step,")), None)
+    if names is None:
+        return None
     for line in reversed(lines[:-1] if lines and not lines[-1].endswith("\n") else lines):
         cells = line.split(",")
-        if len(cells) >= 8 and cells[0].isdigit():
-            return cells
+        if len(cells) == len(names) and cells[0].isdigit():
+            return dict(zip(names, cells))
     return None
 
 
@@ -299,11 +304,10 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
     if s.where == "live":
         row = last_series_row(here / "timeseries.csv")
         if row is not None:
-            s.steps = max(s.steps, int(row[0]))
-            s.steps_per_second = float(row[7])
-            flowing = int(config.get("scene", {}).get("flowing", 0) or 0)
-            if flowing > 0:
-                s.ke_per_particle = float(row[2]) / flowing  # the latest sample, not a window mean
+            s.steps = max(s.steps, int(row["step"]))
+            s.steps_per_second = float(row.get("steps_per_second", "nan"))
+            if "kinetic_per_particle" in row:
+                s.ke_per_particle = float(row["kinetic_per_particle"])  # the latest sample, not a window mean
         pid = read_pid(here / "chute.pid")
         if pid is not None and chute_alive(pid, here):
             s.pid, s.status = pid, "running"
