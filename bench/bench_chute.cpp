@@ -7,39 +7,19 @@
 // the *_flow variants with the rebuild test in the mean flow's frame (NeighborSettings::flow_frame).
 #include <benchmark/benchmark.h>
 
-#include <cstdlib>
-#include <filesystem>
-#include <string>
+#include <memory>
 
+#include "bench/support/chute_scene.hpp"
 #include "bench/support/slowdown.hpp"
-#include "io/lammps_data.hpp"
-#include "io/replicate.hpp"
-#include "kernel/simulation.hpp"
 
 namespace {
 
 using namespace dem;
 
-std::string chute_data_path() {
-  if (const char* env = std::getenv("DEM_CHUTE_DATA")) return env;
-  return (std::filesystem::path(__FILE__).parent_path() / ".." / ".." / "shared" / "reference" / "lammps-chute" /
-          "data.chute")
-      .string();
-}
-
 void BM_ChuteStep(benchmark::State& state, ForceShape shape, ForceAccumulation accumulation, bool flow_frame = false) {
-  static const LammpsData data = read_lammps_data(chute_data_path(), 2);
-  const int copies = static_cast<int>(state.range(0));
-  const int copies_x = copies == 1 ? 1 : (copies == 8 ? 2 : 5), copies_y = copies == 1 ? 1 : (copies == 8 ? 4 : 6);
-  PeriodicBox box;
-  SimulationSettings s;
-  s.contact = contact_preset(shape == ForceShape::linear ? "lammps-chute-hooke" : "lammps-chute-hertz");
-  s.body_force = BodyForce::chute(26.0);
-  s.dt = 1e-4;
-  s.accumulation = accumulation;
-  s.neighbors.flow_frame = flow_frame;
-  Simulation<3> sim(replicate_xy(data.particles, data.box, copies_x, copies_y, box), box, s);
-  sim.run(50);
+  const std::unique_ptr<Simulation<3>> simulation =
+      bench::chute_simulation(static_cast<int>(state.range(0)), shape, accumulation, flow_frame);
+  Simulation<3>& sim = *simulation;
   const std::uint64_t steps_per_iteration = 10;
   const std::size_t builds_before = sim.neighbors().builds();
   for (auto _ : state) {
