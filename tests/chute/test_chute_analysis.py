@@ -514,6 +514,24 @@ sets = ["run.max_steps=4000"]
                 raise AssertionError(f"a plan with a bad {why} was accepted")
 
 
+def test_live_series_read_by_column_name():
+    # The driver's live time series (units line, header, rows, the last row still being written):
+    # the status reads its rate and KE/N by column name, wherever the columns sit.
+    with tempfile.TemporaryDirectory() as d:
+        series = Path(d) / "timeseries.csv"
+        series.write_text("# chute time series, one row per sample; units: ...\n"
+                          "step,time,kinetic_translational,kinetic_rotational,kinetic_per_particle,mass_flux,"
+                          "contacts,max_overlap,steps_per_second\n"
+                          "100,0.01,16.0,0.5,2.0,3.0,12,0.0125,990.5\n"
+                          "200,0.02,24.0,0.5,3.0,4.0,13,0.0127,1001.25\n"
+                          "300,0.03,32")
+        row = study_state.last_series_row(series)
+        assert row is not None and row["step"] == "200", row
+        assert float(row["steps_per_second"]) == 1001.25 and float(row["kinetic_per_particle"]) == 3.0, row
+        series.write_text("100,0.01,16.0\n")  # no header: nothing to read by name
+        assert study_state.last_series_row(series) is None
+
+
 def test_a_pid_is_a_run_only_when_it_names_the_run():
     # A stand-in "chute" (Python under that name) resuming runs/x/3d-24-seed2: alive for that
     # directory, not for 3d-24 (a prefix of its name) nor for a pid without such a process.
