@@ -1,6 +1,7 @@
 // The steady-state detector on series whose answer is known: noise about a constant is steady, a
 // relaxation is steady only once its drift is below the noise, uniform acceleration is
-// accelerating, a dead flow is stopped.
+// accelerating, a dead flow is stopped, a flow whose base layer comes apart from its bulk while it
+// speeds up has lifted off (and one that spins up from rest, dilating with its bulk, has not).
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -34,6 +35,43 @@ std::vector<FlowState> feed(SteadyStateDetector& d, std::size_t windows, Energy 
     states.push_back(d.state());
   }
   return states;
+}
+
+// A sample of a flow with its packing fractions: energy per particle, base layer, bulk.
+struct LayeredSample {
+  double energy, base, bulk;
+};
+
+// As feed(), with the packing fractions next to the base and in the bulk; `noise` is relative for
+// the energy and the flux, `phi_noise` absolute for the packing fractions.
+template <class Flow>
+std::vector<FlowState> feed_layered(SteadyStateDetector& d, std::size_t windows, Flow flow, double noise,
+                                    double phi_noise, unsigned seed = 1) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  std::vector<FlowState> states;
+  for (std::size_t w = 0; w < windows; ++w) {
+    for (std::size_t k = 0; k < k_window; ++k) {
+      const LayeredSample s = flow(static_cast<double>(w * k_window + k));
+      d.add(s.energy * (1.0 + noise * gauss(rng)), 2.0 * s.energy * (1.0 + noise * gauss(rng)),
+            {s.base + phi_noise * gauss(rng), s.bulk + phi_noise * gauss(rng)});
+    }
+    states.push_back(d.state());
+  }
+  return states;
+}
+
+// The first window (1-based) in that state, 0 if none.
+std::size_t first_window(const std::vector<FlowState>& states, FlowState s) {
+  const auto it = std::find(states.begin(), states.end(), s);
+  return it == states.end() ? 0 : static_cast<std::size_t>(it - states.begin()) + 1;
+}
+
+// A flow that speeds up steadily (energy 1 + 0.003 t: rms speed 3, the bound, at t = 1167) while
+// its base layer, as dense as the bulk (0.58) until t = 400, comes apart from it, losing 0.01 per
+// 100 samples: 6 % below the bulk from t = 748.
+LayeredSample lifting_off(double t) {
+  return {1.0 + 0.003 * t, 0.58 - (t > 400.0 ? 1e-4 * (t - 400.0) : 0.0), 0.58};
 }
 
 }  // namespace
@@ -155,4 +193,81 @@ TEST_CASE("the detector's state survives a round trip through text exactly") {
   feed(back, 1, [](double) { return 3.0; }, 0.1, 7);
   CHECK(back.serialize() == d.serialize());
   CHECK_THROWS_AS(SteadyStateDetector::deserialize("detector 100 5"), std::runtime_error);
+}
+
+TEST_CASE("a flow whose base layer comes apart from its bulk while it speeds up has lifted off") {
+  SteadyStateDetector d(k_window, k_max_speed);
+  const auto states = feed_layered(d, 12, lifting_off, 0.02, 0.005);
+  const std::size_t at = first_window(states, FlowState::lifted_off);
+  MESSAGE("lifted off at window " << at);
+  // Window 8 (t in [700, 800)) averages 6.0 % below the bulk, at the threshold but not past it by
+  // twice its error (the trend inside the window makes its block error ~0.003); window 9 (7.8 %)
+  // is clear of it.
+  CHECK((at == 9 || at == 10));
+  for (std::size_t w = 0; w + 1 < at; ++w) CHECK(states[w] == FlowState::developing);
+  REQUIRE(at > 0);
+  CHECK(std::sqrt(2.0 * d.windows()[at - 1].energy) < k_max_speed);  // the speed bound alone would not end it
+  CHECK(first_window(states, FlowState::accelerating) == 0);
+}
+
+TEST_CASE("a flow spinning up from rest, dilating next to the base with its bulk, has not lifted off") {
+  // v = 2.5 (1 - exp(-t / 400)), as above; the bulk loosens from 0.59 to 0.57 and the base layer
+  // from 0.59 to 3.5 % below the bulk, as the paper's 3D cell does at 22 and 26 degrees. Twenty
+  // noise seeds: none lifts off, all end steady.
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    SteadyStateDetector d(k_window, k_max_speed);
+    const auto states = feed_layered(d, 40, [](double t) {
+      const double x = 1.0 - std::exp(-t / 400.0), v = 2.5 * x, bulk = 0.59 - 0.02 * x;
+      return LayeredSample{0.5 * v * v, bulk * (1.0 - 0.035 * x), bulk};
+    }, 0.02, 0.005, seed);
+    CHECK(first_window(states, FlowState::lifted_off) == 0);
+    CHECK(states.back() == FlowState::steady);
+  }
+}
+
+TEST_CASE("a steady flow with a loose base layer has not lifted off, nor has a dense one that accelerates") {
+  // Steady, its base layer looser than the bulk by more than the threshold (a base whose pockets
+  // hold a loose first layer): no rise in the energy, no lift-off.
+  SteadyStateDetector loose(k_window, k_max_speed);
+  const auto steady = feed_layered(loose, 8, [](double) { return LayeredSample{2.0, 0.50, 0.58}; }, 0.05, 0.005);
+  CHECK(first_window(steady, FlowState::lifted_off) == 0);
+  CHECK(first_window(steady, FlowState::steady) > 0);
+  // Uniform acceleration past the speed bound with the base layer as dense as the bulk: the speed
+  // rule's accelerating, not lifted off.
+  SteadyStateDetector dense(k_window, k_max_speed);
+  const auto fast = feed_layered(dense, 10, [](double t) { return LayeredSample{1.0 + 1e-5 * t * t, 0.58, 0.58}; },
+                                 0.05, 0.005);
+  CHECK(first_window(fast, FlowState::lifted_off) == 0);
+  CHECK(fast.back() == FlowState::accelerating);
+}
+
+TEST_CASE("a run resumed from a state without layer means is judged at its next window close") {
+  // A detector whose state predates the layer means (the text ends before " layers"): four windows
+  // of rising energy and half an open window, as a checkpoint of such a run holds them.
+  SteadyStateDetector before(k_window, k_max_speed);
+  feed(before, 4, [](double t) { return 1.0 + 0.003 * t; }, 0.02);
+  for (std::size_t k = 0; k < k_window / 2; ++k) before.add(1.0 + 0.003 * static_cast<double>(4 * k_window + k), 2.0);
+  std::string text = before.serialize();
+  text = text.substr(0, text.find(" layers")) + "\n";
+  SteadyStateDetector d = SteadyStateDetector::deserialize(text);
+  REQUIRE(d.windows().size() == 4);
+  CHECK(std::isnan(d.windows().back().base_phi));
+  // The rest of the open window, from a flow already lifted off: its base layer 14 % below the bulk.
+  for (std::size_t k = k_window / 2; k < k_window; ++k)
+    d.add(1.0 + 0.003 * static_cast<double>(4 * k_window + k), 2.0, {0.50, 0.58});
+  CHECK(d.windows().size() == 5);
+  CHECK(d.state() == FlowState::lifted_off);
+  // The old text written again carries the layer means, and reads back the same.
+  CHECK(SteadyStateDetector::deserialize(d.serialize()).serialize() == d.serialize());
+}
+
+TEST_CASE("the layer means survive the text round trip; a state number past the last is refused") {
+  SteadyStateDetector d(k_window, k_max_speed);
+  feed_layered(d, 3, lifting_off, 0.02, 0.005);
+  for (int k = 0; k < 37; ++k) d.add(3.0, 6.0, {0.55 + 1e-3 * k, 0.58});
+  const SteadyStateDetector back = SteadyStateDetector::deserialize(d.serialize());
+  CHECK(back.serialize() == d.serialize());
+  CHECK(back.windows().back().base_phi == d.windows().back().base_phi);
+  CHECK_THROWS_AS(SteadyStateDetector::deserialize("detector 100 10 0x1.8p+1 5 0 0"), std::runtime_error);
+  CHECK_THROWS_AS(SteadyStateDetector::deserialize("detector 100 10 0x1.8p+1 0 0 0 extra"), std::runtime_error);
 }

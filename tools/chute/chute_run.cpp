@@ -18,6 +18,7 @@
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
+#include "tools/chute/layer_packing.hpp"
 #include "tools/chute/progress_line.hpp"
 #include "tools/chute/run_outputs.hpp"
 #include "tools/chute/state_guard.hpp"
@@ -369,7 +370,7 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   const double flux = momentum_x / base_area();
   last_row_ = {step,          sim_->time(), ke.translational, ke.rotational, ke.translational / mobile_, flux,
                sim_->contacts().touching_count(), max_overlap_, 0.0};
-  detector_.add(ke.translational / mobile_, flux);
+  detector_.add(ke.translational / mobile_, flux, layer_packing(p, base_area()));
   if (phase_ == RunPhase::averaging) {
     averaged_flux_.push_back(flux);
     if (averager_.complete()) end_now = true;
@@ -379,7 +380,8 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   const FlowState state = detector_.state();
   // A steady-mode run ends on a verdict; a fixed-length run takes its steps whatever the flow does
   // (a static pile is watched on purpose, for creep).
-  if (rc.mode == RunMode::steady && (state == FlowState::stopped || state == FlowState::accelerating)) {
+  if (rc.mode == RunMode::steady &&
+      (state == FlowState::stopped || state == FlowState::accelerating || state == FlowState::lifted_off)) {
     end_now = true;
     return;
   }
@@ -470,7 +472,8 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     s.flux = flux.mean;
     s.flux_error = flux.error;
   }
-  s.verdict = flow_verdict({s.flow, config_.run.mode == RunMode::fixed, steady_at_, s.steps, averager_.complete()});
+  s.verdict = flow_verdict(
+      {s.flow, config_.run.mode == RunMode::fixed, steady_at_, s.steps, averager_.complete(), detector_.describe()});
   return s;
 }
 

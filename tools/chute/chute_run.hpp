@@ -3,9 +3,9 @@
 //               steady) or until `steps - average_steps` (mode fixed);
 //   averaging   sample the depth profiles for `average_steps`;
 //   done        write profiles, metadata and a final checkpoint, and say what the flow did.
-// In steady mode a stopped or accelerating flow, or max_steps without a steady state, ends the run
-// with that verdict; a fixed-length run takes all its steps and reports the verdict. Checkpoints are written every checkpoint_every steps and when a stop is asked for
-// (SIGINT, SIGTERM); a scheduled one is a sync point (Simulation::sync_point), so a run resumed
+// In steady mode a stopped, lifted-off or accelerating flow, or max_steps without a steady state,
+// ends the run with that verdict; a fixed-length run takes all its steps and reports the verdict.
+// Checkpoints are written every checkpoint_every steps and when a stop is asked for (SIGINT, SIGTERM); a scheduled one is a sync point (Simulation::sync_point), so a run resumed
 // from it repeats the rest of the uninterrupted run bit for bit.
 #pragma once
 

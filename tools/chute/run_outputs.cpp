@@ -52,6 +52,9 @@ std::string flow_verdict(const FlowHistory& h) {
   switch (h.flow) {
     case FlowState::stopped: return "the flow stopped: the tilt is below the angle of repose";
     case FlowState::accelerating: return "the flow keeps accelerating: the tilt is above the range of steady flow";
+    case FlowState::lifted_off:
+      return "the flow lifted off the base and accelerates (the paper's theta_max criterion): the tilt is above the "
+             "range of steady flow; " + h.last_window;
     case FlowState::steady: return "steady flow, reached at step " + std::to_string(h.steady_at > 0 ? h.steady_at : h.steps);
     case FlowState::developing: break;
   }

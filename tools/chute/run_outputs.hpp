@@ -49,6 +49,7 @@ struct FlowHistory {
   std::uint64_t steady_at = 0;    // the step the detector judged the flow steady (0: never)
   std::uint64_t steps = 0;        // steps done
   bool averaged = false;          // the averaging window is complete
+  std::string last_window;        // the detector's last window (SteadyStateDetector::describe)
 };
 
 // One sentence on what the flow did (RunSummary::verdict).

@@ -50,6 +50,7 @@ const char* flow_state_name(FlowState s) {
     case FlowState::steady: return "steady";
     case FlowState::stopped: return "stopped";
     case FlowState::accelerating: return "accelerating";
+    case FlowState::lifted_off: return "lifted_off";
   }
   return "?";
 }
@@ -62,9 +63,11 @@ SteadyStateDetector::SteadyStateDetector(std::size_t samples_per_window, double 
                                 std::to_string(samples_per_window) + ")");
 }
 
-void SteadyStateDetector::add(double energy_per_particle, double flux) {
+void SteadyStateDetector::add(double energy_per_particle, double flux, LayerPacking layers) {
   energy_.push_back(energy_per_particle);
   flux_.push_back(flux);
+  base_phi_.push_back(layers.base);
+  bulk_phi_.push_back(layers.bulk);
   if (energy_.size() == samples_per_window_) close_window();
 }
 
@@ -75,9 +78,27 @@ void SteadyStateDetector::close_window() {
   w.energy_error = energy.error;
   w.flux = flux.mean;
   w.flux_error = flux.error;
+  // The layer means of the samples that measured them: after a resume from a checkpoint without
+  // them, the open window's earlier samples have none.
+  auto measured = [](const std::vector<double>& v) {
+    std::vector<double> out;
+    for (double x : v)
+      if (std::isfinite(x)) out.push_back(x);
+    return out;
+  };
+  const std::vector<double> base = measured(base_phi_), bulk = measured(bulk_phi_);
+  if (base.size() >= blocks_per_window_ && bulk.size() >= blocks_per_window_) {
+    const MeanAndError b = block_mean(base, blocks_per_window_), u = block_mean(bulk, blocks_per_window_);
+    w.base_phi = b.mean;
+    w.base_phi_error = b.error;
+    w.bulk_phi = u.mean;
+    w.bulk_phi_error = u.error;
+  }
   windows_.push_back(w);
   energy_.clear();
   flux_.clear();
+  base_phi_.clear();
+  bulk_phi_.clear();
   state_ = judge();
 }
 
@@ -87,6 +108,7 @@ FlowState SteadyStateDetector::judge() const {
     return w.energy < k_stopped_energy || (stopped_flux_ > 0.0 && std::abs(w.flux) + 2.0 * w.flux_error < stopped_flux_);
   };
   if (k >= 2 && still(windows_[k - 1]) && still(windows_[k - 2])) return FlowState::stopped;
+  if (lifted_off()) return FlowState::lifted_off;
   if (k >= 5) {
     bool rising = true;
     double previous_rise = 0.0;
@@ -111,6 +133,30 @@ FlowState SteadyStateDetector::judge() const {
   return FlowState::developing;
 }
 
+// The lift-off rule (header): the base layer far below the bulk and below its own densest earlier
+// window, while the energy rises window after window.
+bool SteadyStateDetector::lifted_off() const {
+  const std::size_t k = windows_.size();
+  if (k < k_lift_off_rises + 1) return false;
+  for (std::size_t w = k - k_lift_off_rises; w < k; ++w) {
+    const Window &a = windows_[w - 1], &b = windows_[w];
+    if (!(b.energy - a.energy > 2.0 * std::hypot(a.energy_error, b.energy_error))) return false;
+  }
+  const Window& last = windows_.back();
+  if (!std::isfinite(last.base_phi) || !std::isfinite(last.bulk_phi)) return false;
+  auto below = [&](double reference, double reference_error, double fraction) {
+    const double limit = (1.0 - fraction) * reference;
+    const double error = std::hypot(last.base_phi_error, (1.0 - fraction) * reference_error);
+    return last.base_phi + 2.0 * error < limit;
+  };
+  if (!below(last.bulk_phi, last.bulk_phi_error, k_lift_off_below_bulk)) return false;
+  const Window* densest = nullptr;
+  for (std::size_t w = 0; w + 1 < k; ++w)
+    if (std::isfinite(windows_[w].base_phi) && (!densest || windows_[w].base_phi > densest->base_phi))
+      densest = &windows_[w];
+  return !densest || below(densest->base_phi, densest->base_phi_error, k_lift_off_below_earlier);
+}
+
 std::string SteadyStateDetector::describe() const {
   std::ostringstream s;
   s << flow_state_name(state_);
@@ -118,7 +164,10 @@ std::string SteadyStateDetector::describe() const {
     const Window& w = windows_.back();
     s.precision(4);
     s << " (window " << windows_.size() << ": KE/N " << w.energy << " +- " << w.energy_error << ", flux " << w.flux
-      << " +- " << w.flux_error << ")";
+      << " +- " << w.flux_error;
+    if (std::isfinite(w.base_phi) && std::isfinite(w.bulk_phi))
+      s << ", phi next to the base " << w.base_phi << " against the bulk's " << w.bulk_phi;
+    s << ")";
   }
   return s.str();
 }
@@ -129,6 +178,11 @@ std::string SteadyStateDetector::serialize() const {
     << static_cast<int>(state_) << ' ' << windows_.size() << ' ' << energy_.size();
   for (const Window& w : windows_) o << ' ' << w.energy << ' ' << w.energy_error << ' ' << w.flux << ' ' << w.flux_error;
   for (std::size_t k = 0; k < energy_.size(); ++k) o << ' ' << energy_[k] << ' ' << flux_[k];
+  // The layer means after the fields above, so that a reader of the older text (and
+  // tools/chute_analysis.py, which reads the window means by position) still finds them there.
+  o << " layers";
+  for (const Window& w : windows_) o << ' ' << w.base_phi << ' ' << w.base_phi_error << ' ' << w.bulk_phi << ' ' << w.bulk_phi_error;
+  for (std::size_t k = 0; k < base_phi_.size(); ++k) o << ' ' << base_phi_[k] << ' ' << bulk_phi_[k];
   o << '\n';
   return o.str();
 }
@@ -150,7 +204,10 @@ SteadyStateDetector SteadyStateDetector::deserialize(const std::string& text) {
   d.samples_per_window_ = static_cast<std::size_t>(number());
   d.blocks_per_window_ = static_cast<std::size_t>(number());
   d.max_speed_ = number();
-  d.state_ = static_cast<FlowState>(static_cast<int>(number()));
+  const double state = number();
+  if (!(state >= 0.0 && state <= static_cast<double>(FlowState::lifted_off)) || state != std::floor(state))
+    throw std::runtime_error("steady-state detector state names no flow state");
+  d.state_ = static_cast<FlowState>(static_cast<int>(state));
   const auto windows = static_cast<std::size_t>(number()), open = static_cast<std::size_t>(number());
   for (std::size_t w = 0; w < windows; ++w) {
     Window x;
@@ -163,6 +220,25 @@ SteadyStateDetector SteadyStateDetector::deserialize(const std::string& text) {
   for (std::size_t k = 0; k < open; ++k) {
     d.energy_.push_back(number());
     d.flux_.push_back(number());
+  }
+  // A state written before the layer means has none: its windows and open samples stay unmeasured.
+  std::string word;
+  if (in >> word) {
+    if (word != "layers") throw std::runtime_error("steady-state detector state has '" + word + "' where its layer means belong");
+    for (Window& x : d.windows_) {
+      x.base_phi = number();
+      x.base_phi_error = number();
+      x.bulk_phi = number();
+      x.bulk_phi_error = number();
+    }
+    for (std::size_t k = 0; k < open; ++k) {
+      d.base_phi_.push_back(number());
+      d.bulk_phi_.push_back(number());
+    }
+    if (in >> word) throw std::runtime_error("steady-state detector state has more values than it says");
+  } else {
+    d.base_phi_.assign(open, k_nan);
+    d.bulk_phi_.assign(open, k_nan);
   }
   return d;
 }
