@@ -49,7 +49,10 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy.optimize import curve_fit
 
-FLOW_STATES = ("developing", "steady", "stopped", "accelerating")
+FLOW_STATES = ("developing", "steady", "stopped", "accelerating", "lifted_off")  # the C++ FlowState's order
+# The driver's verdicts that say the tilt is above theta_max: lifted off the base and accelerating
+# (the paper's criterion), or accelerating past run.max_speed.
+ABOVE_THETA_MAX = ("accelerating", "lifted_off")
 
 
 @dataclass(frozen=True)
@@ -565,12 +568,14 @@ class Bracket:
 
 def bracket_angles(states: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracket, list[str]]:
     """The angle of repose theta_r (highest stopped tilt, lowest steady tilt] and the largest
-    stable tilt theta_max (highest steady tilt, lowest accelerating tilt]; 'developing' runs
-    decide nothing. Returns both brackets and notes on tilts that contradict the ordering.
+    stable tilt theta_max (highest steady tilt, lowest tilt above it: lifted off or accelerating);
+    'developing' runs decide nothing. Returns both brackets and notes on tilts that contradict the
+    ordering.
     """
     stopped = sorted(t for t, s in states if s == "stopped")
     steady = sorted(t for t, s in states if s == "steady")
-    accel = sorted(t for t, s in states if s == "accelerating")
+    accel = sorted(t for t, s in states if s in ABOVE_THETA_MAX)
+    named = {t: s for t, s in states if s in ABOVE_THETA_MAX}
     notes = []
     nan = math.nan
     if steady:
@@ -584,7 +589,7 @@ def bracket_angles(states: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracke
                 notes.append(f"stopped at {t:g} deg above the steady flow at {lo_steady:g} deg (hysteresis?)")
         for t in accel:
             if t < hi_steady:
-                notes.append(f"accelerating at {t:g} deg below the steady flow at {hi_steady:g} deg")
+                notes.append(f"{named[t].replace('_', ' ')} at {t:g} deg below the steady flow at {hi_steady:g} deg")
     else:
         repose = Bracket(stopped[-1] if stopped else nan, accel[0] if accel else nan)
         largest = Bracket(nan, nan)
@@ -909,12 +914,15 @@ def drift_after(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, from_st
 
 
 def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: np.ndarray,
-             dilation: float = 0.05) -> tuple[bool, str]:
+             dilation: float = 0.05, below_bulk: float = 0.06) -> tuple[bool, str]:
     """The paper's theta_max criterion, read from the samples of a run: the layer next to the base
-    dilates (its packing fraction in the last quarter falls by more than `dilation`, relative, below
-    its densest sample of the first half, the landed pile, and below the bulk's) while the kinetic
-    energy keeps growing (the means of the last three quarters rise, each rise at least 0.9 of the
-    one before: not the levelling-off of a flow spinning up to steady). Returns (lifted off, why)."""
+    comes apart from the flow (its packing fraction in the last quarter is more than `dilation`,
+    relative, below its densest sample of the first half, the landed pile, and more than
+    `below_bulk` below the bulk's: the driver's lift-off thresholds, docs/chute.md) while the
+    kinetic energy keeps growing (the means of the last three quarters rise, each rise at least 0.9
+    of the one before: not the levelling-off of a flow spinning up to steady). A flow spinning up
+    dilates next to the base with its bulk, within 3.5 % of it in the paper's 3D cell. Returns
+    (lifted off, why)."""
     ok = np.isfinite(base_phi) & np.isfinite(ke)
     step, ke, base_phi, bulk_phi = step[ok], ke[ok], base_phi[ok], bulk_phi[ok]
     if len(step) < 8:
@@ -926,7 +934,7 @@ def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: n
     late_bulk = float(np.mean(tail)) if tail.size else math.nan  # nan: a pile too thin for a bulk
     k2, k3, k4 = (float(np.mean(ke[i * quarter:(i + 1) * quarter])) for i in (1, 2, 3))
     growing = k4 > k3 > k2 and (k4 - k3) >= 0.9 * (k3 - k2)
-    dilated = late < (1 - dilation) * early and late < late_bulk
+    dilated = late < (1 - dilation) * early and late < (1 - below_bulk) * late_bulk
     why = (f"base-layer phi {early:.3f} -> {late:.3f} (bulk {late_bulk:.3f}); KE/N {k2:.3g}, {k3:.3g}, {k4:.3g} "
            f"over the last three quarters")
     return bool(growing and dilated), why
@@ -952,8 +960,8 @@ def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[
             flowing = tilt if not math.isfinite(flowing) else min(flowing, tilt)
         elif state == "developing":
             notes.append(f"{tilt:g} deg: still developing when it ended (neither steady nor stopped)")
-        elif state == "accelerating":
-            notes.append(f"{tilt:g} deg: accelerating on lowering")
+        elif state in ABOVE_THETA_MAX:
+            notes.append(f"{tilt:g} deg: {state.replace('_', ' ')} on lowering")
     if not math.isfinite(stopped):
         notes.append("the lowered flow has not stopped yet")
     return Bracket(stopped, flowing), notes

@@ -348,7 +348,7 @@ def source_ready(name: str, states: dict) -> tuple[bool, str]:
         return False, f"{name}: not in the plan"
     if s.status != "finished":
         return False, f"waits for {name} ({s.status})"
-    if s.flow_state in ("stopped", "accelerating"):
+    if s.flow_state == "stopped" or s.flow_state in ca.ABOVE_THETA_MAX:
         return False, f"{name} ended {s.flow_state}: no flowing state to start from"
     return True, ""
 
@@ -379,8 +379,8 @@ def resolve(plan: Plan, states: dict) -> dict:
                 p = states[previous]
                 ok = p.status == "finished"
                 why = "" if ok else f"waits for {previous} ({p.status})"
-                if ok and p.flow_state == "accelerating":
-                    ok, why = False, f"{previous} accelerated"
+                if ok and p.flow_state in ca.ABOVE_THETA_MAX:
+                    ok, why = False, f"{previous} ended {p.flow_state}"
             out[u.name] = (ok, previous if ok else None, why)
             s = states[u.name]
             if s.status == "finished" and s.flow_state == "stopped":
@@ -453,7 +453,7 @@ def machine_hours(series: Path) -> float:
 
 def base_layer_text(directory: Path) -> str:
     """The last checkpoint's packing fraction next to the base and in the bulk (lift-off shows as
-    the first falling below the second)."""
+    the first falling more than 6 % below the second while KE/N rises: the driver's lifted_off)."""
     path = directory / "base_layer.csv"
     if not path.exists():
         return ""
@@ -537,6 +537,13 @@ def status(args) -> int:
                                                          f"{', ' + s.flow_state if s.flow_state else ''}")
         done = "; ".join(f"{t:g}: " + ", ".join(v) for t, v in sorted(tilts.items())) or "nothing started"
         print(f"{scene.upper()} by tilt: {done}")
+        # The brackets from the main series' final verdicts (plan runs without extra sets, finished).
+        verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
+                    if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.status == "finished"]
+        if verdicts:
+            repose, largest, _ = ca.bracket_angles(verdicts)
+            print(f"{scene.upper()} from the finished runs' verdicts: theta_r in {repose.text()}, theta_max in "
+                  f"{largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
     return 0
 
 

@@ -332,6 +332,12 @@ def test_brackets():
     repose, largest, notes = ca.bracket_angles([(20, "steady"), (22, "stopped"), (24, "steady")])
     assert math.isnan(repose.lower) and repose.upper == 20 and math.isnan(largest.upper)
     assert math.isnan(repose.estimate().value) and len(notes) == 1 and "22" in notes[0]
+    # The driver's lift-off verdict (the paper's theta_max criterion) is above theta_max as
+    # accelerating is: the lower of the two bounds the bracket.
+    _, largest, notes = ca.bracket_angles([(24, "steady"), (26, "lifted_off"), (28, "accelerating")])
+    assert (largest.lower, largest.upper) == (24, 26) and not notes
+    _, largest, notes = ca.bracket_angles([(22, "lifted_off"), (24, "steady")])
+    assert math.isnan(largest.upper) and len(notes) == 1 and "lifted off at 22" in notes[0]
 
 
 def test_theta_r_by_lowering():
@@ -431,6 +437,15 @@ def test_checkpoint_reader_and_layer_packing():
             refused(lambda: ca.read_checkpoint(path), "a flipped byte must fail the checksum", "checksum")
             path.write_bytes(data[:-10])
             refused(lambda: ca.read_checkpoint(path), "a short file must be refused", "truncated")
+        # Today's detector text: the lifted_off state (4) and the layer means after the old fields
+        # ("nan" where a window did not measure them, as the driver writes it).
+        lifted = ("detector 500 10 0x1.9p+5 4 2 0 " + " ".join(float(v).hex() for w in windows for v in w)
+                  + " layers nan nan nan nan 0x1.1p-1 0x1p-9 0x1.2p-1 0x1p-9")
+        path = Path(tmp) / "lifted.bin"
+        path.write_bytes(checkpoint_bytes(3, 123400, lattice_columns(3),
+                                          f"phase 0 steady_at 0 averaging_from 0 flux 0\n{lifted}\nnone\n", 4.0, 4.0))
+        c = ca.read_checkpoint(path)
+        assert c.detector_state == "lifted_off" and np.array_equal(c.windows, np.array(windows)), c
 
 
 def test_chain_lowers_until_stopped_then_raises():
@@ -451,6 +466,8 @@ def test_chain_lowers_until_stopped_then_raises():
     r = study_state.resolve(plan, states(src=("finished", "steady")))
     assert r[names[1]] == (True, "src", "") and not r[names[2]][0]
     r = study_state.resolve(plan, states(src=("finished", "accelerating")))
+    assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
+    r = study_state.resolve(plan, states(src=("finished", "lifted_off")))
     assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
     # 21 steady, 20 stopped: 19 and 18 are not needed; the raise starts from the stopped state at 20.
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
