@@ -7,8 +7,12 @@
 #include <algorithm>
 
 #include <cmath>
+#include <fstream>
+#include <map>
 #include <random>
+#include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "tools/chute/steady_state.hpp"
 
@@ -270,4 +274,63 @@ TEST_CASE("the layer means survive the text round trip; a state number past the 
   CHECK(back.windows().back().base_phi == d.windows().back().base_phi);
   CHECK_THROWS_AS(SteadyStateDetector::deserialize("detector 100 10 0x1.8p+1 5 0 0"), std::runtime_error);
   CHECK_THROWS_AS(SteadyStateDetector::deserialize("detector 100 10 0x1.8p+1 0 0 0 extra"), std::runtime_error);
+}
+
+namespace {
+
+// tests/chute/data/liftoff_replay.csv: per run, ten block means per detector window of KE/N and
+// flux, with the packing fractions next to the base and in the bulk (extract_liftoff_replay.py).
+std::map<std::string, std::vector<LayeredSample>> read_replay() {
+  std::ifstream in(std::string(DEM_SOURCE_DIR) + "/tests/chute/data/liftoff_replay.csv");
+  REQUIRE(in.good());
+  std::map<std::string, std::vector<LayeredSample>> runs;
+  std::string line;
+  std::getline(in, line);  // the '#' line
+  std::getline(in, line);  // the header
+  while (std::getline(in, line)) {
+    std::istringstream row(line);
+    std::string run, cell;
+    std::vector<double> v;
+    std::getline(row, run, ',');
+    while (std::getline(row, cell, ',')) v.push_back(std::stod(cell));
+    REQUIRE(v.size() == 6);  // window, step, KE/N, flux, base layer, bulk
+    runs[run].push_back({v[2], v[4], v[5]});
+  }
+  return runs;
+}
+
+// The replay through a detector of ten samples per window (one per block, so that its window means
+// and block errors are the run's); the base layer scaled by `base_factor` in the last window.
+std::vector<FlowState> replay(const std::vector<LayeredSample>& samples, double base_factor = 1.0) {
+  SteadyStateDetector d(10, 50.0);
+  std::vector<FlowState> states;
+  for (std::size_t k = 0; k < samples.size(); ++k) {
+    const bool last_window = k + 10 >= samples.size();
+    const LayeredSample& s = samples[k];
+    d.add(s.energy, 2.0 * s.energy, {s.base * (last_window ? base_factor : 1.0), s.bulk});
+    if (d.windows().size() * 10 == k + 1) states.push_back(d.state());
+  }
+  return states;
+}
+
+}  // namespace
+
+// The paper's 3D cell (8000 spheres, ~40 d deep) at 22 degrees, spinning up (KE/N 0.6 to 15), and
+// at 26 degrees, KE/N rising by ~30 per window to 141 over six windows: in both the base layer
+// loosens with the bulk, staying within 3.5 % of it, so neither has lifted off. At 26 the energy
+// half of the rule holds (three significant rises); the same series with its last window's base
+// layer a further 4 % looser (7 % below the bulk) lifts off, so it is the layer that decides.
+TEST_CASE("replayed 3D runs: 22 and 26 degrees spinning up have not lifted off; 26 would with its base layer apart") {
+  const auto runs = read_replay();
+  REQUIRE(runs.count("3d-22"));
+  REQUIRE(runs.count("3d-26"));
+  for (const auto& [name, samples] : runs) {
+    REQUIRE(samples.size() == 60);
+    const auto states = replay(samples);
+    MESSAGE(name << ": " << std::string(flow_state_name(states.back())));
+    CHECK(first_window(states, FlowState::lifted_off) == 0);
+    CHECK(first_window(states, FlowState::steady) == 0);  // both still rising
+  }
+  CHECK(replay(runs.at("3d-26"), 0.96).back() == FlowState::lifted_off);
+  CHECK(replay(runs.at("3d-22"), 0.96).back() != FlowState::lifted_off);  // 1.7 + 4 %: still within 6 % of its bulk
 }
