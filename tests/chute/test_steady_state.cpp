@@ -263,6 +263,14 @@ TEST_CASE("a run resumed from a state without layer means is judged at its next 
   CHECK(d.state() == FlowState::lifted_off);
   // The old text written again carries the layer means, and reads back the same.
   CHECK(SteadyStateDetector::deserialize(d.serialize()).serialize() == d.serialize());
+  // Resumed the same way, a flow that does not speed up, with the same loose base layer (nothing to
+  // compare it with but the bulk): the energy says it has not lifted off.
+  SteadyStateDetector level(k_window, k_max_speed);
+  feed(level, 4, [](double) { return 2.0; }, 0.02);
+  text = level.serialize();
+  SteadyStateDetector resumed = SteadyStateDetector::deserialize(text.substr(0, text.find(" layers")) + "\n");
+  feed_layered(resumed, 1, [](double) { return LayeredSample{2.0, 0.50, 0.58}; }, 0.02, 0.005);
+  CHECK(resumed.state() != FlowState::lifted_off);
 }
 
 TEST_CASE("the layer means survive the text round trip; a state number past the last is refused") {
