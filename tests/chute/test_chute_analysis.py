@@ -613,6 +613,33 @@ def test_save_and_restore_carry_a_run():
         assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
 
 
+def test_status_brackets_from_verdicts():
+    # The status table's brackets: a finished run the driver judged lifted_off is above theta_max,
+    # as an accelerating one is; a robustness run (extra sets) decides nothing.
+    import argparse
+    import contextlib
+    import io
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text('[study]\nslots = 1\n\n'
+                             '[[run]]\nname = "a"\nscene = "3d"\ntilt = 24\n\n'
+                             '[[run]]\nname = "b"\nscene = "3d"\ntilt = 26\n\n'
+                             '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n')
+        live = root / "live"
+        for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off")):
+            (live / name).mkdir(parents=True)
+            meta = {"status": "finished", "dimension": 3, "summary": {"flow_state": state, "steps": 1000},
+                    "config": f"[scene]\ndimension = 3\n[run]\ntilt = {tilt}\n"}
+            (live / name / "metadata.json").write_text(json.dumps(meta))
+        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(root / "study"))
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert study_state.status(args) == 0
+        assert "3D from the finished runs' verdicts: theta_r in (?, 24], theta_max in (24, 26]" in out.getvalue(), \
+            out.getvalue()
+
+
 # ---------------------------------------------------------------------------------------------
 # A synthetic steady run, end to end
 
