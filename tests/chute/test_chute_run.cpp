@@ -1,7 +1,7 @@
 // The chute driver end to end on small scenes: a run interrupted after a checkpoint and resumed
 // ends bitwise equal (state and profiles) to one that was never interrupted; a run directory that
 // holds a run is not overwritten; a resume may not change the physics; a bad state stops the run
-// naming the particle and the step.
+// naming the particle and the step; a lifted-off verdict reaches metadata.json.
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -171,6 +171,22 @@ TEST_CASE("a run that ends before any averaging reports its averages as unmeasur
   CHECK(meta.find("\"steady_at_step\": null") != std::string::npos);
   CHECK(meta.find("\"mass_flux\": null") != std::string::npos);
   CHECK(meta.find("\"kinetic_per_particle\": \"m g d") != std::string::npos);  // the units table
+}
+
+TEST_CASE("a lifted-off verdict reaches metadata.json by its name, with the window that decided it") {
+  ScratchDirectory dir("lifted-off");
+  std::filesystem::create_directories(dir.path());
+  RunSummary s;
+  s.flow = FlowState::lifted_off;
+  s.steps = 4000000;
+  const std::string window = "lifted_off (window 8: KE/N 250 +- 3, flux 900 +- 5, phi next to the base 0.5 against the bulk's 0.56)";
+  s.verdict = flow_verdict({s.flow, false, 0, s.steps, false, window});
+  CHECK(s.verdict.find("lifted off the base") != std::string::npos);
+  CHECK(s.verdict.find(window) != std::string::npos);
+  write_run_metadata(dir / "metadata.json", {"finished", 3, 28.0, 100, 1, 0, "test", ""}, s);
+  const std::string meta = read_all(dir / "metadata.json");
+  CHECK(meta.find("\"flow_state\": \"lifted_off\"") != std::string::npos);
+  CHECK(meta.find("phi next to the base 0.5") != std::string::npos);
 }
 
 TEST_CASE("a finished run extended by run.steps averages the new window, bitwise as a run of that length") {
