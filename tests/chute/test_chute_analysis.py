@@ -363,6 +363,20 @@ def test_lift_off():
     assert not ca.lift_off(*lift_off_series(False, True))[0]   # accelerating, base not dilated
     assert not ca.lift_off(*lift_off_series(True, False))[0]   # dilating, energy levelling off
     assert not ca.lift_off(*lift_off_series(True, True, n=6))[0]  # too few samples to say
+    # The committed 3D runs replayed (tests/chute/data/liftoff_replay.csv, as test_steady_state
+    # replays them): at 26 degrees the base layer loosens with the bulk (3 % below it), as at 22,
+    # so neither has lifted off; 4 % looser still in the last quarter, 26 would. The bulk's share
+    # is what decides: with the base layer only below the bulk at all, 26 would count as lifted off.
+    with open(Path(__file__).parent / "data" / "liftoff_replay.csv") as f:
+        rows = [line.strip().split(",") for line in f if not line.startswith(("#", "run,"))]
+    for run in ("3d-22", "3d-26"):
+        table = np.array([[float(v) for v in r[2:]] for r in rows if r[0] == run])
+        step, ke, base, bulk = table[:, 0], table[:, 1], table[:, 3], table[:, 4]
+        assert not ca.lift_off(step, ke, base, bulk)[0], run
+        looser = base.copy()
+        looser[-len(base) // 4:] *= 0.96
+        assert ca.lift_off(step, ke, looser, bulk)[0] == (run == "3d-26"), run
+        assert ca.lift_off(step, ke, base, bulk, below_bulk=0.0)[0] == (run == "3d-26"), run
 
 
 def test_replica_scatter():
