@@ -12,16 +12,19 @@ status is 1 if any failed. Runs in a few seconds. Checked:
     the pulls (fit - truth)/error over many noise draws have unit spread;
   - the profiles.csv reader on a file in the driver's format, and its errors on a malformed one;
   - the bulk selection (the driver's margins and its thin-pile fallback) and the surface height;
-  - the flow-state brackets of the angle of repose and the largest stable tilt;
+  - the flow-state brackets of the angle of repose and the largest stable tilt (lifted_off and
+    accelerating both above it), and the status table's brackets from finished runs;
   - a synthetic steady run directory analysed end to end, and the derived-number tables;
   - the steady label revoked when the driver's detector or the window means after the verdict
     show a drift (and kept for scatter without a trend);
   - the gap-angle and Bagnold fits with correlated (AR(1)) slice errors: unit pulls, where the
     fits that take the slices as independent have a spread near 2;
-  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating while the
-    energy grows), replica scatter against block errors;
+  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating more than
+    6 % below the bulk while the energy grows; the committed 3D runs replayed, not lifted off),
+    replica scatter against block errors;
   - a checkpoint written byte by byte as docs/checkpoint.md describes: the reader's step, phase,
-    detector windows, and the packing fraction of a lattice (pi/6, pi/4); a flipped byte and a
+    detector windows (with today's layer means and the lifted_off state), and the packing
+    fraction of a lattice (pi/6, pi/4); a flipped byte and a
     short file refused; the study's chains (lower until stopped, then raise from the stop);
   - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
     reader, and its error naming the line of a short atom line.
