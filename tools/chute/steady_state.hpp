@@ -15,9 +15,9 @@
 //                kinetic energy rose significantly over each of the last three window steps. A
 //                flow spinning up from rest, or steady, dilates next to the base too, but with
 //                its bulk: in the paper's 3D cell the base layer stays within 3.5 % of the bulk
-//                (22 degrees spinning up, 26 degrees up to KE/N 170), on the 20 d 3D layer at 28
-//                degrees (accelerating, dilating as a whole) within 3 %, so 6 % below it is a
-//                layer that has come apart from the flow above. The rule needs no earlier layer means
+//                (22 degrees spinning up, 26 degrees up to KE/N 170), and so it does on the 20 d
+//                3D layer at 28 degrees, which accelerates by dilating as a whole; 6 % below it
+//                is a layer that has come apart from the flow above. The rule needs no earlier layer means
 //                (a run resumed from a checkpoint that has none is judged at its next window):
 //                a landed pile's base layer is as dense as its bulk or denser;
 //   steady       over the last three windows, successive means of both the kinetic energy and the
