@@ -12,16 +12,19 @@ status is 1 if any failed. Runs in a few seconds. Checked:
     the pulls (fit - truth)/error over many noise draws have unit spread;
   - the profiles.csv reader on a file in the driver's format, and its errors on a malformed one;
   - the bulk selection (the driver's margins and its thin-pile fallback) and the surface height;
-  - the flow-state brackets of the angle of repose and the largest stable tilt;
+  - the flow-state brackets of the angle of repose and the largest stable tilt (lifted_off and
+    accelerating both above it), and the status table's brackets from finished runs;
   - a synthetic steady run directory analysed end to end, and the derived-number tables;
   - the steady label revoked when the driver's detector or the window means after the verdict
     show a drift (and kept for scatter without a trend);
   - the gap-angle and Bagnold fits with correlated (AR(1)) slice errors: unit pulls, where the
     fits that take the slices as independent have a spread near 2;
-  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating while the
-    energy grows), replica scatter against block errors;
+  - theta_r by lowering (the first stop ends the chain), lift-off (base layer dilating more than
+    6 % below the bulk while the energy grows; the committed 3D runs replayed, not lifted off),
+    replica scatter against block errors;
   - a checkpoint written byte by byte as docs/checkpoint.md describes: the reader's step, phase,
-    detector windows, and the packing fraction of a lattice (pi/6, pi/4); a flipped byte and a
+    detector windows (with today's layer means and the lifted_off state), and the packing
+    fraction of a lattice (pi/6, pi/4); a flipped byte and a
     short file refused; the study's chains (lower until stopped, then raise from the stop);
   - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
     reader, and its error naming the line of a short atom line.
@@ -332,6 +335,12 @@ def test_brackets():
     repose, largest, notes = ca.bracket_angles([(20, "steady"), (22, "stopped"), (24, "steady")])
     assert math.isnan(repose.lower) and repose.upper == 20 and math.isnan(largest.upper)
     assert math.isnan(repose.estimate().value) and len(notes) == 1 and "22" in notes[0]
+    # The driver's lift-off verdict (the paper's theta_max criterion) is above theta_max as
+    # accelerating is: the lower of the two bounds the bracket.
+    _, largest, notes = ca.bracket_angles([(24, "steady"), (26, "lifted_off"), (28, "accelerating")])
+    assert (largest.lower, largest.upper) == (24, 26) and not notes
+    _, largest, notes = ca.bracket_angles([(22, "lifted_off"), (24, "steady")])
+    assert math.isnan(largest.upper) and len(notes) == 1 and "lifted off at 22" in notes[0]
 
 
 def test_theta_r_by_lowering():
@@ -357,6 +366,20 @@ def test_lift_off():
     assert not ca.lift_off(*lift_off_series(False, True))[0]   # accelerating, base not dilated
     assert not ca.lift_off(*lift_off_series(True, False))[0]   # dilating, energy levelling off
     assert not ca.lift_off(*lift_off_series(True, True, n=6))[0]  # too few samples to say
+    # The committed 3D runs replayed (tests/chute/data/liftoff_replay.csv, as test_steady_state
+    # replays them): at 26 degrees the base layer loosens with the bulk (3 % below it), as at 22,
+    # so neither has lifted off; 4 % looser still in the last quarter, 26 would. The bulk's share
+    # is what decides: with the base layer only below the bulk at all, 26 would count as lifted off.
+    with open(Path(__file__).parent / "data" / "liftoff_replay.csv") as f:
+        rows = [line.strip().split(",") for line in f if not line.startswith(("#", "run,"))]
+    for run in ("3d-22", "3d-26"):
+        table = np.array([[float(v) for v in r[2:]] for r in rows if r[0] == run])
+        step, ke, base, bulk = table[:, 0], table[:, 1], table[:, 3], table[:, 4]
+        assert not ca.lift_off(step, ke, base, bulk)[0], run
+        looser = base.copy()
+        looser[-len(base) // 4:] *= 0.96
+        assert ca.lift_off(step, ke, looser, bulk)[0] == (run == "3d-26"), run
+        assert ca.lift_off(step, ke, base, bulk, below_bulk=0.0)[0] == (run == "3d-26"), run
 
 
 def test_replica_scatter():
@@ -431,6 +454,15 @@ def test_checkpoint_reader_and_layer_packing():
             refused(lambda: ca.read_checkpoint(path), "a flipped byte must fail the checksum", "checksum")
             path.write_bytes(data[:-10])
             refused(lambda: ca.read_checkpoint(path), "a short file must be refused", "truncated")
+        # Today's detector text: the lifted_off state (4) and the layer means after the old fields
+        # ("nan" where a window did not measure them, as the driver writes it).
+        lifted = ("detector 500 10 0x1.9p+5 4 2 0 " + " ".join(float(v).hex() for w in windows for v in w)
+                  + " layers nan nan nan nan 0x1.1p-1 0x1p-9 0x1.2p-1 0x1p-9")
+        path = Path(tmp) / "lifted.bin"
+        path.write_bytes(checkpoint_bytes(3, 123400, lattice_columns(3),
+                                          f"phase 0 steady_at 0 averaging_from 0 flux 0\n{lifted}\nnone\n", 4.0, 4.0))
+        c = ca.read_checkpoint(path)
+        assert c.detector_state == "lifted_off" and np.array_equal(c.windows, np.array(windows)), c
 
 
 def test_chain_lowers_until_stopped_then_raises():
@@ -451,6 +483,8 @@ def test_chain_lowers_until_stopped_then_raises():
     r = study_state.resolve(plan, states(src=("finished", "steady")))
     assert r[names[1]] == (True, "src", "") and not r[names[2]][0]
     r = study_state.resolve(plan, states(src=("finished", "accelerating")))
+    assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
+    r = study_state.resolve(plan, states(src=("finished", "lifted_off")))
     assert not r[names[1]][0] and "no flowing state" in r[names[1]][2]
     # 21 steady, 20 stopped: 19 and 18 are not needed; the raise starts from the stopped state at 20.
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady"),
@@ -612,6 +646,33 @@ def test_save_and_restore_carry_a_run():
             assert study_state.save(args) == 0
         assert not (kept / "checkpoint.bin.xz").exists() and (kept / "windows.csv").exists()
         assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
+
+
+def test_status_brackets_from_verdicts():
+    # The status table's brackets: a finished run the driver judged lifted_off is above theta_max,
+    # as an accelerating one is; a robustness run (extra sets) decides nothing.
+    import argparse
+    import contextlib
+    import io
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        plan_path = root / "plan.toml"
+        plan_path.write_text('[study]\nslots = 1\n\n'
+                             '[[run]]\nname = "a"\nscene = "3d"\ntilt = 24\n\n'
+                             '[[run]]\nname = "b"\nscene = "3d"\ntilt = 26\n\n'
+                             '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n')
+        live = root / "live"
+        for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off")):
+            (live / name).mkdir(parents=True)
+            meta = {"status": "finished", "dimension": 3, "summary": {"flow_state": state, "steps": 1000},
+                    "config": f"[scene]\ndimension = 3\n[run]\ntilt = {tilt}\n"}
+            (live / name / "metadata.json").write_text(json.dumps(meta))
+        args = argparse.Namespace(plan=str(plan_path), runs=str(live), study=str(root / "study"))
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            assert study_state.status(args) == 0
+        assert "3D from the finished runs' verdicts: theta_r in (?, 24], theta_max in (24, 26]" in out.getvalue(), \
+            out.getvalue()
 
 
 # ---------------------------------------------------------------------------------------------
