@@ -26,8 +26,10 @@ target_link_libraries(bench_stages PRIVATE dem::scenes dem_bench_main)
 add_executable(bench_chute bench_chute.cpp)
 target_link_libraries(bench_chute PRIVATE dem::io dem_bench_main)
 # 2 threads against 1 on data.chute, alternated in one process so a drifting host cancels out.
-add_executable(thread_scaling thread_scaling.cpp)
-target_link_libraries(thread_scaling PRIVATE dem::io)
+if(DEM_OPENMP)
+  add_executable(thread_scaling thread_scaling.cpp)
+  target_link_libraries(thread_scaling PRIVATE dem::io)
+endif()
 # Accuracy against cost of the integrators (docs/accuracy.md; plot with bench/work_precision.py).
 add_executable(work_precision work_precision.cpp)
 target_link_libraries(work_precision PRIVATE dem::scenes)

@@ -6,7 +6,8 @@
 //
 // Usage: thread_scaling [hooke|hertz] [copies: 1 | 8 | 30] [rounds] [steps per round]
 // Each switch of the thread count re-cuts the pair list into chunks (partition_chunks), which the
-// rounds include; at the defaults that is under 1 % of a round.
+// rounds include. It prints one line and records nothing else (no JSON, no commit): it answers a
+// question on one build, and bench/regress.sh compares builds.
 #include <omp.h>
 
 #include <algorithm>
@@ -41,14 +42,14 @@ int main(int argc, char** argv) {
   const double atom_steps = static_cast<double>(sim->particles().size()) * steps;
   std::vector<double> rate[2], speedup;
   for (int r = 0; r < rounds; ++r) {
-    double seconds[2];
+    double seconds[2];  // by threads - 1
     for (int k = 0; k < 2; ++k) {
-      const int two = (r % 2 == 0) == (k == 0) ? 0 : 1;  // 1 then 2 threads, then 2 then 1
-      omp_set_num_threads(two + 1);
+      const int threads = (r % 2 == 0) == (k == 0) ? 1 : 2;  // 1 then 2, then 2 then 1
+      omp_set_num_threads(threads);
       const auto began = std::chrono::steady_clock::now();
       sim->run(static_cast<std::uint64_t>(steps));
-      seconds[two] = std::chrono::duration<double>(std::chrono::steady_clock::now() - began).count();
-      rate[two].push_back(atom_steps / seconds[two]);
+      seconds[threads - 1] = std::chrono::duration<double>(std::chrono::steady_clock::now() - began).count();
+      rate[threads - 1].push_back(atom_steps / seconds[threads - 1]);
     }
     speedup.push_back(seconds[0] / seconds[1]);
   }

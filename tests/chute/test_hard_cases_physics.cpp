@@ -222,7 +222,9 @@ TEST_CASE("at 40 degrees the flow accelerates, and the driver says so and stops"
   const std::atomic<bool> no_stop{false};
   const RunSummary s = run->run(no_stop);
   MESSAGE(s.verdict << " after " << s.steps << " steps");
-  CHECK(s.flow == FlowState::accelerating);
+  // Either verdict above theta_max: by the speed bound, or lifted off should the pile's base
+  // layer come apart once it has dilated past a measurable bulk.
+  CHECK((s.flow == FlowState::accelerating || s.flow == FlowState::lifted_off));
   CHECK(s.steps < 3000000);
   CHECK(std::filesystem::exists(dir / "checkpoint.bin"));
 }

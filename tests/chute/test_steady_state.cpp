@@ -212,6 +212,12 @@ TEST_CASE("a flow whose base layer comes apart from its bulk while it speeds up 
   REQUIRE(at > 0);
   CHECK(std::sqrt(2.0 * d.windows()[at - 1].energy) < k_max_speed);  // the speed bound alone would not end it
   CHECK(first_window(states, FlowState::accelerating) == 0);
+  // And a steady-mode run ends on it, as on the other verdicts above theta_max and on a stop.
+  CHECK(ends_steady_run(states[at - 1]));
+  CHECK(ends_steady_run(FlowState::accelerating));
+  CHECK(ends_steady_run(FlowState::stopped));
+  CHECK(!ends_steady_run(FlowState::developing));
+  CHECK(!ends_steady_run(FlowState::steady));
 }
 
 TEST_CASE("a flow spinning up from rest, dilating next to the base with its bulk, has not lifted off") {

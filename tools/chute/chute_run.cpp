@@ -380,8 +380,7 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   const FlowState state = detector_.state();
   // A steady-mode run ends on a verdict; a fixed-length run takes its steps whatever the flow does
   // (a static pile is watched on purpose, for creep).
-  if (rc.mode == RunMode::steady &&
-      (state == FlowState::stopped || state == FlowState::accelerating || state == FlowState::lifted_off)) {
+  if (rc.mode == RunMode::steady && ends_steady_run(state)) {
     end_now = true;
     return;
   }
@@ -455,7 +454,7 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     for (std::size_t k = 0; k < phi.mean.size(); ++k)
       if (std::isfinite(phi.mean[k]) && phi.mean[k] >= 0.5 * peak) s.surface_height = profiles.z[k];
     // Bulk: clear of the base's layering and of the loose surface layer (5-8 d thick, the paper).
-    double lo = s.base_top + 4.0, hi = s.surface_height - 6.0;
+    double lo = s.base_top + k_bulk_above_base, hi = s.surface_height - k_bulk_below_top;
     if (hi <= lo) {
       lo = s.base_top + 1.0;
       hi = s.surface_height - 1.0;

@@ -13,6 +13,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -54,6 +55,12 @@ struct Profiles {
   // The ratio of two profiles' sums over the slices in [z_lo, z_hi], formed block by block.
   BulkValue bulk_ratio(const std::string& numerator, const std::string& denominator, double z_lo, double z_hi) const;
 };
+
+// The volume of a sphere (Dim 3) or the area of a disk (Dim 2) of radius r.
+template <int Dim>
+constexpr double particle_volume(double r) {
+  return Dim == 3 ? 4.0 / 3.0 * std::numbers::pi * r * r * r : std::numbers::pi * r * r;
+}
 
 // Fraction of a sphere (Dim 3) or disk (Dim 2) of radius r centred at height zc that lies in [a, b).
 template <int Dim>
@@ -150,7 +157,7 @@ void SliceAverager::sample(const ParticleColumns<Dim>& p, const PeriodicBox& box
     if (p.frozen[i]) continue;
     const double zc = p.pos_z[i], r = p.radius[i];
     const auto [first, last] = slice_range(zc - r, zc + r);
-    const double full = Dim == 3 ? 4.0 / 3.0 * 3.14159265358979323846 * r * r * r : 3.14159265358979323846 * r * r;
+    const double full = particle_volume<Dim>(r);
     const double m = p.mass[i], vx = p.vel_x[i], vy = p.vel_y[i], vz = p.vel_z[i];
     for (std::ptrdiff_t s = first; s <= last; ++s) {
       const double a = layout_.z_min + static_cast<double>(s) * w;

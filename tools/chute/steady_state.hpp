@@ -14,10 +14,9 @@
 //                below the densest earlier window's (each by twice the combined error), and the
 //                kinetic energy rose significantly over each of the last three window steps. A
 //                flow spinning up from rest, or steady, dilates next to the base too, but with
-//                its bulk: in the paper's 3D cell the base layer stays within 3.5 % of the bulk
-//                (22 degrees spinning up, 26 degrees up to KE/N 170), and so it does on the 20 d
-//                3D layer at 28 degrees, which accelerates by dilating as a whole; 6 % below it
-//                is a layer that has come apart from the flow above. The rule needs no earlier layer means
+//                its bulk, and so does one that accelerates by dilating as a whole; the margin
+//                below the bulk clears those (docs/chute.md gives the measured gaps), so what it
+//                finds is a layer come apart from the flow above. The rule needs no earlier layer means
 //                (a run resumed from a checkpoint that has none is judged at its next window):
 //                a landed pile's base layer is as dense as its bulk or denser;
 //   steady       over the last three windows, successive means of both the kinetic energy and the
@@ -50,6 +49,10 @@ namespace dem {
 // tools/chute_analysis.py's FLOW_STATES: new states go at the end.
 enum class FlowState { developing, steady, stopped, accelerating, lifted_off };
 const char* flow_state_name(FlowState s);
+// The verdicts that end a steady-mode run: stopped, accelerating, lifted off.
+constexpr bool ends_steady_run(FlowState s) {
+  return s == FlowState::stopped || s == FlowState::accelerating || s == FlowState::lifted_off;
+}
 
 class SteadyStateDetector {
   static constexpr double k_nan = std::numeric_limits<double>::quiet_NaN();
