@@ -7,7 +7,8 @@
 // column's values by scalar loads paired into vectors (Lanes::gather), which for Double8 is
 // faster than the gather instruction on the hosts measured (bench/bench_gather.cpp). The rows lie
 // in slot order: on Double8 one or two loads and a permute per column where they span fewer than
-// 16 slots (SlotWindow), which holds for most groups on a dense chute.
+// 16 slots (SlotWindow), which holds for most groups on a dense chute; on Double4 one masked load
+// and a permute where they span fewer than 4 (SlotWindow4).
 #pragma once
 
 #include <algorithm>

@@ -28,6 +28,34 @@ namespace dem {
   return _mm256_cmpgt_epi64(_mm256_set1_epi64x(static_cast<long long>(lanes)), _mm256_setr_epi64x(0, 1, 2, 3));
 }
 
+// The rows of a group of four (the i of its pairs: in slot order, the idle lanes repeating
+// index[0]), read as Double8's SlotWindow reads eight: where they span fewer than four slots, one
+// masked load (which reads no slot past the last index) and a permute per column instead of four
+// loads. Same values, so the same bits as four loads. In a dense pack the touch scan's groups of
+// four pairs mostly name fewer than four rows.
+class SlotWindow4 {
+ public:
+  SlotWindow4(const std::uint32_t* index, std::size_t count)
+      : index_(index), first_(index[0]), span_(index[count - 1] - first_) {
+    const __m128i lane = _mm_sub_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(index)),
+                                       _mm_set1_epi32(static_cast<int>(first_)));
+    // Lane l takes the window's double lane[l]: its 32-bit halves 2 lane[l] and 2 lane[l] + 1.
+    const __m256i low_half = _mm256_slli_epi64(_mm256_cvtepu32_epi64(lane), 1);
+    halves_ = _mm256_or_si256(low_half, _mm256_slli_epi64(_mm256_add_epi64(low_half, _mm256_set1_epi64x(1)), 32));
+    live_ = first_lanes4(span_ < 4 ? span_ + 1 : 4);
+  }
+  [[gnu::always_inline]] __m256d load(const double* base) const {
+    if (span_ >= 4) return load4(index_, base);
+    const __m256d window = _mm256_maskload_pd(base + first_, live_);
+    return _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(window), halves_));
+  }
+
+ private:
+  const std::uint32_t* index_;
+  std::uint32_t first_, span_;
+  __m256i halves_, live_;
+};
+
 struct Mask4 {
   __m256d m;  // all ones or all zeros per lane, as the compare instructions leave it
   friend Mask4 operator&(Mask4 a, Mask4 b) { return {_mm256_and_pd(a.m, b.m)}; }
@@ -68,16 +96,7 @@ struct Double4 {
   }
   [[gnu::always_inline]] void store(double* out) const { _mm256_store_pd(out, v); }
 
-  // The rows' columns of a group (the i of each pair). Rows lie in slot order but four of them
-  // rarely fit one aligned load, so each lane is loaded (Double8 uses a window instead).
-  class Rows {
-   public:
-    Rows(const std::uint32_t* index, std::size_t /*count*/) : index_(index) {}
-    [[gnu::always_inline]] Double4 load(const double* base) const { return load4(index_, base); }
-
-   private:
-    const std::uint32_t* index_;
-  };
+  using Rows = SlotWindow4;
 };
 
 }  // namespace dem

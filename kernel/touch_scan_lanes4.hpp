@@ -1,5 +1,6 @@
-// The touch scan (touch_scan.hpp) four pairs at a time on AVX2: each column's four values by
-// paired scalar loads (load4), the test on four lanes, and the hits packed to the front of the
+// The touch scan (touch_scan.hpp) four pairs at a time on AVX2: the partners' four values of each
+// column by paired scalar loads (load4), the rows' by a window where they fit one (SlotWindow4),
+// the test on four lanes, and the hits packed to the front of the
 // block through a table of lane permutations (AVX2 has no compress). 2D skips the y axis. The
 // same operations in the same order as the scalar scan.
 #pragma once
@@ -91,15 +92,16 @@ inline void scan_touching_lanes4(const PairLoopColumns& in, const PeriodicBox& b
       i_at = last_rows;
       j_at = last_partners;
     }
-    const __m256d dx = min_image4(_mm256_sub_pd(load4(i_at, px), load4(j_at, px)), box.length_x);
+    const SlotWindow4 rows(i_at, lanes);
+    const __m256d dx = min_image4(_mm256_sub_pd(rows.load(px), load4(j_at, px)), box.length_x);
     __m256d dy = _mm256_setzero_pd();
-    if constexpr (Dim == 3) dy = min_image4(_mm256_sub_pd(load4(i_at, py), load4(j_at, py)), box.length_y);
-    const __m256d dz = _mm256_sub_pd(load4(i_at, pz), load4(j_at, pz));
+    if constexpr (Dim == 3) dy = min_image4(_mm256_sub_pd(rows.load(py), load4(j_at, py)), box.length_y);
+    const __m256d dz = _mm256_sub_pd(rows.load(pz), load4(j_at, pz));
     // Same operation order as the scalar scan: x*x + y*y + z*z, left to right.
     const __m256d d2 = _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)), _mm256_mul_pd(dz, dz));
     __m256d reach_sq = v_uniform_reach_sq;
     if (!uniform) {
-      const __m256d reach = _mm256_add_pd(load4(i_at, in.radius), load4(j_at, in.radius));
+      const __m256d reach = _mm256_add_pd(rows.load(in.radius), load4(j_at, in.radius));
       reach_sq = _mm256_mul_pd(reach, reach);
     }
     const unsigned live = (1u << lanes) - 1u;
