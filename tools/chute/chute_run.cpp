@@ -443,8 +443,7 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
   s.steady_at_step = steady_at_;
   s.steps_per_second = steps_per_second_;
   const auto& p = sim_->particles();
-  for (std::size_t i = 0; i < p.size(); ++i)
-    if (p.frozen[i]) s.base_top = std::max(s.base_top, p.pos_z[i] + p.radius[i]);
+  s.base_top = std::max(s.base_top, frozen_base_top(p));  // the summary's base top is never below 0
   if (averager_.complete()) {
     const Profiles profiles = averager_.result();
     const ProfileColumn& phi = profiles.column("phi");

@@ -31,19 +31,24 @@ inline constexpr double k_base_layer_width = 2.0;  // d
 inline constexpr double k_bulk_above_base = 4.0, k_bulk_below_top = 6.0;  // d
 inline constexpr double k_min_bulk_thickness = 2.0;  // d: a thinner bulk's mean is mostly noise
 
+// The highest point of the frozen base: max over its particles of z + r (lowest() without a base).
+template <int Dim>
+double frozen_base_top(const ParticleColumns<Dim>& p) {
+  double top = std::numeric_limits<double>::lowest();
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (p.frozen[i]) top = std::max(top, p.pos_z[i] + p.radius[i]);
+  return top;
+}
+
 // `area`: the base's area (3D) or length (2D), as in the slice layout.
 template <int Dim>
 LayerPacking layer_packing(const ParticleColumns<Dim>& p, double area) {
   const std::size_t n = p.size();
-  double base_top = std::numeric_limits<double>::lowest();
+  const double base_top = frozen_base_top(p);
   std::vector<double> tops;
   tops.reserve(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    if (p.frozen[i])
-      base_top = std::max(base_top, p.pos_z[i] + p.radius[i]);
-    else
-      tops.push_back(p.pos_z[i] + p.radius[i]);
-  }
+  for (std::size_t i = 0; i < n; ++i)
+    if (!p.frozen[i]) tops.push_back(p.pos_z[i] + p.radius[i]);
   LayerPacking out;
   if (tops.empty() || base_top == std::numeric_limits<double>::lowest()) return out;
   const auto high = tops.begin() + static_cast<std::ptrdiff_t>((tops.size() - 1) * 99 / 100);

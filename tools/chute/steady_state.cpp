@@ -42,6 +42,11 @@ bool trendless(const std::vector<SteadyStateDetector::Window>& windows, std::siz
   return std::abs(slope) <= 2.0 * slope_error;
 }
 
+// The kinetic energy rose from window a to window b by more than twice their combined error.
+bool energy_rose(const SteadyStateDetector::Window& a, const SteadyStateDetector::Window& b) {
+  return b.energy - a.energy > 2.0 * std::hypot(a.energy_error, b.energy_error);
+}
+
 }  // namespace
 
 const char* flow_state_name(FlowState s) {
@@ -116,7 +121,7 @@ FlowState SteadyStateDetector::judge() const {
       const Window& a = windows_[w - 1];
       const Window& b = windows_[w];
       const double rise = b.energy - a.energy;
-      rising = rise > 2.0 * std::hypot(a.energy_error, b.energy_error) && rise >= previous_rise;
+      rising = energy_rose(a, b) && rise >= previous_rise;
       previous_rise = rise;
     }
     if (rising && std::sqrt(2.0 * windows_[k - 1].energy) > max_speed_) return FlowState::accelerating;
@@ -138,10 +143,8 @@ FlowState SteadyStateDetector::judge() const {
 bool SteadyStateDetector::lifted_off() const {
   const std::size_t k = windows_.size();
   if (k < k_lift_off_rises + 1) return false;
-  for (std::size_t w = k - k_lift_off_rises; w < k; ++w) {
-    const Window &a = windows_[w - 1], &b = windows_[w];
-    if (!(b.energy - a.energy > 2.0 * std::hypot(a.energy_error, b.energy_error))) return false;
-  }
+  for (std::size_t w = k - k_lift_off_rises; w < k; ++w)
+    if (!energy_rose(windows_[w - 1], windows_[w])) return false;
   const Window& last = windows_.back();
   if (!std::isfinite(last.base_phi) || !std::isfinite(last.bulk_phi)) return false;
   auto below = [&](double reference, double reference_error, double fraction) {
