@@ -108,6 +108,7 @@ class Plan:
     order: list                      # Unit or Chain, in the plan's order
     path: Path
     max_steps: dict | None = None    # per scene, for fresh runs (a unit's own sets override it)
+    flow_frame: bool = False         # run.flow_frame for every run, fresh or resumed
 
     def units(self) -> list:
         out = []
@@ -178,9 +179,11 @@ def read_plan(path: Path) -> Plan:
         if isinstance(item, Chain) and item.source not in names:
             raise UsageError(f"{path}: chain {item.name}: from {item.source!r} is not a run of the plan")
     every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
+    if not isinstance(head.get("flow_frame", False), bool):
+        raise UsageError(f"{path}: study.flow_frame must be true or false")
     return Plan(int(head.get("slots", 2)), int(head.get("threads", 1)), int(head.get("nice", 19)),
                 {"3d": int(every.get("3d", 200000)), "2d": int(every.get("2d", 200000))}, order, path,
-                {k: int(v) for k, v in longest.items()})
+                {k: int(v) for k, v in longest.items()}, head.get("flow_frame", False))
 
 
 # --- what each run's directory says
@@ -610,7 +613,7 @@ def write_json_atomically(path: Path, value) -> None:
 def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute: str) -> list:
     here = live_dir(unit, live)
     rel = os.path.relpath(here, REPO)
-    threads = ["--set", f"run.threads={plan.threads}"]
+    threads = ["--set", f"run.threads={plan.threads}", "--set", f"run.flow_frame={str(plan.flow_frame).lower()}"]
     every = ["--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
     if (here / "checkpoint.bin").exists():
         return [chute, "resume", f"{rel}/checkpoint.bin"] + threads + every

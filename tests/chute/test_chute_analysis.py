@@ -502,6 +502,7 @@ def test_plan_and_its_chute_commands():
         root = Path(tmp)
         plan_path = root / "plan.toml"
         plan_path.write_text("""[study]
+flow_frame = true
 max_steps = { 3d = 30000000, 2d = 100000000 }
 checkpoint_every = { 3d = 50000, 2d = 70000 }
 
@@ -526,6 +527,7 @@ sets = ["run.max_steps=4000"]
         assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
         text = " ".join(first)
         assert "run.tilt=22" in text and "output.checkpoint_every=70000" in text and "run.threads=1" in text
+        assert "run.flow_frame=true" in text
         # The plan's max_steps first, the run's own sets last (the driver takes the last value).
         assert text.index("run.max_steps=100000000") < text.index("scene.seed=2"), text
         step = " ".join(study_state.chute_command(plan, units[1], "flat", live, "chute"))
@@ -533,7 +535,8 @@ sets = ["run.max_steps=4000"]
         assert step.index("run.max_steps=100000000") < step.index("run.max_steps=4000")
         (live / "flat").mkdir(parents=True)
         (live / "flat" / "checkpoint.bin").write_bytes(b"")
-        assert study_state.chute_command(plan, units[0], None, live, "chute")[1] == "resume"
+        resumed = study_state.chute_command(plan, units[0], None, live, "chute")
+        assert resumed[1] == "resume" and "run.flow_frame=true" in resumed, resumed
         for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
                           "unique"),

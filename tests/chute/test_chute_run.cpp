@@ -102,7 +102,9 @@ TEST_CASE("a resume may lengthen the run but not change its physics") {
   ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=5000", "run.average_steps=0"}))->run(no_stop);
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.tilt=30"}),
                        doctest::Contains("'run.tilt' cannot change in a resumed run"), std::invalid_argument);
-  auto longer = ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=6000"});
+  // Where the pair table is rebuilt may change too: the contacts of every step are the same.
+  auto longer = ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=6000", "run.flow_frame=true"});
+  CHECK(longer->simulation().settings().neighbors.flow_frame);
   const RunSummary s = longer->run(no_stop);
   CHECK(s.steps == 6000);
 }

@@ -202,8 +202,8 @@ KeyDeclaration count_key(const char* table, const char* name, Get get, std::int6
 }
 
 template <class Get>
-KeyDeclaration flag_key(const char* table, const char* name, Get get) {
-  return {{table, name, false}, [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c)); },
+KeyDeclaration flag_key(const char* table, const char* name, Get get, Resume resume = Resume::fixed) {
+  return {{table, name, resume == Resume::may_change}, [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c)); },
           [=](const ChuteConfig& c) { return std::string(get(c) ? "true" : "false"); }};
 }
 
@@ -302,7 +302,8 @@ const std::vector<KeyDeclaration>& declarations() {
     k.push_back(count_key("run", "average_steps", [](auto& c) -> auto& { return c.run.average_steps; }, 0, k_max_count));
     k.push_back(real_key("run", "max_speed", [](auto& c) -> auto& { return c.run.max_speed; }, 0.0, 1e6, true));
     k.push_back(count_key("run", "threads", [](auto& c) -> auto& { return c.run.threads; }, 0, 4096, Resume::may_change));
-    k.push_back(flag_key("run", "flow_frame", [](auto& c) -> auto& { return c.run.flow_frame; }));
+    // Only when the pair table is rebuilt: the contacts of every step are the same either way.
+    k.push_back(flag_key("run", "flow_frame", [](auto& c) -> auto& { return c.run.flow_frame; }, Resume::may_change));
     // [measure]
     k.push_back(real_key("measure", "slice_width", [](auto& c) -> auto& { return c.measure.slice_width; }, 0.0, 1000.0, true));
     k.push_back(count_key("measure", "sample_every", [](auto& c) -> auto& { return c.measure.sample_every; }, 1, k_max_count));
