@@ -913,6 +913,50 @@ def drift_after(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, from_st
     return Drift(n, rel, err, abs(rel) > sigmas * err and abs(rel) > tolerance)
 
 
+@dataclass(frozen=True)
+class Relaxation:
+    """A developing run's approach to steady state, from an exponential fit of its last window
+    means: mean(t) = asymptote - amplitude exp(-(t - t_last) / tau)."""
+
+    windows: int
+    asymptote: Measured
+    tau: Measured            # steps
+    steps_to_settle: float   # from the last window's end until successive windows agree (estimate)
+
+
+def relaxation(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, windows: int = 8,
+               sigmas: float = 3.0) -> Relaxation | None:
+    """Fits the last `windows` window means (at least 5) to an exponential approach and estimates
+    the steps until the fitted change from one window to the next falls below `sigmas` times the
+    combined block error of two windows (the detector's first steady rule), plus the two windows
+    that rule needs to see three agreeing means. None where no approach is measured: too few
+    windows, a fit that fails, or a time constant beyond four times the fitted span (a trend with
+    no measured curvature, for which any asymptote is a guess)."""
+    ends, means, errors = (np.asarray(a, float)[-windows:] for a in (ends, means, errors))
+    n = len(ends)
+    if n < 5:
+        return None
+    width = float(np.median(np.diff(ends)))
+    span = float(ends[-1] - ends[0])
+    t = ends - ends[-1]
+    rise = float(means[-1] - means[0])
+    model = lambda x, asymptote, amplitude, tau: asymptote - amplitude * np.exp(-x / tau)  # noqa: E731
+    try:
+        fit = weighted_fit(model, t, means, np.maximum(errors, 1e-12 * np.abs(means).max()),
+                           [means[-1] + 0.5 * rise, 0.5 * rise + math.copysign(1e-9, rise), span],
+                           ("asymptote", "amplitude", "tau"), bounds=([-np.inf, -np.inf, 0.05 * width],
+                                                                      [np.inf, np.inf, 4 * span]))
+    except (RuntimeError, ValueError):
+        return None
+    asymptote, amplitude, tau = (float(v) for v in fit.values)
+    if "tau" in fit.at_bounds or not all(math.isfinite(v) for v in (asymptote, amplitude, tau)):
+        return None
+    tolerance = sigmas * math.sqrt(2.0) * float(errors[-1])
+    step_now = abs(amplitude) * (1.0 - math.exp(-width / tau))  # the fitted change over the next window
+    settle = 0.0 if step_now <= tolerance or tolerance <= 0 else tau * math.log(step_now / tolerance)
+    return Relaxation(n, fit["asymptote"], fit["tau"], settle + 2 * width)
+
+
 def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: np.ndarray,
              dilation: float = 0.05, below_bulk: float = 0.06) -> tuple[bool, str]:
     """The paper's theta_max criterion, read from the samples of a run: the layer next to the base

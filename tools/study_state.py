@@ -27,7 +27,7 @@ import subprocess
 import sys
 import time
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -204,6 +204,8 @@ class RunState:
     ke_per_particle: float = math.nan
     pid: int | None = None
     note: str = ""
+    window_steps: int = 0
+    windows: list = field(default_factory=list)  # the detector's windows: KE/N, error, flux, error
 
 
 def live_dir(unit: Unit, live: Path) -> Path:
@@ -289,6 +291,7 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
         pass
     s.max_steps = int(config.get("run", {}).get("max_steps", 0))
     s.average_steps = int(config.get("run", {}).get("average_steps", 0))
+    s.window_steps = int(config.get("run", {}).get("window_steps", 0))
     s.status = meta.get("status", "unknown")
     s.flow_state = summary.get("flow_state", "")
     s.steps = int(summary.get("steps") or 0)
@@ -302,6 +305,7 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
             s.steady_at = s.steady_at or int(extra.get("steady_at_step", 0))
             s.flow_state = s.flow_state if s.status == "finished" else extra.get("detector_state", s.flow_state)
             s.ke_per_particle = float(extra.get("last_window_ke", math.nan))
+            s.windows = extra.get("window_means", [])
         except (OSError, ValueError, json.JSONDecodeError):
             pass
     if s.where == "live":
@@ -417,13 +421,37 @@ def all_states(plan: Plan, live: Path, study: Path) -> dict:
 # --- status
 
 
+def settling_estimate(s: RunState) -> tuple[float, str] | None:
+    """Steps from the run's last detector window until it should be steady, by an exponential fit
+    of the last window means of KE/N and of flux (chute_analysis.relaxation; the slower of the
+    two), with the fitted asymptotes. None without enough windows or a measured approach."""
+    rows = np.asarray(s.windows, float).reshape(-1, 4)
+    if s.window_steps <= 0 or len(rows) < 5:
+        return None
+    ends = s.window_steps * np.arange(1, len(rows) + 1, dtype=float)
+    fits = {name: ca.relaxation(ends, rows[:, k], rows[:, k + 1]) for name, k in (("KE/N", 0), ("flux", 2))}
+    if any(f is None for f in fits.values()):
+        return None
+    # The windows run from the run's first step; the last one closed at most a window ago.
+    since_last = s.steps - len(rows) * s.window_steps
+    steps = max(f.steps_to_settle for f in fits.values()) - (since_last if 0 <= since_last < s.window_steps else 0)
+    text = ", ".join(f"{name} -> {f.asymptote.value:.4g} +- {f.asymptote.error:.2g}, tau {f.tau.value:.2g} steps"
+                     for name, f in fits.items())
+    return max(steps, 0.0), text
+
+
 def remaining_text(s: RunState) -> str:
     if s.status == "finished":
         return "0"
     if s.phase == "averaging" and s.steady_at:
         return f"{max(0, s.steady_at + s.average_steps - s.steps):,} (averaging)"
     if s.max_steps:
-        return f"<= {max(0, s.max_steps - s.steps):,} (to max_steps; steady then +{s.average_steps:,} averaged)"
+        bound = f"<= {max(0, s.max_steps - s.steps):,} (to max_steps; steady then +{s.average_steps:,} averaged)"
+        estimate = settling_estimate(s) if s.phase in ("", "developing") else None
+        if estimate is None:
+            return bound
+        steps, text = estimate
+        return f"about {steps:.2g} to steady by a relaxation fit ({text}), then +{s.average_steps:,}; {bound}"
     return "?"
 
 
@@ -576,7 +604,8 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     info = {"step": c.step, "phase": c.phase, "steady_at_step": c.steady_at_step,
             "averaging_from_step": c.averaging_from_step, "detector_state": c.detector_state,
             "windows": len(c.windows), "last_window_ke": float(c.windows[-1, 0]) if len(c.windows) else math.nan,
-            "last_window_flux": float(c.windows[-1, 2]) if len(c.windows) else math.nan}
+            "last_window_flux": float(c.windows[-1, 2]) if len(c.windows) else math.nan,
+            "window_means": [[float(v) for v in row] for row in c.windows]}
     try:
         previous = json.loads((directory / "study.json").read_text())
         info.update({k: previous[k] for k in ("judged_state", "judged_at_step") if k in previous})

@@ -706,6 +706,33 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
     (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "summary": summary}))
 
 
+def test_relaxation_recovers_a_known_approach():
+    # Window means of mean(t) = 100 - 60 exp(-t / 3e6), windows of 5e5 steps, block errors 0.2 and
+    # noise of that size: the fit over the last 8 windows finds the asymptote and the time constant,
+    # and the fitted window-to-window change reaches 3 sqrt(2) 0.2 when the analytic one does.
+    rng = np.random.default_rng(7)
+    width, tau, amplitude, err = 5e5, 3e6, 60.0, 0.2
+    ends = width * np.arange(1, 13)
+    means = 100.0 - amplitude * np.exp(-ends / tau) + rng.normal(0.0, err, ends.size)
+    r = ca.relaxation(ends, means, np.full(ends.size, err))
+    assert r is not None and r.windows == 8
+    assert abs(r.asymptote.value - 100.0) < 3 * r.asymptote.error and r.asymptote.error < 2.0, r
+    assert abs(r.tau.value - tau) < 3 * r.tau.error and r.tau.error < 0.3 * tau, r
+    tolerance = 3 * math.sqrt(2) * err
+    settles = tau * math.log(amplitude * (1 - math.exp(-width / tau)) / tolerance)  # from t = 0
+    analytic = settles - ends[-1] + 2 * width
+    assert abs(r.steps_to_settle - analytic) < 0.25 * analytic, (r.steps_to_settle, analytic)
+    # A straight rise has no measured approach: no estimate rather than a guess.
+    assert ca.relaxation(ends, 10.0 + 2.0 * ends / width, np.full(ends.size, err)) is None
+    assert ca.relaxation(ends[:4], means[:4], np.full(4, err)) is None  # too few windows
+    # The status line gives it for a developing run, from the detector's windows in study.json.
+    s = study_state.RunState(study_state.Unit("r", "3d", 24.0, [], ""), steps=int(ends[-1]) + 100000,
+                             phase="developing", max_steps=30000000, average_steps=2000000, window_steps=int(width))
+    s.windows = [[m, err, 5 * m, 5 * err] for m in means]
+    text = study_state.remaining_text(s)
+    assert text.startswith("about ") and "relaxation fit (KE/N -> " in text and "<= " in text, text
+
+
 def test_flow_state_of_a_run_that_drifted_after_steady():
     # The driver's own detector saw the flow drift again by the end of the run it judged steady
     # (flow_state developing, steady_at_step set): the label is revoked, not kept.
