@@ -7,6 +7,10 @@ option(DEM_SANITIZE "Address and undefined-behaviour sanitizers" OFF)
 option(DEM_WERROR "Treat warnings as errors" OFF)
 option(DEM_BUILD_TESTS "Build the doctest suites" ON)
 option(DEM_BUILD_BENCH "Build the Google Benchmark suites" ON)
+# Profile-guided optimisation (tools/build_pgo.sh runs both stages): "generate" builds
+# instrumented binaries that record into <build>/pgo-profile, "use" builds from that record.
+set(DEM_PGO "" CACHE STRING "Profile-guided optimisation stage: empty, generate or use")
+set_property(CACHE DEM_PGO PROPERTY STRINGS "" generate use)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -38,6 +42,18 @@ if(DEM_SANITIZE)
 endif()
 if(DEM_OPENMP)
   target_link_libraries(dem_options INTERFACE OpenMP::OpenMP_CXX)
+endif()
+set(DEM_PGO_DIR "${CMAKE_BINARY_DIR}/pgo-profile")
+if(DEM_PGO STREQUAL "generate")
+  # Atomic counters: the training runs use OpenMP threads.
+  target_compile_options(dem_options INTERFACE -fprofile-generate -fprofile-update=atomic -fprofile-dir=${DEM_PGO_DIR})
+  target_link_options(dem_options INTERFACE -fprofile-generate)
+elseif(DEM_PGO STREQUAL "use")
+  # Code the training did not run (2D laws, the Gear integrator, ...) is optimised as without PGO.
+  target_compile_options(dem_options INTERFACE -fprofile-use -fprofile-dir=${DEM_PGO_DIR} -fprofile-partial-training
+                                               -Wno-missing-profile)
+elseif(NOT DEM_PGO STREQUAL "")
+  message(FATAL_ERROR "DEM_PGO must be empty, generate or use, got '${DEM_PGO}'")
 endif()
 target_include_directories(dem_options INTERFACE ${PROJECT_SOURCE_DIR})
 

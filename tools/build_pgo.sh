@@ -1,0 +1,49 @@
+#!/usr/bin/env bash
+# A profile-guided build in build-pgo/ (or the directory given): an instrumented build of chute
+# and dem_lammps_run, a training run of the workloads users time (data.chute with both LAMMPS
+# laws when it is found, the paper's 3D Hertz cell from the study's committed 24-degree state; 1
+# and 2 threads), then the build from that profile, and a check that its trajectories keep every
+# bit (tests/regression/test_pinned_trajectories.cpp). About 8 minutes on 2 cores. The default
+# build (tools/build.sh) does not use it: docs/performance.md gives what it buys.
+set -euo pipefail
+repo="$(cd "$(dirname "$0")/.." && pwd)"
+dir="$(mkdir -p "${1:-$repo/build-pgo}" && cd "${1:-$repo/build-pgo}" && pwd)"
+launcher=()
+if command -v ccache >/dev/null; then
+  export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$repo}"
+  launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+fi
+configure() { cmake -S "$repo" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DDEM_PGO="$1" "${launcher[@]}" >/dev/null; }
+
+echo "build_pgo: instrumented build in $dir"
+configure generate
+rm -rf "$dir/pgo-profile"
+cmake --build "$dir" --parallel "$(nproc)" --target chute dem_lammps_run
+
+train="$(mktemp -d)"
+trap 'rm -rf "$train"' EXIT
+data="${DEM_CHUTE_DATA:-$repo/../shared/reference/lammps-chute/data.chute}"
+if [ -f "$data" ]; then
+  for law in hooke hertz; do
+    for threads in 1 2; do
+      echo "build_pgo: training on data.chute, $law, $threads thread(s)"
+      OMP_NUM_THREADS=$threads "$dir/tools/dem_lammps_run" --data "$data" --law "$law" --steps 400 --flow-frame >/dev/null
+    done
+  done
+else
+  echo "build_pgo: no data.chute at $data (set DEM_CHUTE_DATA): training without it"
+fi
+xz -dc "$repo/study/runs/3d-24/checkpoint.bin.xz" > "$train/flowing-3d.bin"
+for threads in 1 2; do
+  echo "build_pgo: training on the paper's 3D cell (flowing, 24 degrees), $threads thread(s)"
+  "$dir/tools/chute/chute" run "$repo/examples/paper-3d-hertz.toml" --set 'scene.start="checkpoint"' \
+    --set "scene.checkpoint=\"$train/flowing-3d.bin\"" --set run.tilt=24 --set 'run.mode="fixed"' --set run.steps=3000 \
+    --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
+    --set "output.directory=\"$train/run-3d-$threads\"" >/dev/null
+done
+
+echo "build_pgo: optimised build from the profile"
+configure use
+cmake --build "$dir" --parallel "$(nproc)" --target chute dem_lammps_run test_pinned_trajectories
+ctest --test-dir "$dir" -R 'test_pinned_trajectories_t1' --output-on-failure
+echo "build_pgo: done: $dir/tools/chute/chute, $dir/tools/dem_lammps_run"
