@@ -13,13 +13,13 @@
 
 #include <cmath>
 #include <cstdint>
-#include <numbers>
 #include <string>
 #include <vector>
 
 #include "kernel/contact_probe.hpp"
 #include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
+#include "tools/chute/particle_volume.hpp"
 
 namespace dem {
 
@@ -55,12 +55,6 @@ struct Profiles {
   // The ratio of two profiles' sums over the slices in [z_lo, z_hi], formed block by block.
   BulkValue bulk_ratio(const std::string& numerator, const std::string& denominator, double z_lo, double z_hi) const;
 };
-
-// The volume of a sphere (Dim 3) or the area of a disk (Dim 2) of radius r.
-template <int Dim>
-constexpr double particle_volume(double r) {
-  return Dim == 3 ? 4.0 / 3.0 * std::numbers::pi * r * r * r : std::numbers::pi * r * r;
-}
 
 // Fraction of a sphere (Dim 3) or disk (Dim 2) of radius r centred at height zc that lies in [a, b).
 template <int Dim>

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "soa/particle_columns.hpp"
+#include "tools/chute/particle_volume.hpp"
 
 namespace dem {
 
@@ -34,7 +35,7 @@ StateLimits chute_state_limits(const ParticleColumns<Dim>& p, double base_area, 
       bottom = std::min(bottom, p.pos_z[i] - r);
       top = std::max(top, p.pos_z[i] + r);
     } else {
-      volume += Dim == 3 ? 4.0 / 3.0 * M_PI * r * r * r : M_PI * r * r;
+      volume += particle_volume<Dim>(r);
     }
   }
   if (std::isfinite(bottom)) {
