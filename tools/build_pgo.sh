@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # A profile-guided build in build-pgo/ (or the directory given): an instrumented build of chute
 # and dem_lammps_run, a training run of the workloads users time (data.chute with both LAMMPS
-# laws when it is found, the paper's 3D Hertz cell from the study's committed 24-degree state; 1
-# and 2 threads), then the build from that profile, and a check that its trajectories keep every
-# bit (tests/regression/test_pinned_trajectories.cpp). About 8 minutes on 2 cores. The default
-# build (tools/build.sh) does not use it: docs/performance.md gives what it buys.
+# laws, the paper's 3D Hertz cell started from the study's committed 24-degree state; 1 and 2
+# threads), then the build from that profile, and a check that its trajectories keep every bit at
+# 1 and 2 threads (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining,
+# and with it where GCC may fuse a multiply and an add). The default build (tools/build.sh) does
+# not use it: docs/performance.md gives what it buys.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 dir="$(mkdir -p "${1:-$repo/build-pgo}" && cd "${1:-$repo/build-pgo}" && pwd)"
@@ -12,6 +13,12 @@ launcher=()
 if command -v ccache >/dev/null; then
   export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$repo}"
   launcher=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache)
+fi
+# The pinned trajectories are of data.chute, at the path the test reads.
+data="$repo/../shared/reference/lammps-chute/data.chute"
+if [ ! -f "$data" ]; then
+  echo "build_pgo: no data.chute at $data: it trains the build and checks its bits" >&2
+  exit 1
 fi
 configure() { cmake -S "$repo" -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=Release -DDEM_PGO="$1" "${launcher[@]}" >/dev/null; }
 
@@ -22,17 +29,12 @@ cmake --build "$dir" --parallel "$(nproc)" --target chute dem_lammps_run
 
 train="$(mktemp -d)"
 trap 'rm -rf "$train"' EXIT
-data="${DEM_CHUTE_DATA:-$repo/../shared/reference/lammps-chute/data.chute}"
-if [ -f "$data" ]; then
-  for law in hooke hertz; do
-    for threads in 1 2; do
-      echo "build_pgo: training on data.chute, $law, $threads thread(s)"
-      OMP_NUM_THREADS=$threads "$dir/tools/dem_lammps_run" --data "$data" --law "$law" --steps 400 --flow-frame >/dev/null
-    done
+for law in hooke hertz; do
+  for threads in 1 2; do
+    echo "build_pgo: training on data.chute, $law, $threads thread(s)"
+    OMP_NUM_THREADS=$threads "$dir/tools/dem_lammps_run" --data "$data" --law "$law" --steps 400 --flow-frame >/dev/null
   done
-else
-  echo "build_pgo: no data.chute at $data (set DEM_CHUTE_DATA): training without it"
-fi
+done
 xz -dc "$repo/study/runs/3d-24/checkpoint.bin.xz" > "$train/flowing-3d.bin"
 for threads in 1 2; do
   echo "build_pgo: training on the paper's 3D cell (flowing, 24 degrees), $threads thread(s)"
@@ -45,5 +47,14 @@ done
 echo "build_pgo: optimised build from the profile"
 configure use
 cmake --build "$dir" --parallel "$(nproc)" --target chute dem_lammps_run test_pinned_trajectories
-ctest --test-dir "$dir" -R 'test_pinned_trajectories_t1' --output-on-failure
+for threads in 1 2; do
+  echo "build_pgo: the pinned trajectories at $threads thread(s)"
+  log="$train/pinned-$threads.log"
+  OMP_NUM_THREADS=$threads "$dir/tests/regression/test_pinned_trajectories" >"$log" 2>&1 || { cat "$log"; exit 1; }
+  if grep -qE 'skipped|nothing pinned' "$log"; then
+    cat "$log"
+    echo "build_pgo: the bits were not checked (above)" >&2
+    exit 1
+  fi
+done
 echo "build_pgo: done: $dir/tools/chute/chute, $dir/tools/dem_lammps_run"

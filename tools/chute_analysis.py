@@ -926,12 +926,13 @@ class Relaxation:
 
 def relaxation(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, windows: int = 8,
                sigmas: float = 3.0) -> Relaxation | None:
-    """Fits the last `windows` window means (at least 5) to an exponential approach and estimates
-    the steps until the fitted change from one window to the next falls below `sigmas` times the
-    combined block error of two windows (the detector's first steady rule), plus the two windows
-    that rule needs to see three agreeing means. None where no approach is measured: too few
-    windows, a fit that fails, or a time constant beyond four times the fitted span (a trend with
-    no measured curvature, for which any asymptote is a guess)."""
+    """Fits the last `windows` window means (at least 5) to an exponential approach, rising or
+    falling, and estimates the steps until the fitted change from one window to the next falls
+    below the detector's first steady rule's allowance (`sigmas` times the combined block error of
+    two windows, or 0.1 % of the mean), plus the two windows that rule needs to see three agreeing
+    means. None where no approach is measured: too few windows, a fit that fails, block errors
+    that are not positive, or a time constant beyond four times the fitted span or known to worse
+    than half its value (a trend with no measured curvature, for which any asymptote is a guess)."""
     ends, means, errors = (np.asarray(a, float)[-windows:] for a in (ends, means, errors))
     n = len(ends)
     if n < 5:
@@ -949,11 +950,12 @@ def relaxation(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, windows:
     except (RuntimeError, ValueError):
         return None
     asymptote, amplitude, tau = (float(v) for v in fit.values)
-    if "tau" in fit.at_bounds or not all(math.isfinite(v) for v in (asymptote, amplitude, tau)):
+    if ("tau" in fit.at_bounds or not all(math.isfinite(v) for v in (asymptote, amplitude, tau))
+            or not fit["tau"].error <= 0.5 * tau or not float(errors[-1]) > 0):
         return None
-    tolerance = sigmas * math.sqrt(2.0) * float(errors[-1])
+    tolerance = max(sigmas * math.sqrt(2.0) * float(errors[-1]), 1e-3 * abs(asymptote))
     step_now = abs(amplitude) * (1.0 - math.exp(-width / tau))  # the fitted change over the next window
-    settle = 0.0 if step_now <= tolerance or tolerance <= 0 else tau * math.log(step_now / tolerance)
+    settle = 0.0 if step_now <= tolerance else tau * math.log(step_now / tolerance)
     return Relaxation(n, fit["asymptote"], fit["tau"], settle + 2 * width)
 
 

@@ -2,7 +2,7 @@
 # Installs what the project needs from Debian's archive (idempotent; root or sudo).
 set -euo pipefail
 packages=(build-essential cmake ninja-build libeigen3-dev doctest-dev libbenchmark-dev libbenchmark-tools
-          libcli11-dev libtomlplusplus-dev nlohmann-json3-dev zlib1g-dev python3 python3-matplotlib python3-scipy lammps openmpi-bin)
+          libcli11-dev libtomlplusplus-dev nlohmann-json3-dev zlib1g-dev python3 python3-matplotlib python3-scipy xz-utils lammps openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

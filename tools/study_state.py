@@ -425,16 +425,19 @@ def settling_estimate(s: RunState) -> tuple[float, str] | None:
     """Steps from the run's last detector window until it should be steady, by an exponential fit
     of the last window means of KE/N and of flux (chute_analysis.relaxation; the slower of the
     two), with the fitted asymptotes. None without enough windows or a measured approach."""
-    rows = np.asarray(s.windows, float).reshape(-1, 4)
+    try:
+        rows = np.asarray(s.windows, float).reshape(-1, 4)
+    except ValueError:  # a study.json that is not what record() writes
+        return None
     if s.window_steps <= 0 or len(rows) < 5:
         return None
     ends = s.window_steps * np.arange(1, len(rows) + 1, dtype=float)
     fits = {name: ca.relaxation(ends, rows[:, k], rows[:, k + 1]) for name, k in (("KE/N", 0), ("flux", 2))}
     if any(f is None for f in fits.values()):
         return None
-    # The windows run from the run's first step; the last one closed at most a window ago.
-    since_last = s.steps - len(rows) * s.window_steps
-    steps = max(f.steps_to_settle for f in fits.values()) - (since_last if 0 <= since_last < s.window_steps else 0)
+    # The windows run from the run's first step (a chain step counts from 0 too); the estimate
+    # counts from the last window's end.
+    steps = max(f.steps_to_settle for f in fits.values()) - max(0, s.steps - int(ends[-1]))
     text = ", ".join(f"{name} -> {f.asymptote.value:.4g} +- {f.asymptote.error:.2g}, tau {f.tau.value:.2g} steps"
                      for name, f in fits.items())
     return max(steps, 0.0), text

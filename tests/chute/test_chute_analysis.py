@@ -722,8 +722,14 @@ def test_relaxation_recovers_a_known_approach():
     settles = tau * math.log(amplitude * (1 - math.exp(-width / tau)) / tolerance)  # from t = 0
     analytic = settles - ends[-1] + 2 * width
     assert abs(r.steps_to_settle - analytic) < 0.25 * analytic, (r.steps_to_settle, analytic)
-    # A straight rise has no measured approach: no estimate rather than a guess.
+    # A falling approach (a lowered tilt slowing down) is found as well.
+    falling = ca.relaxation(ends, 2 * 100.0 - means, np.full(ends.size, err))
+    assert falling is not None and abs(falling.asymptote.value - 100.0) < 3 * falling.asymptote.error, falling
+    # A straight rise has no measured approach, with noise or without: no estimate rather than a guess.
     assert ca.relaxation(ends, 10.0 + 2.0 * ends / width, np.full(ends.size, err)) is None
+    line = 10.0 + 2.0 * ends / width + rng.normal(0.0, err, ends.size)
+    assert ca.relaxation(ends, line, np.full(ends.size, err)) is None
+    assert ca.relaxation(ends, means, np.zeros(ends.size)) is None  # no block errors to judge by
     assert ca.relaxation(ends[:4], means[:4], np.full(4, err)) is None  # too few windows
     # The status line gives it for a developing run, from the detector's windows in study.json.
     s = study_state.RunState(study_state.Unit("r", "3d", 24.0, [], ""), steps=int(ends[-1]) + 100000,

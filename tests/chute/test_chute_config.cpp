@@ -187,7 +187,7 @@ TEST_CASE("docs/chute.md documents exactly the declared keys, table by table, an
   CHECK(written == declared);
 }
 
-TEST_CASE("a resume may change how long it runs, how and where it writes, and nothing else") {
+TEST_CASE("a resume may change how long it runs, how it rebuilds its pair table, where it writes, and nothing else") {
   CHECK_NOTHROW(check_resume_overrides({"run.steps=30000", "run.max_steps=100", "run.threads=1", "run.flow_frame=true",
                                         "output.directory=x",
                                         "output.snapshot_every=100", "output.snapshot_formats=[\"vtu\"]"}));

@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "soa/particle_columns.hpp"
+#include "tools/chute/particle_volume.hpp"
 #include "tools/chute/slice_profiles.hpp"
 
 namespace dem {
