@@ -51,7 +51,8 @@ for threads in 1 2; do
   echo "build_pgo: the pinned trajectories at $threads thread(s)"
   log="$train/pinned-$threads.log"
   OMP_NUM_THREADS=$threads "$dir/tests/regression/test_pinned_trajectories" >"$log" 2>&1 || { cat "$log"; exit 1; }
-  if grep -qE 'skipped|nothing pinned' "$log"; then
+  # The test's own messages when it checks nothing (not doctest's "0 skipped" summary).
+  if grep -qE 'data.chute not found at .*: skipped|nothing pinned' "$log"; then
     cat "$log"
     echo "build_pgo: the bits were not checked (above)" >&2
     exit 1
