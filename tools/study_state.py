@@ -459,8 +459,9 @@ def remaining_text(s: RunState) -> str:
 
 
 # One run on one core at the paper's size, two runs at once on an otherwise idle 2-core host, as
-# docs/results.md gives them (3D measured so; 2D from one run on one core).
-REFERENCE_RATE = {"3d": 1000, "2d": 1200}
+# docs/results.md gives them (3D measured so, with the flow-frame rebuild test and the
+# profile-guided build; 2D from one run on one core).
+REFERENCE_RATE = {"3d": 2000, "2d": 1200}
 
 
 def unit_max_steps(plan: Plan, unit: Unit) -> int:
