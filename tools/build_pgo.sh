@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # A profile-guided build in build-pgo/ (or the directory given): an instrumented build of chute
 # and dem_lammps_run, a training run of the workloads users time (data.chute with both LAMMPS
-# laws, the paper's 3D Hertz cell started from the study's committed 24-degree state; 1 and 2
-# threads), then the build from that profile, and a check that its trajectories keep every bit at
+# laws, the paper's 3D Hertz cell started from the study's committed 22-degree state, the lowering
+# chain's source, which `study.py save` always keeps; 1 and 2 threads), then the build from that profile, and a check that its trajectories keep every bit at
 # 1 and 2 threads (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining,
 # and with it where GCC may fuse a multiply and an add). The default build (tools/build.sh) does
 # not use it: docs/performance.md gives what it buys.
@@ -35,11 +35,11 @@ for law in hooke hertz; do
     OMP_NUM_THREADS=$threads "$dir/tools/dem_lammps_run" --data "$data" --law "$law" --steps 400 --flow-frame >/dev/null
   done
 done
-xz -dc "$repo/study/runs/3d-24/checkpoint.bin.xz" > "$train/flowing-3d.bin"
+xz -dc "$repo/study/runs/3d-22/checkpoint.bin.xz" > "$train/flowing-3d.bin"
 for threads in 1 2; do
-  echo "build_pgo: training on the paper's 3D cell (flowing, 24 degrees), $threads thread(s)"
+  echo "build_pgo: training on the paper's 3D cell (flowing, 22 degrees), $threads thread(s)"
   "$dir/tools/chute/chute" run "$repo/examples/paper-3d-hertz.toml" --set 'scene.start="checkpoint"' \
-    --set "scene.checkpoint=\"$train/flowing-3d.bin\"" --set run.tilt=24 --set 'run.mode="fixed"' --set run.steps=3000 \
+    --set "scene.checkpoint=\"$train/flowing-3d.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
     --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
     --set "output.directory=\"$train/run-3d-$threads\"" >/dev/null
 done
