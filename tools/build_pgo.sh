@@ -2,10 +2,11 @@
 # A profile-guided build in build-pgo/ (or the directory given): an instrumented build of chute
 # and dem_lammps_run, a training run of the workloads users time (data.chute with both LAMMPS
 # laws, the paper's 3D Hertz cell started from the study's committed 22-degree state, the lowering
-# chain's source, which `study.py save` always keeps; 1 and 2 threads), then the build from that profile, and a check that its trajectories keep every bit at
-# 1 and 2 threads (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining,
-# and with it where GCC may fuse a multiply and an add). The default build (tools/build.sh) does
-# not use it: docs/performance.md gives what it buys.
+# chain's source, which `study.py save` always keeps; 1 and 2 threads), then the build from that
+# profile, and a check that its trajectories keep every bit at 1 and 2 threads
+# (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining, and with it where
+# GCC may fuse a multiply and an add). The default build (tools/build.sh) does not use it:
+# docs/performance.md gives what it buys.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 dir="$(mkdir -p "${1:-$repo/build-pgo}" && cd "${1:-$repo/build-pgo}" && pwd)"

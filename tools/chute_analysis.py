@@ -935,7 +935,7 @@ def relaxation(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, windows:
     than half its value (a trend with no measured curvature, for which any asymptote is a guess)."""
     ends, means, errors = (np.asarray(a, float)[-windows:] for a in (ends, means, errors))
     n = len(ends)
-    if n < 5:
+    if n < 5 or not float(errors[-1]) > 0:
         return None
     width = float(np.median(np.diff(ends)))
     span = float(ends[-1] - ends[0])
@@ -951,7 +951,7 @@ def relaxation(ends: np.ndarray, means: np.ndarray, errors: np.ndarray, windows:
         return None
     asymptote, amplitude, tau = (float(v) for v in fit.values)
     if ("tau" in fit.at_bounds or not all(math.isfinite(v) for v in (asymptote, amplitude, tau))
-            or not fit["tau"].error <= 0.5 * tau or not float(errors[-1]) > 0):
+            or not fit["tau"].error <= 0.5 * tau):
         return None
     tolerance = max(sigmas * math.sqrt(2.0) * float(errors[-1]), 1e-3 * abs(asymptote))
     step_now = abs(amplitude) * (1.0 - math.exp(-width / tau))  # the fitted change over the next window

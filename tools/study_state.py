@@ -646,12 +646,13 @@ def write_json_atomically(path: Path, value) -> None:
 def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute: str) -> list:
     here = live_dir(unit, live)
     rel = os.path.relpath(here, REPO)
-    threads = ["--set", f"run.threads={plan.threads}", "--set", f"run.flow_frame={str(plan.flow_frame).lower()}"]
-    every = ["--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
+    # What the plan sets for every run, fresh or resumed (a resume accepts each of these).
+    every_run = ["--set", f"run.threads={plan.threads}", "--set", f"run.flow_frame={str(plan.flow_frame).lower()}",
+                 "--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
     if (here / "checkpoint.bin").exists():
-        return [chute, "resume", f"{rel}/checkpoint.bin"] + threads + every
+        return [chute, "resume", f"{rel}/checkpoint.bin"] + every_run
     command = [chute, "run", os.path.relpath(EXAMPLES[unit.scene], REPO), "--set", f"run.tilt={unit.tilt:g}",
-               "--set", f"output.directory={rel}"] + threads + every
+               "--set", f"output.directory={rel}"] + every_run
     if plan.max_steps and unit.scene in plan.max_steps:
         command += ["--set", f"run.max_steps={plan.max_steps[unit.scene]}"]
     if source is not None:
