@@ -7,9 +7,9 @@
 // summation order, new arithmetic) says so in its commit and replaces the table below by the one
 // this test prints.
 //
-// The bits depend on the instruction set the kernel was compiled for (the AVX-512 lanes, the AVX2
-// lanes and the scalar loop may fuse multiplies and adds differently), so the values are keyed by it; a build for
-// an instruction set without recorded values says so and checks nothing but thread invariance.
+// The bits depend on the arithmetic the kernel was compiled for (the lanes and the scalar loop may
+// fuse multiplies and adds differently), so the values are keyed by it; a build without recorded
+// values says so and checks nothing but thread invariance.
 #include <doctest/doctest.h>
 
 #include <cinttypes>
@@ -36,12 +36,11 @@ std::string data_chute() {
   return (std::filesystem::path(DEM_SOURCE_DIR) / ".." / "shared" / "reference" / "lammps-chute" / "data.chute").string();
 }
 
-// The instruction set the force loop was compiled for.
+// The arithmetic the force loop was compiled for. The AVX-512 and the AVX2 lanes run the same law
+// code on the same operations, one contact per lane, and give the same bits: one key, "lanes".
 const char* instruction_set() {
-#if defined(DEM_SIMD_DOUBLE8)
-  return "avx512";
-#elif defined(DEM_SIMD_DOUBLE4)
-  return "avx2";
+#if defined(DEM_SIMD_DOUBLE8) || defined(DEM_SIMD_DOUBLE4)
+  return "lanes";
 #elif defined(__FMA__)
   return "scalar-fma";
 #else
@@ -57,15 +56,15 @@ struct Pinned {
   std::uint64_t hash;
 };
 
-// The table this test prints, from a build of the named instruction set.
+// The table this test prints, from a build of the named arithmetic (lanes: AVX2 and AVX-512 hosts).
 constexpr Pinned k_pinned[] = {
-    {"avx2", "lammps-chute-hooke", false, "", 0xaf44ed50f51283f6ULL},
-    {"avx2", "lammps-chute-hooke", true, "", 0xe88c1de026663251ULL},
-    {"avx2", "lammps-chute-hertz", false, "", 0x5e3cb5589265c53fULL},
-    {"avx2", "lammps-chute-hertz", true, "", 0x60a7f0d9f9130b4bULL},
-    {"avx2", "lammps-chute-hertz", false, "gear3", 0x45f5426e8f74ab8bULL},
-    {"avx2", "lammps-chute-hooke", true, "gather", 0xe88c1de026663251ULL},
-    {"avx2", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
+    {"lanes", "lammps-chute-hooke", false, "", 0xaf44ed50f51283f6ULL},
+    {"lanes", "lammps-chute-hooke", true, "", 0xe88c1de026663251ULL},
+    {"lanes", "lammps-chute-hertz", false, "", 0x5e3cb5589265c53fULL},
+    {"lanes", "lammps-chute-hertz", true, "", 0x60a7f0d9f9130b4bULL},
+    {"lanes", "lammps-chute-hertz", false, "gear3", 0x45f5426e8f74ab8bULL},
+    {"lanes", "lammps-chute-hooke", true, "gather", 0xe88c1de026663251ULL},
+    {"lanes", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
 };
 
 std::uint64_t data_chute_hash(const char* law, bool flow_frame, const std::string& variant, std::uint64_t steps) {
