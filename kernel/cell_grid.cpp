@@ -27,7 +27,11 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
   const double layers_needed = std::floor((z_hi - z_lo) / cutoff) + 1.0;
   const double layer_cap = 2.0 * static_cast<double>(n) / (static_cast<double>(nx) * ny) + 3.0;
   const int nz = static_cast<int>(std::min(layers_needed, layer_cap));
-  const bool reshaped = nx != nx_ || ny != ny_ || nz != nz_;
+  const CellOrder order = requested_ != CellOrder::automatic ? requested_
+                          : nx * ny <= k_layer_cells          ? CellOrder::layers
+                                                              : CellOrder::columns;
+  const bool reshaped = nx != nx_ || ny != ny_ || nz != nz_ || order != order_;
+  order_ = order;
   // Strip width: about k_strip_cells cells across a strip (at least 3 rows, at most all of y), so
   // that three columns' worth of neighbours (x-1..x+1) stay within the L2 cache during the sweep.
   constexpr int k_strip_cells = 768;
@@ -64,7 +68,7 @@ bool CellGrid<Dim>::build(const ParticleColumns<Dim>& p, const PeriodicBox& box,
 
 template <int Dim>
 void CellGrid<Dim>::rank_cells() {
-  if (order_ == CellOrder::columns) {
+  if (order_ != CellOrder::morton) {
     rank_of_cell_.clear();
     cell_of_rank_.clear();
     return;
@@ -75,11 +79,7 @@ void CellGrid<Dim>::rank_cells() {
     for (int y = 0; y < ny_; ++y)
       for (int x = 0; x < nx_; ++x) {
         const std::uint32_t linear = static_cast<std::uint32_t>((z * ny_ + y) * nx_ + x);
-        std::uint64_t code = 0;
-        if (order_ == CellOrder::morton)
-          code = Dim == 3 ? morton_encode_3(x, y, z) : morton_encode_2(x, z);
-        else
-          code = (static_cast<std::uint64_t>(x) * ny_ + y) * nz_ + z;
+        const std::uint64_t code = Dim == 3 ? morton_encode_3(x, y, z) : morton_encode_2(x, z);
         code_and_cell[linear] = {code, linear};
       }
   std::sort(code_and_cell.begin(), code_and_cell.end());

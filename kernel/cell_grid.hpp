@@ -1,14 +1,23 @@
 // Cell list over the periodic box, with cells numbered along a space-filling order.
 //
-// Two orders (CellOrder): `morton`, the Z-order curve; and `columns`: each vertical column of cells
+// The orders (CellOrder): `morton`, the Z-order curve; `columns`: each vertical column of cells
 // consecutive (z fastest), the columns in strips of a few rows of y, x slowest within a strip, the
-// strips one after the other. Chute scenes are thin slabs (tens of cells in z, many in x and y): in
-// column order the three cells (x, y, z-1..z+1) are one contiguous slot range, and a column's
-// neighbours lie within about two strip-widths of columns in slot order, so the force loop's
-// working set is a few strips' columns whatever the box's width; the Z-order curve puts a share of
-// neighbours half the system away. A strip holds k_strip_cells cells across (width times nz), or
-// all of y when the box is narrower: data.chute (18 columns in y) is one strip.
-// Column order is the faster of the two on data.chute and its replicas (docs/performance.md).
+// strips one after the other; `layers`: each horizontal layer of cells consecutive (z slowest, x
+// fastest). Chute scenes are thin slabs (tens of cells in z, many in x and y): in column order
+// the three cells (x, y, z-1..z+1) are one contiguous slot range, and a column's neighbours lie
+// within about two strip-widths of columns in slot order, so the force loop's working set is a
+// few strips' columns whatever the box's width; the Z-order curve puts a share of neighbours half
+// the system away. A strip holds k_strip_cells cells across (width times nz), or all of y when the
+// box is narrower: data.chute (18 columns in y) is one strip.
+// Threads take contiguous ranges of slots (chunk_plan.hpp), and the particles near where two
+// ranges meet are shared: their data crosses between the cores at every step. In column order
+// two threads meet at two vertical planes (the cut and the x wrap); in layer order at one
+// horizontal plane, z being open: on the paper's 3D cell (18.6 d x 9.3 d, 40 d deep) a quarter
+// of the shared area. A layer's neighbours lie a layer of cells away in slot order, so layers
+// keep the working set small only while a layer is: `automatic` (the default) takes layer order
+// when a layer has at most k_layer_cells cells (data.chute and the paper's cells), else column
+// order. The choice depends on the box and the cutoff only, never on the thread count, so the
+// bits are those of one thread for any thread count (docs/performance.md has what it buys).
 //
 // Cells are at least `cutoff` wide, so two particles closer than cutoff sit in the same or in
 // adjacent cells. x (and y in 3D) wrap; z is open: the grid spans [z_min, z_max] of the particles
@@ -33,12 +42,15 @@ struct CellCoord {
   int x, y, z;
 };
 
-enum class CellOrder { columns, morton };
+enum class CellOrder { automatic, columns, layers, morton };
+
+// automatic: layer order up to this many cells per layer (about a strip's worth), else column order.
+constexpr int k_layer_cells = 768;
 
 template <int Dim>
 class CellGrid {
  public:
-  explicit CellGrid(CellOrder order = CellOrder::columns) : order_(order) {}
+  explicit CellGrid(CellOrder order = CellOrder::automatic) : requested_(order), order_(order) {}
 
   // Returns false (and leaves the grid empty) if the periodic box is narrower than three cells in a
   // periodic direction, where a 3-wide stencil would visit a cell twice.
@@ -52,10 +64,12 @@ class CellGrid {
     c.z = c.z < 0 ? 0 : (c.z >= nz_ ? nz_ - 1 : c.z);
     return c;
   }
-  // Column order is arithmetic; only the Morton order keeps rank tables.
+  // Column and layer order are arithmetic (a layer-order rank is the linear cell index); only the
+  // Morton order keeps rank tables.
   std::uint32_t rank_of(const CellCoord& c) const {
     if (order_ == CellOrder::columns) return column_rank(c.x, c.y) * static_cast<std::uint32_t>(nz_) + c.z;
-    return rank_of_cell_[(c.z * ny_ + c.y) * nx_ + c.x];
+    const std::uint32_t linear = static_cast<std::uint32_t>((c.z * ny_ + c.y) * nx_ + c.x);
+    return order_ == CellOrder::layers ? linear : rank_of_cell_[linear];
   }
   CellCoord coord_of_rank(std::uint32_t r) const {
     if (order_ == CellOrder::columns) {
@@ -63,7 +77,7 @@ class CellGrid {
       column_coord(r / static_cast<std::uint32_t>(nz_), c.x, c.y);
       return c;
     }
-    const int linear = static_cast<int>(cell_of_rank_[r]);
+    const int linear = static_cast<int>(order_ == CellOrder::layers ? r : cell_of_rank_[r]);
     return {linear % nx_, (linear / nx_) % ny_, linear / (nx_ * ny_)};
   }
   // Column order: the rank of column (x, y) among all columns: strips of strip_width() rows of y
@@ -90,6 +104,7 @@ class CellGrid {
     std::vector<ParticleIndex>().swap(cell_particles_);
   }
 
+  // The order in use since the last build (automatic resolved by the box's shape).
   CellOrder order() const { return order_; }
   int nx() const { return nx_; }
   int ny() const { return ny_; }
@@ -105,7 +120,7 @@ class CellGrid {
  private:
   void rank_cells();
 
-  CellOrder order_;
+  CellOrder requested_, order_;
   int nx_ = 0, ny_ = 1, nz_ = 0;
   int strip_ = 1;  // column order: rows of y per strip
   double inv_cell_x_ = 0.0, inv_cell_y_ = 0.0, inv_cell_z_ = 0.0, z_min_ = 0.0;

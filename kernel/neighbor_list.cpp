@@ -266,7 +266,7 @@ void NeighborList<Dim>::rows_of_cells(const ParticleColumns<Dim>& p, const Perio
     if (column_order)
       forward_ranges_by_column(r, box, near);
     else
-      forward_ranges_by_morton(r, box, near);
+      forward_ranges_by_rank(r, box, near);
     rows_of_cell(p, r, near, out, used, counts);
   }
   out.resize(used);
@@ -294,9 +294,9 @@ void NeighborList<Dim>::forward_ranges_by_column(std::uint32_t r, const Periodic
   }
 }
 
-// Morton order: the 27 cells around, each looked up by rank.
+// Morton and layer order: the 27 cells around, each looked up by rank.
 template <int Dim>
-void NeighborList<Dim>::forward_ranges_by_morton(std::uint32_t r, const PeriodicBox& box, ForwardRanges& near) const {
+void NeighborList<Dim>::forward_ranges_by_rank(std::uint32_t r, const PeriodicBox& box, ForwardRanges& near) const {
   const auto& start = grid_.cell_start();
   const CellCoord c = grid_.coord_of_rank(r);
   for (int dx = -1; dx <= 1; ++dx) {

@@ -25,7 +25,7 @@ namespace dem {
 struct NeighborSettings {
   double skin = 0.1;          // in units of d; LAMMPS's chute benchmark uses 0.1
   int reorder_every = 1;      // reorder slots along the cell order every this many rebuilds; 0 = never
-  CellOrder cell_order = CellOrder::columns;
+  CellOrder cell_order = CellOrder::automatic;  // cell_grid.hpp
   // Measure displacements in the frame of the mean flow u(z) (measured at each build): the same
   // pairs stay valid for as long as relative motion allows, not absolute motion. On data.chute
   // (surface at 15 d/tau over a base at rest) builds are several times rarer. Same physics; the
@@ -105,7 +105,7 @@ class NeighborList {
   int neighbour_columns(std::uint32_t column, const PeriodicBox& box, NeighbourColumn* out) const;
   struct ForwardRanges;  // neighbor_list.cpp
   void forward_ranges_by_column(std::uint32_t cell, const PeriodicBox& box, ForwardRanges& near) const;
-  void forward_ranges_by_morton(std::uint32_t cell, const PeriodicBox& box, ForwardRanges& near) const;
+  void forward_ranges_by_rank(std::uint32_t cell, const PeriodicBox& box, ForwardRanges& near) const;
   void rows_of_cell(const ParticleColumns<Dim>& p, std::uint32_t cell, const ForwardRanges& near,
                     std::vector<ParticleIndex>& out, std::size_t& used, std::uint32_t* counts) const;
   template <class EmitRange>

@@ -29,6 +29,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <exception>
+#include <map>
 #include <string>
 #include <type_traits>
 
@@ -60,6 +61,7 @@ struct Options {
   bool flow_frame = false;
   bool even_split = false;
   int reorder_every = dem::NeighborSettings{}.reorder_every;
+  dem::CellOrder cell_order = dem::NeighborSettings{}.cell_order;
   int frozen_type = 2;
   std::uint64_t thermo = 100;
   std::string dump_first, dump_last;
@@ -109,6 +111,7 @@ int run(const Options& o) {
   s.neighbors.skin = o.skin;
   s.neighbors.flow_frame = o.flow_frame;
   s.neighbors.reorder_every = o.reorder_every;
+  s.neighbors.cell_order = o.cell_order;
   // The guards check every thermo interval (they change no bit of the trajectory).
   s.guard.check_finite = true;
   s.guard.overlap_limit = o.overlap_guard;
@@ -202,6 +205,12 @@ int main(int argc, char** argv) {
                "(the same results either way)");
   app.add_option("--reorder-every", o.reorder_every, "reorder slots along the cell order every this many neighbour builds (0: never)")
       ->check(CLI::NonNegativeNumber);
+  const std::map<std::string, dem::CellOrder> orders{{"automatic", dem::CellOrder::automatic},
+                                                     {"columns", dem::CellOrder::columns},
+                                                     {"layers", dem::CellOrder::layers},
+                                                     {"morton", dem::CellOrder::morton}};
+  app.add_option("--cell-order", o.cell_order, "slot order of the cells (kernel/cell_grid.hpp; default automatic)")
+      ->transform(CLI::CheckedTransformer(orders));
   app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");
   app.add_option("--thermo", o.thermo, "thermo output every this many steps")->check(CLI::PositiveNumber);
   app.add_option("--dump-first", o.dump_first, "dump custom file of the state and forces after setup (step 0)");

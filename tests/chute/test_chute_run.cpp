@@ -103,8 +103,10 @@ TEST_CASE("a resume may lengthen the run but not change its physics") {
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.tilt=30"}),
                        doctest::Contains("'run.tilt' cannot change in a resumed run"), std::invalid_argument);
   // Where the pair table is rebuilt may change too: the contacts of every step are the same.
-  auto longer = ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=6000", "run.flow_frame=true"});
+  auto longer = ChuteRun<2>::resume(dir / "checkpoint.bin",
+                                    {"run.steps=6000", "run.flow_frame=true", "run.cell_order=\"columns\""});
   CHECK(longer->simulation().settings().neighbors.flow_frame);
+  CHECK(longer->simulation().settings().neighbors.cell_order == CellOrder::columns);
   const RunSummary s = longer->run(no_stop);
   CHECK(s.steps == 6000);
 }

@@ -58,12 +58,12 @@ struct Pinned {
 
 // The table this test prints, from a build of the named arithmetic (lanes: AVX2 and AVX-512 hosts).
 constexpr Pinned k_pinned[] = {
-    {"lanes", "lammps-chute-hooke", false, "", 0xaf44ed50f51283f6ULL},
-    {"lanes", "lammps-chute-hooke", true, "", 0xe88c1de026663251ULL},
-    {"lanes", "lammps-chute-hertz", false, "", 0x5e3cb5589265c53fULL},
-    {"lanes", "lammps-chute-hertz", true, "", 0x60a7f0d9f9130b4bULL},
-    {"lanes", "lammps-chute-hertz", false, "gear3", 0x45f5426e8f74ab8bULL},
-    {"lanes", "lammps-chute-hooke", true, "gather", 0xe88c1de026663251ULL},
+    {"lanes", "lammps-chute-hooke", false, "", 0x6c3d9fb438557248ULL},
+    {"lanes", "lammps-chute-hooke", true, "", 0xbd96e6c540fbc75bULL},
+    {"lanes", "lammps-chute-hertz", false, "", 0x7ac12559aee5d0b6ULL},
+    {"lanes", "lammps-chute-hertz", true, "", 0x02610785a1c11d0dULL},
+    {"lanes", "lammps-chute-hertz", false, "gear3", 0x37dddc6df2cf76e3ULL},
+    {"lanes", "lammps-chute-hooke", true, "gather", 0xbd96e6c540fbc75bULL},
     {"lanes", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
 };
 

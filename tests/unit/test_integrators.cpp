@@ -331,7 +331,7 @@ TEST_CASE("Gear: a simulation rebuilt from a sync point continues bitwise equal 
 TEST_CASE("Gear: the derivative columns follow the particles through reorders") {
   // The same run with a reorder at every build and with none: the slots differ, the physics not.
   // Were the columns left behind, particles would swap accelerations at the first reorder.
-  for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
+  for (CellOrder order : {CellOrder::columns, CellOrder::layers, CellOrder::morton}) {
     SimulationSettings reordered = packing_settings(contact_preset("3d-hertz"), 1e-4, k_gear, 1);
     reordered.neighbors.cell_order = order;
     const SimulationSettings kept = packing_settings(contact_preset("3d-hertz"), 1e-4, k_gear, 0);

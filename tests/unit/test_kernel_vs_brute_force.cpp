@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <utility>
 
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
@@ -52,9 +53,9 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
                    std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
   constexpr int dim = T::value;
   for (const ContactModel& model : {contact_preset("3d-hertz"), contact_preset("2d-linear"), lammps_damped_hertz()}) {
-    for (bool poly : {false, true}) {
-      Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::scatter,
-                                               poly ? CellOrder::morton : CellOrder::columns);
+    for (const auto& [poly, order] : {std::pair{false, CellOrder::columns}, std::pair{false, CellOrder::layers},
+                                      std::pair{true, CellOrder::morton}}) {
+      Simulation<dim> sim = dense_packing<dim>(model, 1, poly, ForceAccumulation::scatter, order);
       CHECK(sim.neighbors().uses_grid());
       CHECK(kernel_vs_reference_difference(sim) < 1e-12);
       sim.run(300);
@@ -62,7 +63,7 @@ TEST_CASE_TEMPLATE("kernel forces equal the brute-force reference before and aft
       CHECK(sim.neighbors().reorders() >= 1);  // permutations actually applied (none when already in order)
       CHECK(sim.neighbors().lost_history() == 0);
       const double diff = kernel_vs_reference_difference(sim);
-      MESSAGE(model.describe() << " poly " << poly << ": builds " << sim.neighbors().builds() << ", diff " << diff);
+      MESSAGE(model.describe() << " poly " << poly << " order " << static_cast<int>(order) << ": builds " << sim.neighbors().builds() << ", diff " << diff);
       CHECK(diff < 1e-12);
     }
   }
@@ -75,6 +76,7 @@ TEST_CASE("kernel forces equal the brute-force reference on a box wide enough fo
   s.contact = contact_preset("3d-hertz");
   s.body_force = BodyForce::chute(24.0);
   s.neighbors.skin = 0.1;
+  s.neighbors.cell_order = CellOrder::columns;  // automatic would take layers: 150 cells per layer
   Simulation<3> sim(jittered_lattice<3>(6, 34, 34, 0.97, 0.05, true, 11), PeriodicBox(6 * 0.97, 34 * 0.97), s);
   CHECK(kernel_vs_reference_difference(sim) < 1e-12);
   sim.run(200);
@@ -84,7 +86,7 @@ TEST_CASE("kernel forces equal the brute-force reference on a box wide enough fo
 }
 
 TEST_CASE("no touching pair is ever missing from the pair table") {
-  for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
+  for (CellOrder order : {CellOrder::columns, CellOrder::layers, CellOrder::morton}) {
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 3, false, ForceAccumulation::scatter, order);
     for (int step = 0; step < 400; ++step) {
       sim.run(1);
@@ -95,7 +97,7 @@ TEST_CASE("no touching pair is ever missing from the pair table") {
 }
 
 TEST_CASE("contact history survives a rebuild that reorders the slots exactly") {
-  for (CellOrder order : {CellOrder::columns, CellOrder::morton}) {
+  for (CellOrder order : {CellOrder::columns, CellOrder::layers, CellOrder::morton}) {
     Simulation<3> sim = dense_packing<3>(contact_preset("3d-hertz"), 1, true, ForceAccumulation::scatter, order);
     // Force rebuilds until one really permutes the slots (some particle changed cell since the
     // last build), then compare every touching contact's history before and after it.

@@ -154,6 +154,10 @@ const std::vector<std::pair<std::string, StartKind>> k_starts = {
 const std::vector<std::pair<std::string, RunMode>> k_modes = {{"fixed", RunMode::fixed}, {"steady", RunMode::steady}};
 const std::vector<std::pair<std::string, Integrator>> k_integrators = {
     {"velocity-verlet", Integrator::velocity_verlet}, {"gear3", Integrator::gear3}};
+const std::vector<std::pair<std::string, CellOrder>> k_cell_orders = {{"automatic", CellOrder::automatic},
+                                                                      {"columns", CellOrder::columns},
+                                                                      {"layers", CellOrder::layers},
+                                                                      {"morton", CellOrder::morton}};
 const std::vector<std::pair<std::string, ForceShape>> k_shapes = {{"linear", ForceShape::linear},
                                                                   {"hertz", ForceShape::hertz}};
 
@@ -215,8 +219,8 @@ KeyDeclaration text_key(const char* table, const char* name, Get get, Resume res
 
 template <class Get, class Enum>
 KeyDeclaration choice_key(const char* table, const char* name, Get get,
-                          const std::vector<std::pair<std::string, Enum>>& choices) {
-  return {{table, name, false}, [=](TableReader& t, ChuteConfig& c) { t.read_choice(name, get(c), choices); },
+                          const std::vector<std::pair<std::string, Enum>>& choices, Resume resume = Resume::fixed) {
+  return {{table, name, resume == Resume::may_change}, [=](TableReader& t, ChuteConfig& c) { t.read_choice(name, get(c), choices); },
           [=](const ChuteConfig& c) { return "\"" + name_of(get(c), choices) + "\""; }};
 }
 
@@ -304,6 +308,9 @@ const std::vector<KeyDeclaration>& declarations() {
     k.push_back(count_key("run", "threads", [](auto& c) -> auto& { return c.run.threads; }, 0, 4096, Resume::may_change));
     // Only when the pair table is rebuilt: the contacts of every step are the same either way.
     k.push_back(flag_key("run", "flow_frame", [](auto& c) -> auto& { return c.run.flow_frame; }, Resume::may_change));
+    // Read at every rebuild: a resume that changes it changes the slot order, so the summation order.
+    k.push_back(choice_key("run", "cell_order", [](auto& c) -> auto& { return c.run.cell_order; }, k_cell_orders,
+                           Resume::may_change));
     // [measure]
     k.push_back(real_key("measure", "slice_width", [](auto& c) -> auto& { return c.measure.slice_width; }, 0.0, 1000.0, true));
     k.push_back(count_key("measure", "sample_every", [](auto& c) -> auto& { return c.measure.sample_every; }, 1, k_max_count));

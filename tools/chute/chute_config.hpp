@@ -58,6 +58,7 @@ struct RunConfig {
   double max_speed = 50.0;                // steady: rms speed (sqrt(g d)) above which rising energy means "accelerating"
   int threads = 0;                        // 0: OpenMP's default
   bool flow_frame = false;                // neighbour rebuild test in the mean flow's frame (kernel/primitives/flow_profile.hpp)
+  CellOrder cell_order = CellOrder::automatic;  // slot order of the cells (kernel/cell_grid.hpp)
 };
 
 struct MeasureConfig {

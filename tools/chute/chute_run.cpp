@@ -38,6 +38,7 @@ SimulationSettings settings_for(const ChuteConfig& c) {
   s.allow_unstable_dt = c.run.allow_unstable_dt;
   s.integrator = c.run.integrator;
   s.neighbors.flow_frame = c.run.flow_frame;
+  s.neighbors.cell_order = c.run.cell_order;
   // The kernel's own guard checks every sample interval, inside the run, so that a bad state is
   // caught within sample_every steps of where it began.
   s.guard.check_finite = true;
