@@ -66,11 +66,10 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
 [[gnu::always_inline]] inline void law_on_hits(const PairLoopColumns& in, std::size_t block, const TouchingBlock& hits,
                                                const HistoryPool& pool, const Law& law, double dt, Store& store) {
 #ifdef DEM_CONTACT_LANES
-  // Every 3D contact takes the lanes (a short last group runs with idle lanes), so a contact's
+  // Every contact takes the lanes (a short last group runs with idle lanes), so a contact's
   // result never depends on where a thread's chunk begins: gather mode stays thread-count
-  // independent. 2D contacts take the four-lane form (with eight lanes, half would be idle in the
-  // small 2D scenes' last groups for nothing measured).
-  constexpr bool k_lanes = Dim == 3 || ContactLanes::k_width == 4;
+  // independent.
+  constexpr bool k_lanes = true;
 #else
   constexpr bool k_lanes = false;
 #endif

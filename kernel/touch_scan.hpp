@@ -3,8 +3,8 @@
 // For each pair: minimum-image separation and the test |r12| < R_i + R_j. The touching ones are
 // appended (slot in block, r12, |r12|^2) without a branch; a pair that does not touch now loses
 // its history handle (so if it touches again it starts from u_t = 0). On AVX-512 machines eight
-// 3D pairs go at once (touch_scan_lanes8.hpp), on AVX2 machines four (touch_scan_lanes4.hpp, 2D
-// too), the last group of a block with idle lanes; elsewhere the scalar loop here does the same
+// pairs go at once (touch_scan_lanes8.hpp), on AVX2 machines four (touch_scan_lanes4.hpp), in 3D
+// and 2D, the last group of a block with idle lanes; elsewhere the scalar loop here does the same
 // operations in the same order.
 //
 // Per pair: reads pair_i, pair_j (8 B), positions (48 B, and radii unless all are equal; mostly
@@ -63,7 +63,7 @@ template <int Dim, bool ResetHistory, bool Prefetch = false>
 inline void scan_touching(const PairLoopColumns& in, const PeriodicBox& box, std::vector<std::uint32_t>& free_handles,
                           std::size_t begin, std::size_t end, TouchingBlock& out, LeadingEdgePrefetch* edge = nullptr) {
 #if defined(DEM_SIMD_DOUBLE8)
-  if constexpr (Dim == 3) return scan_touching_lanes8<ResetHistory, Prefetch>(in, box, free_handles, begin, end, out, edge);
+  return scan_touching_lanes8<Dim, ResetHistory, Prefetch>(in, box, free_handles, begin, end, out, edge);
 #elif defined(DEM_SIMD_DOUBLE4)
   return scan_touching_lanes4<Dim, ResetHistory, Prefetch>(in, box, free_handles, begin, end, out, edge);
 #endif

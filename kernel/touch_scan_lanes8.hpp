@@ -1,6 +1,7 @@
 // The touch scan (touch_scan.hpp) eight pairs at a time on AVX-512: the partners' positions by
 // eight loads each (load8), the rows' through a window of their slots, and the hits stored by
-// compress. 3D only. The same operations in the same order as the scalar scan.
+// compress. 2D disks skip the y column (dy = 0, as in the scalar scan). The same operations in the
+// same order as the scalar scan.
 #pragma once
 
 #include <cstddef>
@@ -38,7 +39,7 @@ namespace dem {
   if (stopped != 0) _mm256_mask_storeu_epi32(history + c, stopped, _mm256_set1_epi32(-1));
 }
 
-template <bool ResetHistory, bool Prefetch>
+template <int Dim, bool ResetHistory, bool Prefetch>
 inline void scan_touching_lanes8(const PairLoopColumns& in, const PeriodicBox& box,
                                  std::vector<std::uint32_t>& free_handles, std::size_t begin, std::size_t end,
                                  TouchingBlock& out, LeadingEdgePrefetch* edge) {
@@ -78,7 +79,8 @@ inline void scan_touching_lanes8(const PairLoopColumns& in, const PeriodicBox& b
     // x_i, y_i, z_i (the same doubles) instead of 24 loads (SlotWindow).
     const SlotWindow rows(i_at, static_cast<std::size_t>(__builtin_popcount(live)));
     const __m512d dx = min_image8(_mm512_sub_pd(rows.load(px), load8(j_at, px)), box.length_x);
-    const __m512d dy = min_image8(_mm512_sub_pd(rows.load(py), load8(j_at, py)), box.length_y);
+    __m512d dy = _mm512_setzero_pd();
+    if constexpr (Dim == 3) dy = min_image8(_mm512_sub_pd(rows.load(py), load8(j_at, py)), box.length_y);
     const __m512d dz = _mm512_sub_pd(rows.load(pz), load8(j_at, pz));
     // Same operation order as dot(): x*x + y*y + z*z, left to right.
     const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));

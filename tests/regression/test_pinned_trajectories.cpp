@@ -1,8 +1,9 @@
 // Pinned trajectories: the state hash (positions, velocities, spins, forces and contact history,
 // by id: kernel/state_hash.hpp) after 1000 steps of data.chute, Hooke and Hertz, with the rebuild
-// test in the lab and in the flow frame (and Hertz under Gear, Hooke in gather mode), and after the first 4000 steps of the README's quick
-// start (examples/quickstart.toml through the chute driver), equals a recorded value, at every
-// thread count. A change
+// test in the lab and in the flow frame (and Hertz under Gear, Hooke in gather mode), after the first 4000 steps of the README's quick
+// start (examples/quickstart.toml through the chute driver), and after 2000 steps of a dense 2D
+// layer of disks sliding down a 22-degree chute (the paper's 2D law), equals a recorded value, at
+// every thread count. A change
 // to the kernel that moves one bit of any trajectory fails here; a change that is meant to (a new
 // summation order, new arithmetic) says so in its commit and replaces the table below by the one
 // this test prints.
@@ -25,6 +26,7 @@
 #include "kernel/contact_lanes.hpp"
 #include "kernel/simulation.hpp"
 #include "kernel/state_hash.hpp"
+#include "scenes/packings.hpp"
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/chute_run.hpp"
 
@@ -50,7 +52,7 @@ const char* instruction_set() {
 
 struct Pinned {
   const char* isa;
-  const char* law;  // lammps-chute-hooke, lammps-chute-hertz, or quickstart
+  const char* law;  // lammps-chute-hooke, lammps-chute-hertz, quickstart or 2d-layer
   bool flow_frame;
   const char* variant;  // "" (velocity Verlet, scatter), "gear3", or "gather"
   std::uint64_t hash;
@@ -65,6 +67,7 @@ constexpr Pinned k_pinned[] = {
     {"lanes", "lammps-chute-hertz", false, "gear3", 0x37dddc6df2cf76e3ULL},
     {"lanes", "lammps-chute-hooke", true, "gather", 0xbd96e6c540fbc75bULL},
     {"lanes", "quickstart", false, "", 0xa733cf0bd0c2e73aULL},
+    {"lanes", "2d-layer", false, "", 0xccc62d1419d0a7ddULL},
 };
 
 std::uint64_t data_chute_hash(const char* law, bool flow_frame, const std::string& variant, std::uint64_t steps) {
@@ -97,8 +100,21 @@ std::uint64_t quickstart_hash() {
   return state_hash(run->simulation().particles(), run->simulation().contacts());
 }
 
+// 1200 disks, 60 wide and 20 deep on a frozen bottom row, 2000 steps of the paper's 2D law at 22
+// degrees: dense enough that most disks touch two or more others.
+std::uint64_t layer_2d_hash() {
+  SimulationSettings s;
+  s.contact = contact_preset("2d-linear");
+  s.body_force = BodyForce::chute(22.0);
+  s.dt = 1e-4;
+  Simulation<2> sim(scenes::jittered_lattice<2>(60, 1, 20, 0.97, 0.05, true, 17), PeriodicBox(60 * 0.97, 1.0), s);
+  sim.run(2000);
+  return state_hash(sim.particles(), sim.contacts());
+}
+
 std::uint64_t pinned_hash(const Pinned& pin) {
   if (std::string(pin.law) == "quickstart") return quickstart_hash();
+  if (std::string(pin.law) == "2d-layer") return layer_2d_hash();
   return data_chute_hash(pin.law, pin.flow_frame, pin.variant, 1000);
 }
 
