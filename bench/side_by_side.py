@@ -466,7 +466,10 @@ def side_by_side(args, case):
 
 
 def lammps_configuration(args, case):
-    best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene, case.law]) else ""
+    if args.sweep_first:
+        best = " (the fastest of this invocation's sweep)"
+    else:
+        best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene, case.law]) else ""
     processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
     return f"{args.lmp_version}, {processes}, newton {case.newton}, skin {case.lammps_skin:g}{best}"
 
@@ -536,7 +539,8 @@ def results_json(args, results):
 
 
 def lammps_sweep(args, cases):
-    """LAMMPS alone, newton on/off x each skin, rounds in rotating order; median loop seconds."""
+    """LAMMPS alone, newton on/off x each skin, rounds in rotating order; prints the median loop
+    seconds and returns the fastest (newton, skin) of each case's label."""
     configs = [(newton, skin) for newton in ("on", "off") for skin in args.sweep_skins]
     seconds = {(c, case.label): [] for c in configs for case in cases}
     for k in range(args.repeat):
@@ -567,7 +571,7 @@ def lammps_sweep(args, cases):
         write_json(args.json, {"lammps_version": args.lmp_version, "np": args.np, "steps": args.steps,
                                "host": host_context(), "seconds": {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)]
                                                                    for c in configs for label in labels}})
-    return 0
+    return best
 
 
 def report(args, results):
@@ -665,6 +669,9 @@ def main():
     parser.add_argument("--our-skin", type=float, help=f"our neighbour skin (default {IN_HOOKE_SKIN:g}, in.hooke's)")
     parser.add_argument("--lammps-sweep", action="store_true",
                         help="time LAMMPS alone at newton on/off x --sweep-skins and print the table")
+    parser.add_argument("--sweep-first", action="store_true",
+                        help="run the --lammps-sweep first, then compare against LAMMPS at each scene's and law's "
+                             "fastest configuration of that sweep (this host's best, measured in this invocation)")
     parser.add_argument("--sweep-skins", default="0.1,0.2,0.3")
     parser.add_argument("--json", help="also write the results as JSON to this file")
     parser.add_argument("--frame", choices=["flow", "lab"], default="flow",
@@ -700,6 +707,8 @@ def main():
     if not ((args.lammps_skin is None or args.lammps_skin > 0.0) and args.our_skin > 0.0
             and all(x > 0.0 for x in args.sweep_skins)):
         parser.error(f"skins must be positive (got LAMMPS {args.lammps_skin}, ours {args.our_skin}, sweep {args.sweep_skins})")
+    if args.sweep_first and (args.newton or args.lammps_skin or args.lammps_sweep):
+        parser.error("--sweep-first chooses LAMMPS's newton and skin itself: drop --newton, --lammps-skin, --lammps-sweep")
     if "chute" in scenes and not os.path.isfile(args.data):
         parser.error(f"data file {args.data} not found (pass --data)")
     if not args.lammps_sweep and not os.access(args.dem, os.X_OK):
@@ -717,8 +726,12 @@ def main():
         for case in cases:
             print(f"{case.label}: {case.data}")
         if args.lammps_sweep:
-            return lammps_sweep(args, cases)
+            lammps_sweep(args, cases)
+            return 0
+        best = lammps_sweep(args, cases) if args.sweep_first else {}
         for case in cases:
+            if case.label in best:
+                case.newton, case.lammps_skin = best[case.label]
             if args.newton:
                 case.newton = args.newton
             if args.lammps_skin:
