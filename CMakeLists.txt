@@ -52,6 +52,7 @@ elseif(DEM_PGO STREQUAL "use")
   # Code the training did not run (2D laws, the Gear integrator, ...) is optimised as without PGO.
   target_compile_options(dem_options INTERFACE -fprofile-use -fprofile-dir=${DEM_PGO_DIR} -fprofile-partial-training
                                                -Wno-missing-profile)
+  target_compile_definitions(dem_options INTERFACE DEM_PGO_USE=1)
 elseif(NOT DEM_PGO STREQUAL "")
   message(FATAL_ERROR "DEM_PGO must be empty, generate or use, got '${DEM_PGO}'")
 endif()

@@ -2,7 +2,8 @@
 # A profile-guided build in build-pgo/ (or the directory given): an instrumented build of chute
 # and dem_lammps_run, a training run of the workloads users time (data.chute with both LAMMPS
 # laws, the paper's 3D Hertz cell started from the study's committed 22-degree state, the lowering
-# chain's source, which `study.py save` always keeps; 1 and 2 threads), then the build from that
+# chain's source, which `study.py save` always keeps, and the 2D cell from the 2D chain's source;
+# 1 and 2 threads), then the build from that
 # profile, and a check that its trajectories keep every bit at 1 and 2 threads
 # (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining, and with it where
 # GCC may fuse a multiply and an add). The default build (tools/build.sh) does not use it:
@@ -43,6 +44,15 @@ for threads in 1 2; do
     --set "scene.checkpoint=\"$train/flowing-3d.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
     --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
     --set "output.directory=\"$train/run-3d-$threads\"" >/dev/null
+done
+
+xz -dc "$repo/study/runs/2d-22/checkpoint.bin.xz" > "$train/layer-2d.bin"
+for threads in 1 2; do
+  echo "build_pgo: training on the paper's 2D cell (22 degrees), $threads thread(s)"
+  "$dir/tools/chute/chute" run "$repo/examples/paper-2d-linear.toml" --set 'scene.start="checkpoint"' \
+    --set "scene.checkpoint=\"$train/layer-2d.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
+    --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
+    --set "output.directory=\"$train/run-2d-$threads\"" >/dev/null
 done
 
 echo "build_pgo: optimised build from the profile"
