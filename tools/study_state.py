@@ -459,9 +459,9 @@ def remaining_text(s: RunState) -> str:
 
 
 # One run on one core at the paper's size, two runs at once on an otherwise idle 2-core host, as
-# docs/results.md gives them (3D measured so, with the flow-frame rebuild test and the
-# profile-guided build; 2D from one run on one core).
-REFERENCE_RATE = {"3d": 2000, "2d": 1200}
+# docs/results.md gives them (the Zen 5 host, with the flow-frame rebuild test, the lanes in 2D
+# and the profile-guided build; the Zen 3 host made 2000 and 1200).
+REFERENCE_RATE = {"3d": 3000, "2d": 5000}
 
 
 def unit_max_steps(plan: Plan, unit: Unit) -> int:
