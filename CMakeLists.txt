@@ -49,7 +49,8 @@ if(DEM_PGO STREQUAL "generate")
   target_compile_options(dem_options INTERFACE -fprofile-generate -fprofile-update=atomic -fprofile-dir=${DEM_PGO_DIR})
   target_link_options(dem_options INTERFACE -fprofile-generate)
 elseif(DEM_PGO STREQUAL "use")
-  # Code the training did not run (2D laws, the Gear integrator, ...) is optimised as without PGO.
+  # Code the training did not run (the Gear integrator, the paper's Hertz law in 2D, ...) is
+  # optimised as without PGO.
   target_compile_options(dem_options INTERFACE -fprofile-use -fprofile-dir=${DEM_PGO_DIR} -fprofile-partial-training
                                                -Wno-missing-profile)
   target_compile_definitions(dem_options INTERFACE DEM_PGO_USE=1)

@@ -567,10 +567,10 @@ def lammps_sweep(args, cases):
             cells.append(f"{label} {statistics.median(ts):7.3f}{mark} [{', '.join(f'{t:.2f}' for t in ts)}]")
         print(f"  newton {c[0]:3s} skin {c[1]:<5g} " + "   ".join(cells))
     print("  * the fastest of each scene and law")
-    if args.json:
+    args.sweep_seconds = {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)] for c in configs for label in labels}
+    if args.json and args.lammps_sweep:
         write_json(args.json, {"lammps_version": args.lmp_version, "np": args.np, "steps": args.steps,
-                               "host": host_context(), "seconds": {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)]
-                                                                   for c in configs for label in labels}})
+                               "host": host_context(), "seconds": args.sweep_seconds})
     return best
 
 
@@ -741,7 +741,10 @@ def main():
         results = [side_by_side(args, case) for case in cases]
         ok = report(args, results)
         if args.json:
-            write_json(args.json, results_json(args, results))
+            out = results_json(args, results)
+            if args.sweep_first:
+                out["lammps_sweep_seconds"] = args.sweep_seconds
+            write_json(args.json, out)
     except Failure as e:
         print(f"side_by_side: {e}", file=sys.stderr)
         return 3

@@ -50,7 +50,9 @@ constexpr int k_layer_cells = 768;
 template <int Dim>
 class CellGrid {
  public:
-  explicit CellGrid(CellOrder order = CellOrder::automatic) : requested_(order), order_(order) {}
+  // Until the first build, automatic reads as column order (no rank tables needed).
+  explicit CellGrid(CellOrder order = CellOrder::automatic)
+      : requested_(order), order_(order == CellOrder::automatic ? CellOrder::columns : order) {}
 
   // Returns false (and leaves the grid empty) if the periodic box is narrower than three cells in a
   // periodic direction, where a 3-wide stencil would visit a cell twice.

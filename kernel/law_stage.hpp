@@ -1,7 +1,6 @@
 // Pass 2 of the force loop: the contact law on a block's touching pairs (pass 1, the touch scan,
-// found them: touch_scan.hpp). In 3D, eight contacts at a time on AVX-512 machines and four on
-// AVX2 ones (law_stage_lanes.hpp), and 2D contacts on AVX2 lanes too; otherwise one at a time
-// here. Either way each contact's new history and result go to `store(c, i, j, u_t, result)` in
+// found them: touch_scan.hpp). Eight contacts at a time on AVX-512 machines and four on AVX2
+// ones (law_stage_lanes.hpp), in 3D and 2D; otherwise one at a time here. Either way each contact's new history and result go to `store(c, i, j, u_t, result)` in
 // pair order.
 //
 // Per contact: reads velocities, spins, inverse masses and radii of i and j (up to 128 B, mostly
@@ -69,14 +68,10 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
   // Every contact takes the lanes (a short last group runs with idle lanes), so a contact's
   // result never depends on where a thread's chunk begins: gather mode stays thread-count
   // independent.
-  constexpr bool k_lanes = true;
+  law_on_hits_lanes<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
 #else
-  constexpr bool k_lanes = false;
+  law_on_hits_scalar<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
 #endif
-  if constexpr (k_lanes)
-    law_on_hits_lanes<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
-  else
-    law_on_hits_scalar<Dim, Law, UpdateHistory>(in, block, hits, pool, law, dt, store);
 }
 
 }  // namespace dem

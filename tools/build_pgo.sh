@@ -4,7 +4,7 @@
 # laws, the paper's 3D Hertz cell started from the study's committed 22-degree state, the lowering
 # chain's source, which `study.py save` always keeps, and the 2D cell from the 2D chain's source;
 # 1 and 2 threads), then the build from that
-# profile, and a check that its trajectories keep every bit at 1 and 2 threads
+# profile, and a check that its 3D trajectories keep every bit at 1 and 2 threads
 # (tests/regression/test_pinned_trajectories.cpp; the profile changes inlining, and with it where
 # GCC may fuse a multiply and an add). The default build (tools/build.sh) does not use it:
 # docs/performance.md gives what it buys.

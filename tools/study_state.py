@@ -906,6 +906,14 @@ def checkpoint_sources(plan: Plan) -> set:
     return names
 
 
+def run_status(run_dir: Path) -> str:
+    """The driver's status in a run directory's metadata.json ("" when unreadable)."""
+    try:
+        return json.loads((run_dir / "metadata.json").read_text()).get("status", "")
+    except (OSError, json.JSONDecodeError):
+        return ""
+
+
 def save(args) -> int:
     plan = read_plan(Path(args.plan))
     live, study = Path(args.runs).resolve(), Path(args.study).resolve()
@@ -920,8 +928,15 @@ def save(args) -> int:
             report.append(f"{unit.name}: checkpoint unreadable ({info['error']}); not saved")
             continue
         old = saved / "study.json"
-        if old.exists() and json.loads(old.read_text()).get("step", -1) > info.get("step", 0):
-            report.append(f"{unit.name}: the saved state (step {json.loads(old.read_text())['step']}) is newer; kept")
+        saved_step = json.loads(old.read_text()).get("step", -1) if old.exists() else -1
+        if saved_step > info.get("step", 0):
+            report.append(f"{unit.name}: the saved state (step {saved_step}) is newer; kept")
+            continue
+        # A state restored and not run on since is kept as saved (unless it has finished since):
+        # its live time series is the saved, thinned one, from which the windows and the hours
+        # would otherwise be computed again.
+        if saved_step == info.get("step", 0) and run_status(saved) == run_status(here):
+            report.append(f"{unit.name}: the saved state (step {saved_step}) is as new; kept")
             continue
         tmp = saved.with_name(saved.name + ".saving")
         if tmp.exists():

@@ -637,6 +637,13 @@ def test_save_and_restore_carry_a_run():
         assert len(windows) == 1 + 62 and windows[1].startswith("2000,"), windows[:2]
         # The live copy is now as new as the saved one: a second restore leaves it alone.
         assert study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
+        # Saved again from the restored copy (its series thinned), not having run on: the saved
+        # windows stay those of the full series.
+        restored_args = argparse.Namespace(plan=str(plan_path), runs=str(fresh), study=str(saved), all_checkpoints=False)
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            assert study_state.save(restored_args) == 0
+        assert "is as new; kept" in out.getvalue(), out.getvalue()
+        assert (kept / "windows.csv").read_text().splitlines() == windows
         # An older live state is moved aside, not lost, when the saved one is newer.
         older = checkpoint_bytes(3, 100000, lattice_columns(3), driver, 4.0, 4.0)
         (fresh / "r" / "checkpoint.bin").write_bytes(older)

@@ -160,7 +160,7 @@ TEST_CASE("on a short 2D chute run the stress per unit length carries the weight
   // Disks of mass 1 on a row base, 2d-linear law (Table I), about 10 layers. Averaged over
   // 200 000 steps (of 400 000), this scene's sigma_xz standard error was 5.1 % of the load in
   // the upper slices, and the resolution check above failed; over 400 000 (of 600 000) the
-  // slice above the base sat at the bound (sigma_xz error 4.4 % of the load against 4 %, with
+  // slice above the base sat at the bound (sigma_xz error 5.4 % of the load against 5 %, with
   // one trajectory's last bits), so the average is 600 000 steps.
   check_stress_balance<2>({{"scene.dimension=2", "scene.length_x=40", "scene.flowing=400",
                             "scene.loose_packing_fraction=0.5", "run.steps=800000", "run.average_steps=600000"},

@@ -10,7 +10,7 @@
 //
 // The bits depend on the arithmetic the kernel was compiled for (the lanes and the scalar loop may
 // fuse multiplies and adds differently), so the values are keyed by it; a build without recorded
-// values says so and checks nothing but thread invariance.
+// values says so and checks nothing.
 #include <doctest/doctest.h>
 
 #include <cinttypes>
@@ -121,14 +121,13 @@ std::uint64_t pinned_hash(const Pinned& pin) {
 }  // namespace
 
 TEST_CASE("data.chute trajectories after 1000 steps equal the recorded state hashes") {
-  if (!std::filesystem::exists(data_chute())) {
-    MESSAGE("data.chute not found at " << data_chute() << ": skipped");
-    return;
-  }
+  const bool have_data_chute = std::filesystem::exists(data_chute());
+  if (!have_data_chute) MESSAGE("data.chute not found at " << data_chute() << ": skipped");
   const std::string isa = instruction_set();
   bool recorded = false;
   for (const Pinned& pin : k_pinned) {
     if (isa != pin.isa) continue;
+    if (!have_data_chute && std::string(pin.law).starts_with("lammps-chute")) continue;
 #ifdef DEM_PGO_USE
     // The profile-guided build (tools/build_pgo.sh) fuses multiplies and adds elsewhere in the
     // paper's 2D law: its 2D trajectories differ from the default build's in the last bits.

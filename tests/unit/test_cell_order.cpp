@@ -63,7 +63,7 @@ TEST_CASE("layer ranks number every cell once, each layer consecutive; automatic
   CellGrid<3> narrow(CellOrder::automatic);
   REQUIRE(narrow.build(p, box, 1.1));
   CHECK(narrow.order() == CellOrder::layers);
-  // 30 x 30 cells per layer (900 > k_layer_cells): column order.
+  // 29 x 29 cells per layer (841 > k_layer_cells): column order.
   const ParticleColumns<3> wide_p = jittered_lattice<3>(34, 34, 4, 0.97, 0.05, true, 5);
   CellGrid<3> wide(CellOrder::automatic);
   REQUIRE(wide.build(wide_p, PeriodicBox(34 * 0.97, 34 * 0.97), 1.1));

@@ -76,7 +76,7 @@ TEST_CASE("kernel forces equal the brute-force reference on a box wide enough fo
   s.contact = contact_preset("3d-hertz");
   s.body_force = BodyForce::chute(24.0);
   s.neighbors.skin = 0.1;
-  s.neighbors.cell_order = CellOrder::columns;  // automatic would take layers: 150 cells per layer
+  s.neighbors.cell_order = CellOrder::columns;  // automatic would take layers: 5 x 29 cells per layer
   Simulation<3> sim(jittered_lattice<3>(6, 34, 34, 0.97, 0.05, true, 11), PeriodicBox(6 * 0.97, 34 * 0.97), s);
   CHECK(kernel_vs_reference_difference(sim) < 1e-12);
   sim.run(200);
