@@ -540,7 +540,7 @@ def results_json(args, results):
 
 def lammps_sweep(args, cases):
     """LAMMPS alone, newton on/off x each skin, rounds in rotating order; prints the median loop
-    seconds and returns the fastest (newton, skin) of each case's label."""
+    seconds and returns the fastest (newton, skin) of each case's label and every run's seconds."""
     configs = [(newton, skin) for newton in ("on", "off") for skin in args.sweep_skins]
     seconds = {(c, case.label): [] for c in configs for case in cases}
     for k in range(args.repeat):
@@ -567,11 +567,8 @@ def lammps_sweep(args, cases):
             cells.append(f"{label} {statistics.median(ts):7.3f}{mark} [{', '.join(f'{t:.2f}' for t in ts)}]")
         print(f"  newton {c[0]:3s} skin {c[1]:<5g} " + "   ".join(cells))
     print("  * the fastest of each scene and law")
-    args.sweep_seconds = {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)] for c in configs for label in labels}
-    if args.json and args.lammps_sweep:
-        write_json(args.json, {"lammps_version": args.lmp_version, "np": args.np, "steps": args.steps,
-                               "host": host_context(), "seconds": args.sweep_seconds})
-    return best
+    runs = {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)] for c in configs for label in labels}
+    return best, runs
 
 
 def report(args, results):
@@ -726,9 +723,12 @@ def main():
         for case in cases:
             print(f"{case.label}: {case.data}")
         if args.lammps_sweep:
-            lammps_sweep(args, cases)
+            _best, sweep_seconds = lammps_sweep(args, cases)
+            if args.json:
+                write_json(args.json, {"lammps_version": args.lmp_version, "np": args.np, "steps": args.steps,
+                                       "host": host_context(), "seconds": sweep_seconds})
             return 0
-        best = lammps_sweep(args, cases) if args.sweep_first else {}
+        best, sweep_seconds = lammps_sweep(args, cases) if args.sweep_first else ({}, {})
         for case in cases:
             if case.label in best:
                 case.newton, case.lammps_skin = best[case.label]
@@ -743,7 +743,7 @@ def main():
         if args.json:
             out = results_json(args, results)
             if args.sweep_first:
-                out["lammps_sweep_seconds"] = args.sweep_seconds
+                out["lammps_sweep_seconds"] = sweep_seconds
             write_json(args.json, out)
     except Failure as e:
         print(f"side_by_side: {e}", file=sys.stderr)

@@ -31,6 +31,8 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "kernel/primitives/periodic_box.hpp"
@@ -46,6 +48,15 @@ enum class CellOrder { automatic, columns, layers, morton };
 
 // automatic: layer order up to this many cells per layer (about a strip's worth), else column order.
 constexpr int k_layer_cells = 768;
+
+// The orders by name, as configs and command lines spell them.
+inline const std::vector<std::pair<std::string, CellOrder>>& cell_order_names() {
+  static const std::vector<std::pair<std::string, CellOrder>> names = {{"automatic", CellOrder::automatic},
+                                                                       {"columns", CellOrder::columns},
+                                                                       {"layers", CellOrder::layers},
+                                                                       {"morton", CellOrder::morton}};
+  return names;
+}
 
 template <int Dim>
 class CellGrid {

@@ -1,7 +1,7 @@
 // Pass 2 of the force loop: the contact law on a block's touching pairs (pass 1, the touch scan,
 // found them: touch_scan.hpp). Eight contacts at a time on AVX-512 machines and four on AVX2
-// ones (law_stage_lanes.hpp), in 3D and 2D; otherwise one at a time here. Either way each contact's new history and result go to `store(c, i, j, u_t, result)` in
-// pair order.
+// ones (law_stage_lanes.hpp), in 3D and 2D; otherwise one at a time here. Either way each
+// contact's new history and result go to `store(c, i, j, u_t, result)` in pair order.
 //
 // Per contact: reads velocities, spins, inverse masses and radii of i and j (up to 128 B, mostly
 // cached after the reorder along the cell order) and its u_t (24 B).

@@ -37,23 +37,20 @@ for law in hooke hertz; do
     OMP_NUM_THREADS=$threads "$dir/tools/dem_lammps_run" --data "$data" --law "$law" --steps 400 --flow-frame >/dev/null
   done
 done
-xz -dc "$repo/study/runs/3d-22/checkpoint.bin.xz" > "$train/flowing-3d.bin"
-for threads in 1 2; do
-  echo "build_pgo: training on the paper's 3D cell (flowing, 22 degrees), $threads thread(s)"
-  "$dir/tools/chute/chute" run "$repo/examples/paper-3d-hertz.toml" --set 'scene.start="checkpoint"' \
-    --set "scene.checkpoint=\"$train/flowing-3d.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
-    --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
-    --set "output.directory=\"$train/run-3d-$threads\"" >/dev/null
-done
-
-xz -dc "$repo/study/runs/2d-22/checkpoint.bin.xz" > "$train/layer-2d.bin"
-for threads in 1 2; do
-  echo "build_pgo: training on the paper's 2D cell (22 degrees), $threads thread(s)"
-  "$dir/tools/chute/chute" run "$repo/examples/paper-2d-linear.toml" --set 'scene.start="checkpoint"' \
-    --set "scene.checkpoint=\"$train/layer-2d.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
-    --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
-    --set "output.directory=\"$train/run-2d-$threads\"" >/dev/null
-done
+# train_chute NAME CONFIG STATE: the chute driver on CONFIG from the study's committed STATE
+# (a run directory under study/runs), 3000 steps at 22 degrees, at 1 and 2 threads.
+train_chute() {
+  xz -dc "$repo/study/runs/$3/checkpoint.bin.xz" > "$train/$3.bin"
+  for threads in 1 2; do
+    echo "build_pgo: training on $1 (study/runs/$3), $threads thread(s)"
+    "$dir/tools/chute/chute" run "$repo/examples/$2" --set 'scene.start="checkpoint"' \
+      --set "scene.checkpoint=\"$train/$3.bin\"" --set run.tilt=22 --set 'run.mode="fixed"' --set run.steps=3000 \
+      --set run.average_steps=1000 --set run.threads=$threads --set output.snapshot_every=0 \
+      --set "output.directory=\"$train/run-$3-$threads\"" >/dev/null
+  done
+}
+train_chute "the paper's 3D cell" paper-3d-hertz.toml 3d-22
+train_chute "the paper's 2D cell" paper-2d-linear.toml 2d-22
 
 echo "build_pgo: optimised build from the profile"
 configure use

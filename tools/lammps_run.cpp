@@ -205,10 +205,7 @@ int main(int argc, char** argv) {
                "(the same results either way)");
   app.add_option("--reorder-every", o.reorder_every, "reorder slots along the cell order every this many neighbour builds (0: never)")
       ->check(CLI::NonNegativeNumber);
-  const std::map<std::string, dem::CellOrder> orders{{"automatic", dem::CellOrder::automatic},
-                                                     {"columns", dem::CellOrder::columns},
-                                                     {"layers", dem::CellOrder::layers},
-                                                     {"morton", dem::CellOrder::morton}};
+  const std::map<std::string, dem::CellOrder> orders(dem::cell_order_names().begin(), dem::cell_order_names().end());
   app.add_option("--cell-order", o.cell_order, "slot order of the cells (kernel/cell_grid.hpp; default automatic)")
       ->transform(CLI::CheckedTransformer(orders));
   app.add_option("--frozen-type", o.frozen_type, "atom type of the frozen base (0: none)");

@@ -946,10 +946,7 @@ def save(args) -> int:
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
         info = record(tmp) or info
         (tmp / "base_layer.csv").unlink(missing_ok=True)
-        try:
-            finished = json.loads((here / "metadata.json").read_text()).get("status") == "finished"
-        except (OSError, json.JSONDecodeError):
-            finished = False
+        finished = run_status(here) == "finished"
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
         else:

@@ -154,10 +154,7 @@ const std::vector<std::pair<std::string, StartKind>> k_starts = {
 const std::vector<std::pair<std::string, RunMode>> k_modes = {{"fixed", RunMode::fixed}, {"steady", RunMode::steady}};
 const std::vector<std::pair<std::string, Integrator>> k_integrators = {
     {"velocity-verlet", Integrator::velocity_verlet}, {"gear3", Integrator::gear3}};
-const std::vector<std::pair<std::string, CellOrder>> k_cell_orders = {{"automatic", CellOrder::automatic},
-                                                                      {"columns", CellOrder::columns},
-                                                                      {"layers", CellOrder::layers},
-                                                                      {"morton", CellOrder::morton}};
+const std::vector<std::pair<std::string, CellOrder>>& k_cell_orders = cell_order_names();
 const std::vector<std::pair<std::string, ForceShape>> k_shapes = {{"linear", ForceShape::linear},
                                                                   {"hertz", ForceShape::hertz}};
 
