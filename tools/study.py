@@ -69,7 +69,7 @@ from study_state import (EXAMPLES, LIVE, STUDY, SWEEP_OWNED, Chain, UsageError, 
 import study_state  # noqa: E402
 
 # Keys a resume accepts (docs/chute.md); the directory is the sweep's to choose.
-RESUMABLE_PREFIXES = ("run.steps=", "run.max_steps=", "run.threads=", "run.flow_frame=", "output.")
+RESUMABLE_PREFIXES = ("run.steps=", "run.max_steps=", "run.max_speed=", "run.threads=", "run.flow_frame=", "output.")
 
 
 # ---------------------------------------------------------------------------------------------

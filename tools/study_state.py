@@ -109,6 +109,7 @@ class Plan:
     path: Path
     max_steps: dict | None = None    # per scene, for fresh runs (a unit's own sets override it)
     flow_frame: bool = False         # run.flow_frame for every run, fresh or resumed
+    max_speed: dict | None = None    # per scene, run.max_speed for every run, fresh or resumed
 
     def units(self) -> list:
         out = []
@@ -181,9 +182,14 @@ def read_plan(path: Path) -> Plan:
     every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
     if not isinstance(head.get("flow_frame", False), bool):
         raise UsageError(f"{path}: study.flow_frame must be true or false")
+    speeds = head.get("max_speed", {})
+    if not isinstance(speeds, dict) or any(k not in EXAMPLES or not isinstance(v, (int, float)) or v <= 0
+                                           for k, v in speeds.items()):
+        raise UsageError(f"{path}: study.max_speed must map scenes ({', '.join(sorted(EXAMPLES))}) to positive speeds")
     return Plan(int(head.get("slots", 2)), int(head.get("threads", 1)), int(head.get("nice", 19)),
                 {"3d": int(every.get("3d", 200000)), "2d": int(every.get("2d", 200000))}, order, path,
-                {k: int(v) for k, v in longest.items()}, head.get("flow_frame", False))
+                {k: int(v) for k, v in longest.items()}, head.get("flow_frame", False),
+                {k: float(v) for k, v in speeds.items()})
 
 
 # --- what each run's directory says
@@ -649,6 +655,8 @@ def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute:
     # What the plan sets for every run, fresh or resumed (a resume accepts each of these).
     every_run = ["--set", f"run.threads={plan.threads}", "--set", f"run.flow_frame={str(plan.flow_frame).lower()}",
                  "--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
+    if plan.max_speed and unit.scene in plan.max_speed:
+        every_run += ["--set", f"run.max_speed={plan.max_speed[unit.scene]!r}"]
     if (here / "checkpoint.bin").exists():
         return [chute, "resume", f"{rel}/checkpoint.bin"] + every_run
     command = [chute, "run", os.path.relpath(EXAMPLES[unit.scene], REPO), "--set", f"run.tilt={unit.tilt:g}",

@@ -504,6 +504,7 @@ def test_plan_and_its_chute_commands():
         plan_path.write_text("""[study]
 flow_frame = true
 max_steps = { 3d = 30000000, 2d = 100000000 }
+max_speed = { 2d = 250 }
 checkpoint_every = { 3d = 50000, 2d = 70000 }
 
 [[run]]
@@ -537,11 +538,14 @@ sets = ["run.max_steps=4000"]
         (live / "flat" / "checkpoint.bin").write_bytes(b"")
         resumed = study_state.chute_command(plan, units[0], None, live, "chute")
         assert resumed[1] == "resume" and "run.flow_frame=true" in resumed, resumed
+        # The speed bound reaches fresh and resumed runs alike (a resume may change it).
+        assert "run.max_speed=250.0" in first and "run.max_speed=250.0" in resumed
         for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
                           "unique"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
-                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody")):
+                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody"),
+                         ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed")):
             plan_path.write_text(bad)
             try:
                 study_state.read_plan(plan_path)

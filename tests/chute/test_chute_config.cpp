@@ -187,14 +187,14 @@ TEST_CASE("docs/chute.md documents exactly the declared keys, table by table, an
   CHECK(written == declared);
 }
 
-TEST_CASE("a resume may change how long it runs, how it rebuilds its pair table, where it writes, and nothing else") {
-  CHECK_NOTHROW(check_resume_overrides({"run.steps=30000", "run.max_steps=100", "run.threads=1", "run.flow_frame=true",
+TEST_CASE("a resume may change how long it runs, its speed bound, how it rebuilds its pair table, where it writes, and nothing else") {
+  CHECK_NOTHROW(check_resume_overrides({"run.steps=30000", "run.max_steps=100", "run.max_speed=200", "run.threads=1", "run.flow_frame=true",
                                         "run.cell_order=\"columns\"", "output.directory=x",
                                         "output.snapshot_every=100", "output.snapshot_formats=[\"vtu\"]"}));
   CHECK_NOTHROW(check_resume_overrides({"output.no_such_key=1"}));  // unknown: the config reader names it
   for (const char* physics : {"run.tilt=30", "run.dt=1e-5", "contact.mu=0.3", "scene.flowing=10", "measure.blocks=5"})
     CHECK_THROWS_WITH_AS(check_resume_overrides({physics}),
-                         doctest::Contains("cannot change in a resumed run (only run.steps, run.max_steps, run.threads, run.flow_frame, "
+                         doctest::Contains("cannot change in a resumed run (only run.steps, run.max_steps, run.max_speed, run.threads, run.flow_frame, "
                                            "run.cell_order, "
                                            "output.directory, output.checkpoint_every, output.snapshot_every, "
                                            "output.snapshot_formats, output.progress_every)"),

@@ -120,6 +120,21 @@ TEST_CASE("uniform acceleration is accelerating once past the speed bound, and n
   CHECK(states.back() == FlowState::accelerating);
 }
 
+TEST_CASE("a restored detector judges by the speed bound it is given, not the one it was saved with") {
+  // A resume may raise run.max_speed (a deep layer's steady speed is above the default): the
+  // uniform acceleration above, saved at window 5 under the bound 3 and restored under 30, is
+  // not accelerating by window 10 (rms speed 4.5 there), while the detector that went on is.
+  SteadyStateDetector d(k_window, k_max_speed);
+  feed(d, 5, [](double t) { return 1.0 + 1e-5 * t * t; }, 0.05);
+  SteadyStateDetector restored = SteadyStateDetector::deserialize(d.serialize());
+  restored.set_max_speed(30.0);
+  auto later = [](double t) { return 1.0 + 1e-5 * (t + 500.0) * (t + 500.0); };
+  const auto went_on = feed(d, 5, later, 0.05, 2);
+  const auto raised = feed(restored, 5, later, 0.05, 2);
+  CHECK(went_on.back() == FlowState::accelerating);
+  for (FlowState s : raised) CHECK(s != FlowState::accelerating);
+}
+
 TEST_CASE("a flow started from rest that relaxes to a steady speed is not called accelerating") {
   // v = 2.5 (1 - exp(-t / 400)): its energy rises by growing steps until t = 0.7 * 400, but its
   // speed stays below the bound; the detector calls it steady in the end.

@@ -188,8 +188,9 @@ enum class Resume { fixed, may_change };
 // The factories below take `get`, a generic lambda from the config to the member
 // ([](auto& c) -> auto& { return c.run.dt; }), so that one accessor serves reading and writing.
 template <class Get>
-KeyDeclaration real_key(const char* table, const char* name, Get get, double min, double max, bool min_open = false) {
-  return {{table, name, false},
+KeyDeclaration real_key(const char* table, const char* name, Get get, double min, double max, bool min_open = false,
+                        Resume resume = Resume::fixed) {
+  return {{table, name, resume == Resume::may_change},
           [=](TableReader& t, ChuteConfig& c) { t.read(name, get(c), min, max, min_open); },
           [=](const ChuteConfig& c) { return exact_text(get(c)); }};
 }
@@ -301,7 +302,9 @@ const std::vector<KeyDeclaration>& declarations() {
                           Resume::may_change));
     k.push_back(count_key("run", "window_steps", [](auto& c) -> auto& { return c.run.window_steps; }, 1, k_max_count));
     k.push_back(count_key("run", "average_steps", [](auto& c) -> auto& { return c.run.average_steps; }, 0, k_max_count));
-    k.push_back(real_key("run", "max_speed", [](auto& c) -> auto& { return c.run.max_speed; }, 0.0, 1e6, true));
+    // Read by the detector at every window: a deep layer's steady speed may need a higher one.
+    k.push_back(real_key("run", "max_speed", [](auto& c) -> auto& { return c.run.max_speed; }, 0.0, 1e6, true,
+                         Resume::may_change));
     k.push_back(count_key("run", "threads", [](auto& c) -> auto& { return c.run.threads; }, 0, 4096, Resume::may_change));
     // Only when the pair table is rebuilt: the contacts of every step are the same either way.
     k.push_back(flag_key("run", "flow_frame", [](auto& c) -> auto& { return c.run.flow_frame; }, Resume::may_change));

@@ -498,6 +498,7 @@ void ChuteRun<Dim>::restore_driver_state(const std::string& text) {
   averaged_flux_ = std::move(d.averaged_flux);
   detector_ = std::move(d.detector);
   detector_.set_stopped_flux(stopped_flux());
+  detector_.set_max_speed(config_.run.max_speed);
   if (phase_ != RunPhase::developing) averager_ = std::move(d.averager);
 }
 

@@ -76,6 +76,8 @@ class SteadyStateDetector {
   // The flux below which a window counts as not flowing (0: the energy rule alone). Not part of
   // the serialized state: the owner derives it from the scene and sets it again after a resume.
   void set_stopped_flux(double flux) { stopped_flux_ = flux; }
+  // The config's run.max_speed, which a resume may change (the saved state keeps the old one).
+  void set_max_speed(double speed) { max_speed_ = speed; }
 
   // One sample: kinetic energy per mobile particle (m g d), mass flux per unit width, and the
   // packing fractions next to the base and in the bulk (unmeasured: the lift-off rule waits).
