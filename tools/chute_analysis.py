@@ -53,6 +53,12 @@ FLOW_STATES = ("developing", "steady", "stopped", "accelerating", "lifted_off") 
 # The driver's verdicts that say the tilt is above theta_max: lifted off the base and accelerating
 # (the paper's criterion), or accelerating past run.max_speed.
 ABOVE_THETA_MAX = ("accelerating", "lifted_off")
+# The analysis' label of a finished run the driver judged steady whose flow then drifted (Run.flow_state).
+DRIFTING = "drifting"
+# States that show a flow which neither stops nor accelerates: they bound theta_r from above and
+# theta_max from below. A drifting run flowed for its whole averaging window after a steady
+# verdict, which is all a bracket needs; its averages carry the drift (the tables flag it).
+FLOWING = ("steady", DRIFTING)
 
 
 @dataclass(frozen=True)
@@ -147,14 +153,16 @@ class Run:
 
     @property
     def flow_state(self) -> str:
-        """The driver's final state, with the steady label revoked when the flow drifted after the
-        verdict: the driver's detector says developing at the end of a run it had judged steady,
-        or the window means after the verdict have a significant trend (`drift_after`, from the
-        run's time series when it has one). A revoked run counts as developing: it decides no
-        bracket, and its averages include the drift."""
+        """The driver's final state, with the steady label replaced by DRIFTING when the flow
+        drifted after the verdict: the window means after the verdict have a significant trend
+        (`drift_after`, from the run's time series when it has one), or the driver's detector says
+        developing at the end of a finished run it had judged steady. A drifting run's averages
+        include the drift; it still shows a flow for the brackets (FLOWING)."""
         state = self.summary.get("flow_state", "developing")
         if state == "steady" and self.drift is not None and self.drift.drifting:
-            return "developing"
+            return DRIFTING
+        if state == "developing" and self.status == "finished" and int(self.summary.get("steady_at_step") or 0) > 0:
+            return DRIFTING
         return state
 
     @property
@@ -567,16 +575,16 @@ class Bracket:
 
 
 def bracket_angles(states: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracket, list[str]]:
-    """The angle of repose theta_r (highest stopped tilt, lowest steady tilt] and the largest
-    stable tilt theta_max (highest steady tilt, lowest tilt above it: lifted off or accelerating);
-    'developing' runs decide nothing. Returns both brackets and notes on tilts that contradict the
-    ordering.
+    """The angle of repose theta_r (highest stopped tilt, lowest flowing tilt] and the largest
+    stable tilt theta_max (highest flowing tilt, lowest tilt above it: lifted off or accelerating),
+    flowing meaning steady or drifting (FLOWING); 'developing' runs decide nothing. Returns both
+    brackets and notes on tilts that contradict the ordering and on drifting tilts used.
     """
     stopped = sorted(t for t, s in states if s == "stopped")
-    steady = sorted(t for t, s in states if s == "steady")
+    steady = sorted(t for t, s in states if s in FLOWING)
     accel = sorted(t for t, s in states if s in ABOVE_THETA_MAX)
     named = {t: s for t, s in states if s in ABOVE_THETA_MAX}
-    notes = []
+    notes = [f"drifting at {t:g} deg: counted as flowing" for t, s in sorted(states) if s == DRIFTING]
     nan = math.nan
     if steady:
         lo_steady, hi_steady = steady[0], steady[-1]
@@ -995,14 +1003,14 @@ def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
 def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[str]]:
     """theta_r by the paper's definition: the tilt of a flowing state lowered step by step until it
     stops. `steps` are (tilt, flow state) in the order run. theta_r is in (the tilt where the flow
-    stopped, the lowest tilt above it at which it was steady]; steps still developing (creeping at
-    run.max_steps) decide nothing and are named in the notes."""
+    stopped, the lowest tilt above it at which it flowed (FLOWING)]; steps still developing
+    (creeping at run.max_steps) decide nothing and are named in the notes."""
     notes, stopped, flowing = [], math.nan, math.nan
     for tilt, state in steps:
         if state == "stopped":
             stopped = tilt
             break
-        if state == "steady":
+        if state in FLOWING:
             flowing = tilt if not math.isfinite(flowing) else min(flowing, tilt)
         elif state == "developing":
             notes.append(f"{tilt:g} deg: still developing when it ended (neither steady nor stopped)")

@@ -341,6 +341,12 @@ def test_brackets():
     assert (largest.lower, largest.upper) == (24, 26) and not notes
     _, largest, notes = ca.bracket_angles([(22, "lifted_off"), (24, "steady")])
     assert math.isnan(largest.upper) and len(notes) == 1 and "lifted off at 22" in notes[0]
+    # A drifting run flowed through its averaging window without stopping or accelerating: it
+    # bounds theta_r from above and theta_max from below as a steady one does, and is named.
+    repose, largest, notes = ca.bracket_angles([(20, "stopped"), (22, "drifting"), (24, "drifting"),
+                                                 (28, "accelerating"), (26, "developing")])
+    assert (repose.lower, repose.upper) == (20, 22) and (largest.lower, largest.upper) == (24, 28)
+    assert len(notes) == 2 and "22" in notes[0] and "24" in notes[1], notes
 
 
 def test_theta_r_by_lowering():
@@ -349,6 +355,8 @@ def test_theta_r_by_lowering():
     assert (bracket.lower, bracket.upper) == (18, 20) and len(notes) == 1 and "19" in notes[0], (bracket, notes)
     bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady")])
     assert math.isnan(bracket.lower) and bracket.upper == 20 and "not stopped" in notes[-1]
+    bracket, _ = ca.bracket_lowering([(21, "steady"), (20, "drifting"), (19, "stopped")])
+    assert (bracket.lower, bracket.upper) == (19, 20), bracket  # a drifting step still flowed
 
 
 def lift_off_series(dilate: bool, accelerate: bool, n=40):
@@ -752,10 +760,12 @@ def test_relaxation_recovers_a_known_approach():
 
 def test_flow_state_of_a_run_that_drifted_after_steady():
     # The driver's own detector saw the flow drift again by the end of the run it judged steady
-    # (flow_state developing, steady_at_step set): the label is revoked, not kept.
-    def run(summary):
-        return ca.Run(Path("/nonexistent"), "finished", 3, 24.0, {}, summary, None)
-    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "developing"
+    # (flow_state developing, steady_at_step set): drifting, not steady; a run that never had a
+    # verdict, or one still going, is developing.
+    def run(summary, status="finished"):
+        return ca.Run(Path("/nonexistent"), status, 3, 24.0, {}, summary, None)
+    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "drifting"
+    assert run({"flow_state": "developing", "steady_at_step": 500}, "running").flow_state == "developing"
     assert run({"flow_state": "developing", "steady_at_step": 0}).flow_state == "developing"
     assert run({"flow_state": "stopped", "steady_at_step": 500}).flow_state == "stopped"
     assert run({"flow_state": "steady", "steady_at_step": 500}).flow_state == "steady"  # no series: as judged
@@ -790,9 +800,9 @@ def test_steady_label_revoked_when_a_later_window_drifts():
         drifting = series_run(root / "drift", trend_per_window=0.01, scatter=0.0)
         assert drifting.drift.windows == 6 and drifting.drift.drifting, drifting.drift
         assert close(drifting.drift.slope, 0.01 / 1.03, 0.002), drifting.drift  # relative to the mean level
-        assert drifting.flow_state == "developing"
+        assert drifting.flow_state == "drifting"
         assert series_run(root / "flat", 0.0, 0.0).flow_state == "steady"
-        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "developing"  # the flux drifts
+        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "drifting"  # the flux drifts
         # Window means scattering far beyond their block errors, without a trend: no drift.
         scattered = series_run(root / "scatter", 0.0, 0.02)
         assert scattered.flow_state == "steady", scattered.drift
