@@ -165,6 +165,30 @@ def snapshots_and_plots(work):
           (r.stdout + r.stderr)[-600:])
 
 
+def two_runs_one_directory(work):
+    """Two processes writing one run directory: the second is refused (exit 1, the first's pid
+    named) and the first goes on undisturbed to its own end."""
+    out = work / "shared-dir"
+    first = subprocess.Popen([CHUTE, "run", *SMALL_3D, "--set", "run.steps=400000", "--set", f"output.directory={out}"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "timeseries.csv").exists() and time.monotonic() < deadline and first.poll() is None:
+        time.sleep(0.1)
+    second = run(CHUTE, "run", *SMALL_3D, "--set", "run.tilt=22", "--set", f"output.directory={out}", timeout=60)
+    check("a second run into a directory a live run writes is refused with exit 1, naming the holder",
+          second.returncode == 1 and f"in use by another chute run (pid {first.pid})" in second.stderr,
+          f"exit {second.returncode}: {second.stderr.strip()[-300:]}")
+    first.send_signal(signal.SIGTERM)
+    first.communicate(timeout=60)
+    resumed = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--set", "run.steps=400000", timeout=5)
+    check("... and the first, stopped, resumes there (its lock died with it)",
+          resumed.returncode in (0, None) and "in use" not in resumed.stderr, resumed.stderr.strip()[-300:])
+    r = run(CHUTE, "export", str(SOURCE / "examples" / "quickstart.toml"), "--to", str(work / "huge-export"),
+            "--set", "scene.flowing=100000000", timeout=20)
+    check("export refuses a scene too large for the memory, as run does", r.returncode == 1 and "needs about" in r.stderr,
+          f"exit {r.returncode}: {r.stderr.strip()[-300:]}")
+
+
 def main():
     work = Path(tempfile.mkdtemp(prefix="dem-test-chute-cli-"))
     try:
@@ -172,6 +196,7 @@ def main():
         hostile_data_files(work)
         snapshots_and_plots(work)
         sighup_during_run(work)
+        two_runs_one_directory(work)
         signal_during_setup(work)
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -96,6 +96,60 @@ TEST_CASE("a fresh run refuses a directory that holds a run, and keeps what is t
   CHECK(read_all(dir / "checkpoint.bin") == before);
 }
 
+TEST_CASE("a directory another run is writing is refused, fresh or resumed, and left as it is") {
+  ScratchDirectory dir("locked");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=1000", "run.average_steps=0"}))->run(no_stop);
+  const std::string before = read_all(dir / "metadata.json");
+  {
+    // The lock a live run holds (another open file description: flock excludes it in-process too).
+    const RunDirectoryLock held(dir.path());
+    CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=2000"}),
+                         doctest::Contains("is in use by another chute run"), std::invalid_argument);
+    ScratchDirectory fresh("locked-fresh");
+    std::filesystem::create_directories(fresh.path());
+    const RunDirectoryLock fresh_held(fresh.path());
+    CHECK_THROWS_WITH_AS(ChuteRun<2>::start(small_chute(fresh.path(), {"run.steps=1000", "run.average_steps=0"})),
+                         doctest::Contains("is in use by another chute run"), std::invalid_argument);
+    CHECK(!std::filesystem::exists(fresh / "metadata.json"));
+  }
+  CHECK(read_all(dir / "metadata.json") == before);
+  // Released (as a dead run's is), the directory is free again.
+  CHECK(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=2000"})->run(no_stop).steps == 2000);
+}
+
+TEST_CASE("a fresh run refuses a directory holding files of a run's names that are not a run's") {
+  ScratchDirectory dir("users-files");
+  std::filesystem::create_directories(dir.path());
+  std::ofstream(dir / "config.toml") << "# my own notes\n[run]\ntilt = 22\n";
+  std::ofstream(dir / "profiles.csv") << "z,phi\n";
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=1000", "run.average_steps=0"})),
+                       doctest::Contains("holds config.toml, profiles.csv but no chute run's metadata.json"),
+                       std::invalid_argument);
+  CHECK(read_all(dir / "config.toml") == "# my own notes\n[run]\ntilt = 22\n");
+  CHECK(read_all(dir / "profiles.csv") == "z,phi\n");
+}
+
+TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is refused and changes nothing") {
+  ScratchDirectory done_dir("finished"), mid_dir("averaging");
+  const std::atomic<bool> no_stop{false};
+  ChuteRun<2>::start(small_chute(done_dir.path(), {"run.steps=2000", "run.average_steps=0"}))->run(no_stop);
+  const std::string metadata = read_all(done_dir / "metadata.json"), checkpoint = read_all(done_dir / "checkpoint.bin");
+  for (const char* steps : {"run.steps=2000", "run.steps=1000"})
+    CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(done_dir / "checkpoint.bin", {steps}),
+                         doctest::Contains("is at step 2000 and finished; nothing to do"), std::invalid_argument);
+  CHECK(read_all(done_dir / "metadata.json") == metadata);
+  CHECK(read_all(done_dir / "checkpoint.bin") == checkpoint);
+  // Stopped at step 40000 while averaging steps 30000-50000: shortening it would lose the window.
+  ChuteRun<2>::start(small_chute(mid_dir.path()))->run(no_stop, 40000);
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=45000"}),
+                       doctest::Contains("averaging since step 30000; to average 20000 steps run.steps must be at least 50000"),
+                       std::invalid_argument);
+  // Lengthened instead, it goes on, and its config.toml says what it goes on with.
+  CHECK(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=60000"})->run(no_stop, 50000).steps == 50000);
+  CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);
+}
+
 TEST_CASE("a resume may lengthen the run but not change its physics") {
   ScratchDirectory dir("resume-keys");
   const std::atomic<bool> no_stop{false};

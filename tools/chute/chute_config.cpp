@@ -517,10 +517,15 @@ std::vector<ConfigKeyName> config_keys() {
   return keys;
 }
 
-void check_resume_overrides(const std::vector<std::string>& overrides) {
+std::string resumable_keys() {
   std::string may_change;
   for (const KeyDeclaration& d : declarations())
     if (d.key.resumable) may_change += (may_change.empty() ? "" : ", ") + d.key.dotted();
+  return may_change;
+}
+
+void check_resume_overrides(const std::vector<std::string>& overrides) {
+  const std::string may_change = resumable_keys();
   for (const std::string& o : overrides) {
     const std::string key = o.substr(0, o.find('='));
     for (const KeyDeclaration& d : declarations())

@@ -114,5 +114,8 @@ std::vector<ConfigKeyName> config_keys();
 // Throws std::invalid_argument for an override ("table.key=value") of a declared key that a
 // resumed run may not change, naming the keys it may.
 void check_resume_overrides(const std::vector<std::string>& overrides);
+// The keys a resume may change, as "run.steps, run.max_steps, ...": what --help and the refusal
+// above name.
+std::string resumable_keys();
 
 }  // namespace dem

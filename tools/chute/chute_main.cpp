@@ -151,7 +151,7 @@ int main(int argc, char** argv) {
 
   CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its checkpoint");
   resume_cmd->add_option("checkpoint", checkpoint_path, "the run's checkpoint.bin")->required()->check(CLI::ExistingFile);
-  resume_cmd->add_option("--set", overrides, "run.steps, run.max_steps, run.threads or output.* (repeatable)");
+  resume_cmd->add_option("--set", overrides, "override one of " + resumable_keys() + " (repeatable)");
   resume_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
       ->check(k_positive_steps);
 
@@ -204,6 +204,7 @@ int main(int argc, char** argv) {
         const auto saved = read_checkpoint<Dim>(c.scene.checkpoint);
         export_state(saved.particles, saved.box, c, export_to, export_steps, export_lammps_law);
       } else {
+        check_scene_memory(c.scene);
         const ChuteScene<Dim> scene = make_chute_scene<Dim>(c.scene);
         export_state(scene.particles, scene.box, c, export_to, export_steps, export_lammps_law);
       }

@@ -12,7 +12,6 @@
 
 #include "io/atomic_file.hpp"
 #include "io/lammps_data.hpp"
-#include "io/memory_budget.hpp"
 #include "kernel/energy.hpp"
 #include "kernel/primitives/thread_range.hpp"
 #include "tools/chute/block_statistics.hpp"
@@ -73,15 +72,6 @@ ParticleColumns<3> as_three_dimensional(const ParticleColumns<Dim>& p) {
   }
 }
 
-// The particles of a loose scene: the flowing ones and the base (3D: a slab cut from a packing at
-// phi ~ 0.64; 2D: a row of touching disks).
-double expected_particles(const ChuteConfig& c) {
-  const SceneConfig& s = c.scene;
-  const double base = s.dimension == 3 ? s.length_x * s.length_y * s.base_thickness * 0.64 / (M_PI / 6.0)
-                                       : s.length_x / s.base_diameter;
-  return static_cast<double>(s.flowing) + base;
-}
-
 bool sets_key(const std::vector<std::string>& overrides, const std::string& key) {
   for (const std::string& o : overrides)
     if (o.substr(0, o.find('=')) == key) return true;
@@ -90,11 +80,46 @@ bool sets_key(const std::vector<std::string>& overrides, const std::string& key)
 
 // The files that make a directory a run's: a fresh run refuses to overwrite them.
 constexpr const char* k_run_files[] = {"checkpoint.bin", "metadata.json", "timeseries.csv"};
+// Every file of a fixed name a fresh run writes (or replaces) in its directory.
+constexpr const char* k_written_files[] = {"checkpoint.bin", "metadata.json", "timeseries.csv", "config.toml",
+                                           "profiles.csv"};
 
 bool holds_run_files(const fs::path& dir) {
   for (const char* f : k_run_files)
     if (fs::exists(dir / f)) return true;
   return false;
+}
+
+// Refuses a directory a fresh run must not write: one holding a run's checkpoint (resume it
+// instead), or files a run would overwrite where no run's metadata.json says they are a run's
+// (a user's own config.toml, say).
+void check_fresh_directory(const fs::path& dir) {
+  if (fs::exists(dir / "checkpoint.bin"))
+    throw std::invalid_argument("output directory " + dir.string() + " already holds a run; resume it with `chute resume " +
+                                (dir / "checkpoint.bin").string() + "` or choose another output.directory");
+  if (recorded_status(dir / "metadata.json") != "unknown") return;
+  std::string found;
+  for (const char* f : k_written_files)
+    if (fs::exists(dir / f)) found += std::string(found.empty() ? "" : ", ") + f;
+  if (!found.empty())
+    throw std::invalid_argument("output directory " + dir.string() + " holds " + found +
+                                " but no chute run's metadata.json: a run would overwrite them; choose another "
+                                "output.directory");
+}
+
+// The directory of a fresh run, created, locked and checked again under the lock (another run may
+// have taken it while this one built its scene); the leftovers of a run that died before its first
+// checkpoint (nothing can resume it) are removed.
+RunDirectoryLock claim_fresh_directory(const fs::path& dir) {
+  fs::create_directories(dir);
+  RunDirectoryLock lock(dir);
+  check_fresh_directory(dir);
+  if (holds_run_files(dir)) {
+    std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
+                 dir.string().c_str(), recorded_status(dir / "metadata.json").c_str());
+    for (const char* f : k_written_files) fs::remove(dir / f);
+  }
+  return lock;
 }
 
 std::string describe(const ChuteSceneReport& r, int dim) {
@@ -137,16 +162,7 @@ template <int Dim>
 std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
   if (config.scene.dimension != Dim) throw std::logic_error("chute run of the wrong dimension");
   const fs::path dir = config.output.directory;
-  if (fs::exists(dir / "checkpoint.bin"))
-    throw std::invalid_argument("output directory " + dir.string() + " already holds a run; resume it with `chute resume " +
-                                (dir / "checkpoint.bin").string() + "` or choose another output.directory");
-  if (holds_run_files(dir)) {
-    // Nothing can resume a run that never wrote a checkpoint (a bad state at the start, a kill
-    // before the first one): its leftovers are replaced by the new run's.
-    std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
-                 dir.string().c_str(), recorded_status(dir / "metadata.json").c_str());
-    for (const char* f : {"metadata.json", "timeseries.csv", "config.toml", "profiles.csv"}) fs::remove(dir / f);
-  }
+  check_fresh_directory(dir);  // before the scene is built, which can take minutes
   use_threads(config);
   if (config.scene.start == StartKind::checkpoint) {
     // Another run's state as the start of a new one (a tilt sweep up and down, for hysteresis):
@@ -155,21 +171,22 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     CheckpointContents<Dim> saved = read_checkpoint<Dim>(config.scene.checkpoint);
     typename Simulation<Dim>::Resumed state;
     state.history = std::move(saved.resumed.history);
-    fs::create_directories(dir);
+    RunDirectoryLock lock = claim_fresh_directory(dir);
     auto sim = std::make_unique<Simulation<Dim>>(std::move(saved.particles), saved.box, settings_for(config), state);
     sim->refresh_forces();
     std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
+    run->lock_ = std::move(lock);
     run->scene_description_ = "the state of " + config.scene.checkpoint + " (its step " +
                               std::to_string(saved.resumed.step) + ")";
     run->check_starting_state();
     return run;
   }
-  if (config.scene.start == StartKind::loose) check_memory_for(expected_particles(config), k_simulation_bytes_per_particle,
-                                                               "scene.flowing = " + std::to_string(config.scene.flowing));
+  if (config.scene.start == StartKind::loose) check_scene_memory(config.scene);
   ChuteScene<Dim> scene = make_chute_scene<Dim>(config.scene);
-  fs::create_directories(dir);
+  RunDirectoryLock lock = claim_fresh_directory(dir);
   auto sim = std::make_unique<Simulation<Dim>>(std::move(scene.particles), scene.box, settings_for(config));
   std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
+  run->lock_ = std::move(lock);
   run->scene_description_ = describe(scene.report, Dim);
   for (const std::string& w : scene.report.warnings) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
   run->check_starting_state();
@@ -190,22 +207,22 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   if (!sets_key(overrides, "output.directory")) config.output.directory = source_dir.string();
   const fs::path target_dir = config.output.directory;
   const bool elsewhere = !fs::exists(target_dir) || !fs::equivalent(target_dir, source_dir);
-  if (elsewhere) {
-    if (holds_run_files(target_dir))
-      throw std::invalid_argument("output directory " + target_dir.string() +
-                                  " already holds a run; choose another output.directory to resume into");
-    fs::create_directories(target_dir);
-  }
+  if (elsewhere) fs::create_directories(target_dir);
+  RunDirectoryLock lock(target_dir);
+  if (elsewhere && holds_run_files(target_dir))
+    throw std::invalid_argument("output directory " + target_dir.string() +
+                                " already holds a run; choose another output.directory to resume into");
   use_threads(config);
   auto sim = std::make_unique<Simulation<Dim>>(std::move(saved.particles), saved.box, settings_for(config), saved.resumed);
   std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
+  run->lock_ = std::move(lock);
   run->restore_driver_state(saved.driver_state);
   run->resumed_from_ = run->sim_->steps_done();
   run->series_source_ = source_dir / "timeseries.csv";
   run->scene_description_ = "resumed from " + checkpoint.string() + " at step " + std::to_string(run->resumed_from_);
-  if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->resumed_from_ < config.run.steps)
-    run->extend();
-  run->check_starting_state();
+  run->check_starting_state();  // a bad state first: it is what the user must know
+  run->check_resumed_length();
+  if (run->phase_ == RunPhase::done) run->extend();  // a finished fixed-length run given more steps
   return run;
 }
 
@@ -219,8 +236,7 @@ void ChuteRun<Dim>::extend() {
   if (rc.average_steps > 0 && rc.steps - rc.average_steps < now)
     throw std::invalid_argument("resume: the run ended at step " + std::to_string(now) + "; to average its last " +
                                 std::to_string(rc.average_steps) + " steps run.steps must be at least " +
-                                std::to_string(now + rc.average_steps) + " (or set it to " + std::to_string(now) +
-                                " for no more steps)");
+                                std::to_string(now + rc.average_steps));
   phase_ = RunPhase::developing;
   averaged_flux_.clear();
   averager_ = SliceAverager();
@@ -230,6 +246,38 @@ void ChuteRun<Dim>::extend() {
   // The sample at this step was taken before the run finished; averaging begins here as it would
   // have in a run of the new length.
   if (rc.average_steps > 0 && rc.steps - rc.average_steps == now) begin_averaging();
+}
+
+// A resume must leave the run steps to take, and must not cut into an averaging window that has
+// begun or should have: a resumed run that did nothing would still rewrite its metadata and
+// checkpoint, and one cut short would end without the profiles it was averaging.
+template <int Dim>
+void ChuteRun<Dim>::check_resumed_length() const {
+  const RunConfig& rc = config_.run;
+  const std::uint64_t now = resumed_from_;
+  const std::string at = "the run is at step " + std::to_string(now);
+  if (phase_ == RunPhase::done) {
+    if (rc.mode == RunMode::steady)
+      throw std::invalid_argument("resume: " + at + " and finished in steady mode; to go on from its state start a "
+                                  "new run from its checkpoint (scene.start = \"checkpoint\", docs/chute.md)");
+    if (rc.steps <= now)
+      throw std::invalid_argument("resume: " + at + " and finished; nothing to do with run.steps = " +
+                                  std::to_string(rc.steps) + " (give more steps to run on)");
+    return;  // extend() checks the new averaging window
+  }
+  if (rc.mode == RunMode::steady) {
+    if (rc.max_steps <= now)
+      throw std::invalid_argument("resume: " + at + "; run.max_steps = " + std::to_string(rc.max_steps) +
+                                  " leaves no steps (give more)");
+    return;
+  }
+  const std::uint64_t needed = phase_ == RunPhase::averaging ? averaging_from_ + rc.average_steps : now + rc.average_steps;
+  if (rc.steps < needed)
+    throw std::invalid_argument("resume: " + at + (phase_ == RunPhase::averaging
+                                                        ? ", averaging since step " + std::to_string(averaging_from_)
+                                                        : std::string(", not yet averaging")) +
+                                "; to average " + std::to_string(rc.average_steps) +
+                                " steps run.steps must be at least " + std::to_string(needed));
 }
 
 // The kernel's guards and the driver's on the state a run starts from (a data file or a
@@ -280,8 +328,8 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
   const std::uint64_t every = config_.measure.sample_every;
   TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_, series_source_, mobile_);
   for (const std::string& w : series.warnings()) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
-  if (resumed_from_ == 0 || !fs::exists(directory() / "config.toml"))
-    write_file_atomically(directory() / "config.toml", to_toml(config_));
+  // The configuration the run goes on with (a resume's lengths and directory included).
+  write_file_atomically(directory() / "config.toml", to_toml(config_));
   const std::uint64_t last_step = rc.mode == RunMode::fixed ? rc.steps : rc.max_steps;
   ProgressLine progress(config_.output.progress_every, sim_->steps_done());
   ThreadGovernor governor(max_threads(), "chute");

@@ -18,6 +18,7 @@
 #include "kernel/simulation.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_config.hpp"
+#include "tools/chute/run_lock.hpp"
 #include "tools/chute/run_outputs.hpp"
 #include "tools/chute/slice_profiles.hpp"
 #include "tools/chute/state_guard.hpp"
@@ -38,7 +39,8 @@ struct RunOutOfMemory : std::runtime_error {
 template <int Dim>
 class ChuteRun {
  public:
-  // A fresh run: builds the scene. Refuses a directory that already holds a run.
+  // A fresh run: builds the scene. Refuses a directory that already holds a run, one that another
+  // run is writing, and one that holds files of the names a run writes but is not a run's.
   static std::unique_ptr<ChuteRun> start(const ChuteConfig& config);
   // A run taken up from its checkpoint (overrides may lengthen it: run.steps, run.max_steps).
   static std::unique_ptr<ChuteRun> resume(const std::filesystem::path& checkpoint,
@@ -61,6 +63,7 @@ class ChuteRun {
   RunSummary run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step);
   void sample(bool& stop_now);
   void extend();
+  void check_resumed_length() const;
   void check_starting_state();
   std::string fault_epilogue() const;
   void begin_averaging();
@@ -89,6 +92,7 @@ class ChuteRun {
   std::uint64_t resumed_from_ = 0;
   std::filesystem::path series_source_;  // a resumed run's earlier time series
   StateLimits limits_;
+  RunDirectoryLock lock_;  // held while the run writes its directory
 };
 
 extern template class ChuteRun<2>;

@@ -11,8 +11,10 @@
 #include <random>
 #include <sstream>
 #include <stdexcept>
+#include <string>
 
 #include "io/lammps_data.hpp"
+#include "io/memory_budget.hpp"
 #include "scenes/random_close_packing.hpp"
 
 namespace dem {
@@ -281,6 +283,13 @@ double base_hole_diameter(const ParticleColumns<Dim>& p, const PeriodicBox& box)
       hole = std::max(hole, passing);
     }
   return hole;
+}
+
+void check_scene_memory(const SceneConfig& s) {
+  const double base = s.dimension == 3 ? s.length_x * s.length_y * s.base_thickness * 0.64 / (M_PI / 6.0)
+                                       : s.length_x / s.base_diameter;
+  check_memory_for(static_cast<double>(s.flowing) + base, k_simulation_bytes_per_particle,
+                   "scene.flowing = " + std::to_string(s.flowing));
 }
 
 template ChuteScene<2> make_chute_scene<2>(const SceneConfig&);

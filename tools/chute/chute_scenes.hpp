@@ -65,6 +65,11 @@ struct ChuteScene {
 template <int Dim>
 ChuteScene<Dim> make_chute_scene(const SceneConfig& config);
 
+// Refuses (std::invalid_argument, from io/memory_budget.hpp) a loose scene whose simulation would
+// not fit the memory available, before anything is built: its flowing particles and its base
+// (3D: a slab cut from a packing at phi ~ 0.64; 2D: a row of touching disks).
+void check_scene_memory(const SceneConfig& config);
+
 // The hole measure of ChuteSceneReport over the frozen particles of `particles`: the largest, over
 // points p of the base plane (line in 2D) sampled every 0.025 d, of min over frozen j of
 // 2 |p - c_j| - d_j, the projected distance taken by minimum image. A particle of diameter a at
