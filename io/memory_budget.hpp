@@ -3,8 +3,12 @@
 // takes minutes and leaves a run directory that says "running".
 #pragma once
 
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <stdexcept>
 #include <string>
@@ -17,15 +21,37 @@ namespace dem {
 // to refuse counts that cannot fit by far, at once, not to squeeze the last run into memory.
 inline constexpr double k_simulation_bytes_per_particle = 2000.0;
 
-// MemAvailable of /proc/meminfo in bytes; 0 when it cannot be read (then nothing is refused).
-inline double available_memory_bytes() {
-  std::ifstream in("/proc/meminfo");
-  std::string key;
-  double kib = 0.0;
-  std::string unit;
-  while (in >> key >> kib >> unit)
-    if (key == "MemAvailable:") return kib * 1024.0;
+// The value of `key` (in kB) in a /proc file of "Key: value kB" lines, in bytes; 0 if absent.
+inline double proc_kib_bytes(const char* file, const std::string& key) {
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind(key, 0) == 0) return std::strtod(line.c_str() + key.size(), nullptr) * 1024.0;
   return 0.0;
+}
+
+// A number from a one-line cgroup file ("max" and unreadable files: 0, no limit).
+inline double cgroup_value(const char* file) {
+  std::ifstream in(file);
+  std::string word;
+  if (!(in >> word) || word == "max") return 0.0;
+  return std::strtod(word.c_str(), nullptr);
+}
+
+// The memory this process may still take, in bytes: the least of MemAvailable (/proc/meminfo),
+// what its cgroup's memory.max leaves (cgroup v2) and what its address-space limit (ulimit -v)
+// leaves beside what it has mapped; 0 when none can be read (then nothing is refused).
+inline double available_memory_bytes() {
+  double available = proc_kib_bytes("/proc/meminfo", "MemAvailable:");
+  auto tighten = [&](double bound) {
+    if (bound > 0.0 && (available <= 0.0 || bound < available)) available = bound;
+  };
+  if (const double limit = cgroup_value("/sys/fs/cgroup/memory.max"); limit > 0.0)
+    tighten(std::max(1.0, limit - cgroup_value("/sys/fs/cgroup/memory.current")));
+  rlimit as{};
+  if (getrlimit(RLIMIT_AS, &as) == 0 && as.rlim_cur != RLIM_INFINITY)
+    tighten(std::max(1.0, static_cast<double>(as.rlim_cur) - proc_kib_bytes("/proc/self/status", "VmSize:")));
+  return available;
 }
 
 inline std::string gigabytes(double bytes) {
@@ -35,7 +61,7 @@ inline std::string gigabytes(double bytes) {
 }
 
 // Throws std::invalid_argument naming `what` and the memory it needs when `particles` particles
-// at `bytes_per_particle` would not fit into the memory available now.
+// at `bytes_per_particle` would not fit into the memory available now (available_memory_bytes).
 inline void check_memory_for(double particles, double bytes_per_particle, const std::string& what) {
   const double needed = particles * bytes_per_particle, available = available_memory_bytes();
   if (available > 0.0 && needed > available)

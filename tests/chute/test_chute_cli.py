@@ -189,6 +189,23 @@ def two_runs_one_directory(work):
           f"exit {r.returncode}: {r.stderr.strip()[-300:]}")
 
 
+def address_space_limit(work):
+    """A scene that fits the machine but not the process's address-space limit (ulimit -v) is
+    refused at once, naming the memory, and leaves no directory."""
+    import resource
+    limit = 400 << 20
+
+    def limited():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+    out = work / "limited"
+    r = subprocess.run([CHUTE, "run", str(SOURCE / "examples" / "quickstart.toml"), "--set", "scene.flowing=500000",
+                        "--set", f"output.directory={out}"], capture_output=True, text=True, timeout=60,
+                       preexec_fn=limited)
+    check("a scene beyond ulimit -v is refused with exit 1 before anything is built",
+          r.returncode == 1 and "needs about" in r.stderr and not out.exists(),
+          f"exit {r.returncode}: {r.stderr.strip()[-300:]}")
+
+
 def main():
     work = Path(tempfile.mkdtemp(prefix="dem-test-chute-cli-"))
     try:
@@ -197,6 +214,7 @@ def main():
         snapshots_and_plots(work)
         sighup_during_run(work)
         two_runs_one_directory(work)
+        address_space_limit(work)
         signal_during_setup(work)
     finally:
         shutil.rmtree(work, ignore_errors=True)
