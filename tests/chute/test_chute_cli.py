@@ -45,6 +45,10 @@ def cli_exit_codes(work):
     r = run(CHUTE, "run", "--stop-after", "-5", "--set", f"output.directory={work}/negative", timeout=10)
     check("--stop-after -5 is refused with exit 1", r.returncode == 1 and "stop-after" in r.stderr,
           f"exit {r.returncode}: {r.stderr.strip()}")
+    r = run(CHUTE, "export", str(SOURCE / "examples" / "quickstart.toml"), "--to", str(work / "many-steps"), "--steps",
+            "99999999999999999999", timeout=10)
+    check("export --steps beyond a 64-bit step count is refused, not clamped", r.returncode == 1 and "--steps" in r.stderr
+          and not (work / "many-steps").exists(), f"exit {r.returncode}: {r.stderr.strip()}")
     r = run(CHUTE)
     check("no subcommand exits 1", r.returncode == 1, f"exit {r.returncode}")
     r = run(CHUTE, "--version")

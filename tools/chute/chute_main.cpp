@@ -12,6 +12,7 @@
 #include <toml++/toml.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
@@ -59,12 +60,16 @@ void on_stop_signals(void (*handler)(int)) {
   for (const int s : k_stop_signals) std::signal(s, handler);
 }
 
-// A step count on the command line: a whole number above 0.
+// A step count on the command line: a whole number above 0 that fits LAMMPS's step counter (a
+// signed 64-bit integer), so that no count is clamped on its way into an input file.
 const CLI::Validator k_positive_steps(
     [](std::string& text) {
       const bool whole = !text.empty() && text.find_first_not_of("0123456789") == std::string::npos;
-      return whole && text.find_first_not_of('0') != std::string::npos ? std::string()
-                                                                        : "must be a whole number of steps above 0, got '" + text + "'";
+      const std::string digits = whole ? text.substr(std::min(text.find_first_not_of('0'), text.size())) : "";
+      const std::string k_largest = "9223372036854775807";
+      const bool fits = digits.size() < k_largest.size() || (digits.size() == k_largest.size() && digits <= k_largest);
+      return whole && !digits.empty() && fits ? std::string()
+                                              : "must be a whole number of steps from 1 to " + k_largest + ", got '" + text + "'";
     },
     "STEPS > 0");
 
@@ -93,6 +98,9 @@ void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
 
 template <int Dim>
 int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
+  if (stop_after > 0 && stop_after <= run->simulation().steps_done())
+    throw std::invalid_argument("--stop-after " + std::to_string(stop_after) + " is not after the run's step " +
+                                std::to_string(run->simulation().steps_done()));
   std::printf("chute: %s; %s; tilt %g deg, dt %g, %d threads\n", run->scene_description().c_str(),
               run->config().contact.describe().c_str(), run->config().run.tilt_degrees, run->config().run.dt,
               max_threads());
