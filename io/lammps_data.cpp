@@ -171,34 +171,40 @@ void parse_header_line(const LineReader& r, Header& h) {
   }
 }
 
-// The reader of both dimensions, in LAMMPS's frame. plane: a `dimension 2` file, whose y is open
-// (kept as written, its image flag ignored) and whose box is L_x by 1.
-LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) {
-  LineReader r(path);
-  if (!r.next()) throw std::runtime_error(path + ":1: expected a title line, the file is empty");
-
-  // Header: every non-blank line up to the first section keyword starts with a number.
-  Header h;
-  bool in_body = false;
+// Moves to the next non-blank line; false at the end of the file.
+bool skip_blank_lines(LineReader& r) {
   while (r.next()) {
-    if (r.blank()) continue;
+    if (!r.blank()) return true;
+  }
+  return false;
+}
+
+// Header: every non-blank line up to the first section keyword starts with a number. Returns
+// whether a section keyword follows (false: the file ends in the header).
+bool read_header(LineReader& r, Header& h) {
+  while (skip_blank_lines(r)) {
     double number = 0.0;
-    if (!parse_whole(r.tokens()[0], number)) {
-      in_body = true;
-      break;
-    }
+    if (!parse_whole(r.tokens()[0], number)) return true;
     parse_header_line(r, h);
   }
-  const std::size_t header_end = r.line();
+  return false;
+}
+
+void check_header_complete(const LineReader& r, const Header& h, std::size_t header_end) {
   if (h.atoms < 0) r.fail_at(header_end, "expected an 'N atoms' line in the header");
   if (h.atom_types < 0) r.fail_at(header_end, "expected an 'N atom types' line in the header");
   if (!h.has_x || !h.has_y) r.fail_at(header_end, "expected 'xlo xhi' and 'ylo yhi' lines in the header");
+}
+
+void check_frozen_type(int frozen_type, const Header& h, const std::string& path) {
   if (frozen_type < 0 || frozen_type > h.atom_types)
     throw std::invalid_argument("frozen type " + std::to_string(frozen_type) + " is not among the " +
                                 std::to_string(h.atom_types) + " atom types of " + path + " (0: none)");
+}
 
-  // A header may claim any count: before reserving for it, the file must be long enough to hold
-  // that many Atoms lines (7 numbers, at least 14 bytes each) and the memory must be there.
+// A header may claim any count: before reserving for it, the file must be long enough to hold
+// that many Atoms lines (7 numbers, at least 14 bytes each) and the memory must be there.
+void check_room_for_atoms(const LineReader& r, const Header& h, std::size_t header_end, const std::string& path) {
   std::error_code size_error;
   const auto file_bytes = std::filesystem::file_size(path, size_error);
   constexpr double k_min_atom_line_bytes = 14.0;
@@ -208,7 +214,10 @@ LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) 
                               " bytes of Atoms lines; the file has " + std::to_string(file_bytes) + " bytes");
   check_memory_for(static_cast<double>(h.atoms), k_simulation_bytes_per_particle,
                    path + ": a simulation of its " + std::to_string(h.atoms) + " atoms");
+}
 
+// The box, origin and atom types the header gives, and no particles yet.
+LammpsData data_of_header(const Header& h, bool plane) {
   LammpsData out;
   out.box = PeriodicBox(h.x_hi - h.x_lo, plane ? 1.0 : h.y_hi - h.y_lo);
   out.origin_x = h.x_lo;
@@ -216,135 +225,204 @@ LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) 
   out.z_lo = h.z_lo;
   out.z_hi = h.z_hi;
   out.atom_types = h.atom_types;
-  const std::size_t n = static_cast<std::size_t>(h.atoms);
-  ParticleColumns<3>& p = out.particles;
-  std::vector<int> type;
-  std::vector<std::size_t> line_of_slot;
-  std::unordered_map<std::uint32_t, ParticleIndex> slot_of_id;
-  slot_of_id.reserve(n);
-  bool seen_atoms = false, seen_velocities = false;
-  std::string last_section;
+  return out;
+}
+
+void check_atom_style(const LineReader& r) {
+  std::string style(r.comment());
+  style.erase(0, style.find_first_not_of(" \t"));
+  style.erase(style.find_last_not_of(" \t") + 1);
+  if (!style.empty() && style != "sphere")
+    r.fail("Atoms section is for atom style " + in_quotes(style) + ", this reader reads atom style sphere");
+}
+
+// The first Atoms line sets the number of columns (7, or 10 with image flags); every other line
+// must have as many.
+void check_atom_columns(const LineReader& r, std::size_t& columns) {
+  const auto& t = r.tokens();
+  if (columns == 0) {
+    if (t.size() != 7 && t.size() != 10)
+      r.fail("expected 10 columns in Atoms (id type diameter density x y z ix iy iz, image flags optional), got " +
+             std::to_string(t.size()));
+    columns = t.size();
+  } else if (t.size() != columns) {
+    r.fail("expected " + std::to_string(columns) + " columns in Atoms, got " + std::to_string(t.size()));
+  }
+}
+
+// One Atoms line as written, before wrapping into the box.
+struct AtomLine {
+  std::uint32_t id = 0;
+  int type = 0;
+  double diameter = 0.0, density = 0.0, x = 0.0, y = 0.0, z = 0.0;
+  std::int32_t ix = 0, iy = 0;
+};
+
+void read_image_flags(const LineReader& r, AtomLine& a) {
+  const std::int64_t jx = integer_at(r, 7, "image flag ix"), jy = integer_at(r, 8, "image flag iy");
+  integer_at(r, 9, "image flag iz");  // z is not periodic: checked for form, not used
+  constexpr std::int64_t k_image_limit = std::numeric_limits<std::int32_t>::max() / 2;
+  if (std::llabs(jx) > k_image_limit || std::llabs(jy) > k_image_limit) r.fail("image flag out of range");
+  a.ix = static_cast<std::int32_t>(jx);
+  a.iy = static_cast<std::int32_t>(jy);
+}
+
+AtomLine parse_atom_line(const LineReader& r, std::size_t columns, int atom_types) {
+  const auto& t = r.tokens();
+  AtomLine a;
+  a.id = atom_id_at(r, 0);
+  const std::int64_t ty = integer_at(r, 1, "atom type");
+  if (ty < 1 || ty > atom_types)
+    r.fail("expected an atom type in [1, " + std::to_string(atom_types) + "], got " + std::to_string(ty));
+  a.type = static_cast<int>(ty);
+  a.diameter = real_at(r, 2, "diameter");
+  a.density = real_at(r, 3, "density");
+  if (!(a.diameter > 0.0)) r.fail("expected a diameter > 0 (point particles are not supported), got " + in_quotes(t[2]));
+  if (!(a.density > 0.0)) r.fail("expected a density > 0, got " + in_quotes(t[3]));
+  a.x = real_at(r, 4, "x");
+  a.y = real_at(r, 5, "y");
+  a.z = real_at(r, 6, "z");
+  if (columns == 10) read_image_flags(r, a);
+  return a;
+}
+
+// Reads the sections after the header (Atoms, and Velocities after it) into `out`, keeping each
+// atom's type for the freezing that follows.
+class SectionReader {
+ public:
+  SectionReader(LineReader& r, const Header& h, bool plane, LammpsData& out)
+      : r_(r), h_(h), plane_(plane), out_(out), n_(static_cast<std::size_t>(h.atoms)) {
+    slot_of_id_.reserve(n_);
+  }
+
+  // at_keyword: the current line is the first section keyword (false: the file has no sections).
+  void read(bool at_keyword) {
+    while (at_keyword) {
+      read_section();
+      at_keyword = skip_blank_lines(r_);
+    }
+    if (!seen_atoms_) r_.fail_at(r_.line(), "expected an Atoms section with " + std::to_string(n_) + " atoms");
+  }
+
+  const std::vector<int>& types() const { return type_; }
+
+ private:
+  void read_section() {
+    const std::string_view keyword = r_.tokens()[0];
+    double number = 0.0;
+    if (!last_section_.empty() && parse_whole(keyword, number))
+      r_.fail("more lines in the " + last_section_ + " section than the " + std::to_string(n_) +
+              " atoms the header declares");
+    if (r_.tokens().size() != 1) r_.fail("expected a section keyword alone on its line, got " + in_quotes(keyword) + " and more");
+    last_section_ = std::string(keyword);
+    if (keyword == "Atoms")
+      read_atoms();
+    else if (keyword == "Velocities")
+      read_velocities();
+    else
+      r_.fail("unknown section " + in_quotes(keyword) + " (this reader knows Atoms and Velocities)");
+  }
 
   // Reads the `count` lines of a section: blank lines may follow the keyword, then the lines must
   // come without a gap.
-  auto read_section_lines = [&](const char* name, auto&& per_line) {
+  template <class PerLine>
+  void read_section_lines(const char* name, PerLine&& per_line) {
     std::size_t done = 0;
-    while (done < n) {
+    while (done < n_) {
       auto short_by = [&](const char* where) {
         return std::string(where) + ": the " + name + " section ends after " + std::to_string(done) +
-               " lines, the header declares " + std::to_string(n) + " atoms";
+               " lines, the header declares " + std::to_string(n_) + " atoms";
       };
-      if (!r.next()) r.fail(short_by("end of file"));
-      if (r.blank()) {
+      if (!r_.next()) r_.fail(short_by("end of file"));
+      if (r_.blank()) {
         if (done == 0) continue;
-        r.fail(short_by("blank line"));
+        r_.fail(short_by("blank line"));
       }
       per_line();
       ++done;
     }
-  };
-
-  while (in_body) {
-    const std::string_view keyword = r.tokens()[0];
-    double number = 0.0;
-    if (!last_section.empty() && parse_whole(keyword, number))
-      r.fail("more lines in the " + last_section + " section than the " + std::to_string(n) +
-             " atoms the header declares");
-    if (r.tokens().size() != 1) r.fail("expected a section keyword alone on its line, got " + in_quotes(keyword) + " and more");
-    last_section = std::string(keyword);
-    if (keyword == "Atoms") {
-      if (seen_atoms) r.fail("second Atoms section");
-      seen_atoms = true;
-      std::string style(r.comment());
-      style.erase(0, style.find_first_not_of(" \t"));
-      style.erase(style.find_last_not_of(" \t") + 1);
-      if (!style.empty() && style != "sphere")
-        r.fail("Atoms section is for atom style " + in_quotes(style) + ", this reader reads atom style sphere");
-      std::size_t columns = 0;
-      p.for_each_column([&](auto& column) { column.reserve(n); });
-      type.reserve(n);
-      line_of_slot.reserve(n);
-      read_section_lines("Atoms", [&] {
-        const auto& t = r.tokens();
-        if (columns == 0) {
-          if (t.size() != 7 && t.size() != 10)
-            r.fail("expected 10 columns in Atoms (id type diameter density x y z ix iy iz, image flags optional), got " +
-                   std::to_string(t.size()));
-          columns = t.size();
-        } else if (t.size() != columns) {
-          r.fail("expected " + std::to_string(columns) + " columns in Atoms, got " + std::to_string(t.size()));
-        }
-        const std::uint32_t id = atom_id_at(r, 0);
-        const std::int64_t ty = integer_at(r, 1, "atom type");
-        if (ty < 1 || ty > h.atom_types)
-          r.fail("expected an atom type in [1, " + std::to_string(h.atom_types) + "], got " + std::to_string(ty));
-        const double diameter = real_at(r, 2, "diameter");
-        const double density = real_at(r, 3, "density");
-        if (!(diameter > 0.0)) r.fail("expected a diameter > 0 (point particles are not supported), got " + in_quotes(t[2]));
-        if (!(density > 0.0)) r.fail("expected a density > 0, got " + in_quotes(t[3]));
-        double x = real_at(r, 4, "x"), y = real_at(r, 5, "y");
-        const double z = real_at(r, 6, "z");
-        std::int32_t ix = 0, iy = 0;
-        if (columns == 10) {
-          const std::int64_t jx = integer_at(r, 7, "image flag ix"), jy = integer_at(r, 8, "image flag iy");
-          integer_at(r, 9, "image flag iz");  // z is not periodic: checked for form, not used
-          constexpr std::int64_t k_image_limit = std::numeric_limits<std::int32_t>::max() / 2;
-          if (std::llabs(jx) > k_image_limit || std::llabs(jy) > k_image_limit) r.fail("image flag out of range");
-          ix = static_cast<std::int32_t>(jx);
-          iy = static_cast<std::int32_t>(jy);
-        }
-        wrap_periodic(r, x, ix, h.x_lo, out.box.length_x, "x");
-        if (plane)
-          iy = 0;
-        else
-          wrap_periodic(r, y, iy, h.y_lo, out.box.length_y, "y");
-        const auto [it, fresh] = slot_of_id.try_emplace(id, static_cast<ParticleIndex>(p.size()));
-        if (!fresh)
-          r.fail("duplicate atom id " + std::to_string(id) + " (first on line " +
-                 std::to_string(line_of_slot[it->second]) + ")");
-        const double mass = density * std::numbers::pi * diameter * diameter * diameter / 6.0;
-        const ParticleIndex i = p.add(ParticleId{id}, x, y, z, diameter, mass);
-        p.image_x[i] = ix;
-        p.image_y[i] = iy;
-        type.push_back(static_cast<int>(ty));
-        line_of_slot.push_back(r.line());
-      });
-    } else if (keyword == "Velocities") {
-      if (!seen_atoms) r.fail("Velocities section before the Atoms section");
-      if (seen_velocities) r.fail("second Velocities section");
-      seen_velocities = true;
-      std::vector<std::size_t> velocity_line(n, 0);
-      read_section_lines("Velocities", [&] {
-        const auto& t = r.tokens();
-        if (t.size() != 7)
-          r.fail("expected 7 columns in Velocities (id vx vy vz wx wy wz), got " + std::to_string(t.size()));
-        const std::uint32_t id = atom_id_at(r, 0);
-        const auto it = slot_of_id.find(id);
-        if (it == slot_of_id.end()) r.fail("atom id " + std::to_string(id) + " in Velocities is not in Atoms");
-        const ParticleIndex i = it->second;
-        if (velocity_line[i] != 0)
-          r.fail("duplicate atom id " + std::to_string(id) + " in Velocities (first on line " +
-                 std::to_string(velocity_line[i]) + ")");
-        velocity_line[i] = r.line();
-        p.vel_x[i] = real_at(r, 1, "vx");
-        p.vel_y[i] = real_at(r, 2, "vy");
-        p.vel_z[i] = real_at(r, 3, "vz");
-        p.omega_x[i] = real_at(r, 4, "wx");
-        p.omega_y[i] = real_at(r, 5, "wy");
-        p.omega_z[i] = real_at(r, 6, "wz");
-      });
-    } else {
-      r.fail("unknown section " + in_quotes(keyword) + " (this reader knows Atoms and Velocities)");
-    }
-    in_body = false;
-    while (r.next()) {
-      if (r.blank()) continue;
-      in_body = true;
-      break;
-    }
   }
-  if (!seen_atoms) r.fail_at(r.line(), "expected an Atoms section with " + std::to_string(n) + " atoms");
 
+  void read_atoms() {
+    if (seen_atoms_) r_.fail("second Atoms section");
+    seen_atoms_ = true;
+    check_atom_style(r_);
+    std::size_t columns = 0;
+    out_.particles.for_each_column([&](auto& column) { column.reserve(n_); });
+    type_.reserve(n_);
+    line_of_slot_.reserve(n_);
+    read_section_lines("Atoms", [&] { read_atom(columns); });
+  }
+
+  void read_atom(std::size_t& columns) {
+    check_atom_columns(r_, columns);
+    AtomLine a = parse_atom_line(r_, columns, h_.atom_types);
+    wrap_periodic(r_, a.x, a.ix, h_.x_lo, out_.box.length_x, "x");
+    if (plane_)
+      a.iy = 0;
+    else
+      wrap_periodic(r_, a.y, a.iy, h_.y_lo, out_.box.length_y, "y");
+    add_atom(a);
+  }
+
+  void add_atom(const AtomLine& a) {
+    ParticleColumns<3>& p = out_.particles;
+    const auto [it, fresh] = slot_of_id_.try_emplace(a.id, static_cast<ParticleIndex>(p.size()));
+    if (!fresh)
+      r_.fail("duplicate atom id " + std::to_string(a.id) + " (first on line " +
+              std::to_string(line_of_slot_[it->second]) + ")");
+    const double mass = a.density * std::numbers::pi * a.diameter * a.diameter * a.diameter / 6.0;
+    const ParticleIndex i = p.add(ParticleId{a.id}, a.x, a.y, a.z, a.diameter, mass);
+    p.image_x[i] = a.ix;
+    p.image_y[i] = a.iy;
+    type_.push_back(a.type);
+    line_of_slot_.push_back(r_.line());
+  }
+
+  void read_velocities() {
+    if (!seen_atoms_) r_.fail("Velocities section before the Atoms section");
+    if (seen_velocities_) r_.fail("second Velocities section");
+    seen_velocities_ = true;
+    std::vector<std::size_t> velocity_line(n_, 0);
+    read_section_lines("Velocities", [&] { read_velocity(velocity_line); });
+  }
+
+  // velocity_line: the line each slot's velocity was read from (0: none yet).
+  void read_velocity(std::vector<std::size_t>& velocity_line) {
+    const auto& t = r_.tokens();
+    if (t.size() != 7)
+      r_.fail("expected 7 columns in Velocities (id vx vy vz wx wy wz), got " + std::to_string(t.size()));
+    const std::uint32_t id = atom_id_at(r_, 0);
+    const auto it = slot_of_id_.find(id);
+    if (it == slot_of_id_.end()) r_.fail("atom id " + std::to_string(id) + " in Velocities is not in Atoms");
+    const ParticleIndex i = it->second;
+    if (velocity_line[i] != 0)
+      r_.fail("duplicate atom id " + std::to_string(id) + " in Velocities (first on line " +
+              std::to_string(velocity_line[i]) + ")");
+    velocity_line[i] = r_.line();
+    ParticleColumns<3>& p = out_.particles;
+    p.vel_x[i] = real_at(r_, 1, "vx");
+    p.vel_y[i] = real_at(r_, 2, "vy");
+    p.vel_z[i] = real_at(r_, 3, "vz");
+    p.omega_x[i] = real_at(r_, 4, "wx");
+    p.omega_y[i] = real_at(r_, 5, "wy");
+    p.omega_z[i] = real_at(r_, 6, "wz");
+  }
+
+  LineReader& r_;
+  const Header& h_;
+  bool plane_;
+  LammpsData& out_;
+  std::size_t n_;
+  std::vector<int> type_;
+  std::vector<std::size_t> line_of_slot_;
+  std::unordered_map<std::uint32_t, ParticleIndex> slot_of_id_;
+  bool seen_atoms_ = false, seen_velocities_ = false;
+  std::string last_section_;
+};
+
+void freeze_type(LammpsData& out, const std::vector<int>& type, int frozen_type) {
+  ParticleColumns<3>& p = out.particles;
   for (std::size_t i = 0; i < p.size(); ++i) {
     if (frozen_type == 0 || type[i] != frozen_type) continue;
     const bool moving = p.vel_x[i] != 0.0 || p.vel_y[i] != 0.0 || p.vel_z[i] != 0.0 || p.omega_x[i] != 0.0 ||
@@ -353,6 +431,23 @@ LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) 
     p.freeze(static_cast<ParticleIndex>(i));
     ++out.frozen;
   }
+}
+
+// The reader of both dimensions, in LAMMPS's frame. plane: a `dimension 2` file, whose y is open
+// (kept as written, its image flag ignored) and whose box is L_x by 1.
+LammpsData read_data_file(const std::string& path, int frozen_type, bool plane) {
+  LineReader r(path);
+  if (!r.next()) throw std::runtime_error(path + ":1: expected a title line, the file is empty");
+  Header h;
+  const bool at_keyword = read_header(r, h);
+  const std::size_t header_end = r.line();
+  check_header_complete(r, h, header_end);
+  check_frozen_type(frozen_type, h, path);
+  check_room_for_atoms(r, h, header_end, path);
+  LammpsData out = data_of_header(h, plane);
+  SectionReader sections(r, h, plane, out);
+  sections.read(at_keyword);
+  freeze_type(out, sections.types(), frozen_type);
   return out;
 }
 

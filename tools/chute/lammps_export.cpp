@@ -199,31 +199,57 @@ ContactModel lammps_parametrised_model(const ContactModel& model, const Particle
   return lammps;
 }
 
-template <int Dim>
-LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, const ParticleColumns<Dim>& p,
-                                        const PeriodicBox& box, const ContactModel& model,
-                                        double tilt_degrees, double dt, const LammpsExportOptions& options) {
+namespace {
+
+void check_export_arguments(double tilt_degrees, double dt, const LammpsExportOptions& options) {
   if (!(dt > 0.0 && std::isfinite(dt))) throw std::invalid_argument("LAMMPS export: dt must be finite and > 0, got " + exact(dt));
   if (!(tilt_degrees >= 0.0 && tilt_degrees < 90.0))
     throw std::invalid_argument("LAMMPS export: the tilt must be in [0, 90) degrees, got " + exact(tilt_degrees));
   if (!(options.skin >= 0.0)) throw std::invalid_argument("LAMMPS export: skin must be >= 0, got " + exact(options.skin));
   if (options.thermo_every == 0) throw std::invalid_argument("LAMMPS export: thermo_every must be > 0");
-  LammpsExportSummary summary;
-  summary.mapping = map_contact_model_to_lammps(model, p);
-  const LammpsContactMapping& map = summary.mapping;
-  const std::size_t n = p.size();
+}
 
-  std::vector<ParticleIndex> order(n);
+template <int Dim>
+std::vector<ParticleIndex> slots_by_id(const ParticleColumns<Dim>& p) {
+  std::vector<ParticleIndex> order(p.size());
   std::iota(order.begin(), order.end(), ParticleIndex{0});
   std::sort(order.begin(), order.end(), [&](ParticleIndex a, ParticleIndex b) { return p.id[a] < p.id[b]; });
-  summary.id_offset = p.id[order.front()].value == 0 ? 1 : 0;
+  return order;
+}
+
+// What to add to our ids to make LAMMPS's, which start at 1. order: the slots by id, not empty.
+template <int Dim>
+std::uint32_t lammps_id_offset(const ParticleColumns<Dim>& p, const std::vector<ParticleIndex>& order) {
+  const std::uint32_t id_offset = p.id[order.front()].value == 0 ? 1 : 0;
   // LAMMPS's default tagint is a 32-bit signed integer.
-  if (std::uint64_t{p.id[order.back()].value} + summary.id_offset > std::numeric_limits<std::int32_t>::max())
+  if (std::uint64_t{p.id[order.back()].value} + id_offset > std::numeric_limits<std::int32_t>::max())
     throw std::invalid_argument("LAMMPS export: particle id " + std::to_string(p.id[order.back()].value) +
                                 " does not fit LAMMPS's 32-bit atom ids");
-  summary.atoms = n;
-  for (std::size_t i = 0; i < n; ++i) summary.frozen += p.frozen[i];
+  return id_offset;
+}
 
+template <int Dim>
+std::size_t count_frozen(const ParticleColumns<Dim>& p) {
+  std::size_t frozen = 0;
+  for (std::size_t i = 0; i < p.size(); ++i) frozen += p.frozen[i];
+  return frozen;
+}
+
+// The data file's text, built line by line with snprintf; a line too long for the buffer is an error.
+struct DataText {
+  std::string text;
+  char buf[640];
+
+  void emit(int len) {
+    if (len < 0 || static_cast<std::size_t>(len) >= sizeof buf) throw std::runtime_error("LAMMPS export: formatting failed");
+    text.append(buf, static_cast<std::size_t>(len));
+  }
+};
+
+// The title, counts and box of data.scene.
+template <int Dim>
+void emit_data_header(DataText& out, const ParticleColumns<Dim>& p, const PeriodicBox& box, std::size_t frozen) {
+  const std::size_t n = p.size();
   // The open axis (z; LAMMPS's y in 2D): the particles' extent with one largest diameter to spare.
   // The in.scene boundary shrink-wraps it (m), so these are only the starting bounds.
   double open_lo = std::numeric_limits<double>::infinity(), open_hi = -open_lo, largest = 0.0;
@@ -235,49 +261,67 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
   open_lo -= largest;
   open_hi += largest;
 
-  std::string data;
-  data.reserve(512 + n * 300);
-  char buf[640];
-  auto emit = [&](int len) {
-    if (len < 0 || static_cast<std::size_t>(len) >= sizeof buf) throw std::runtime_error("LAMMPS export: formatting failed");
-    data.append(buf, static_cast<std::size_t>(len));
-  };
-  emit(std::snprintf(buf, sizeof buf,
-                           "LAMMPS data file (atom_style sphere) from dem::export_lammps_scene: %zu atoms, %zu frozen "
-                           "(type 2)\n\n%zu atoms\n2 atom types\n\n",
-                           n, summary.frozen, n));
+  out.emit(std::snprintf(out.buf, sizeof out.buf,
+                         "LAMMPS data file (atom_style sphere) from dem::export_lammps_scene: %zu atoms, %zu frozen "
+                         "(type 2)\n\n%zu atoms\n2 atom types\n\n",
+                         n, frozen, n));
   if constexpr (Dim == 3) {
-    emit(std::snprintf(buf, sizeof buf, "0 %.17g xlo xhi\n0 %.17g ylo yhi\n%.17g %.17g zlo zhi\n", box.length_x,
-                             box.length_y, open_lo, open_hi));
+    out.emit(std::snprintf(out.buf, sizeof out.buf, "0 %.17g xlo xhi\n0 %.17g ylo yhi\n%.17g %.17g zlo zhi\n",
+                           box.length_x, box.length_y, open_lo, open_hi));
   } else {
-    emit(std::snprintf(buf, sizeof buf, "0 %.17g xlo xhi\n%.17g %.17g ylo yhi\n-0.5 0.5 zlo zhi\n", box.length_x,
-                             open_lo, open_hi));
+    out.emit(std::snprintf(out.buf, sizeof out.buf, "0 %.17g xlo xhi\n%.17g %.17g ylo yhi\n-0.5 0.5 zlo zhi\n",
+                           box.length_x, open_lo, open_hi));
   }
-  data += "\nAtoms # sphere\n\n";
+}
+
+template <int Dim>
+void emit_atoms(DataText& out, const ParticleColumns<Dim>& p, const std::vector<ParticleIndex>& order,
+                std::uint32_t id_offset, double frozen_mass) {
+  out.text += "\nAtoms # sphere\n\n";
   constexpr double k_sphere_volume_per_d3 = std::numbers::pi / 6.0;
   for (const ParticleIndex i : order) {
     const double diameter = 2.0 * p.radius[i];
-    const double mass = p.frozen[i] && map.frozen_mass > 0.0 ? map.frozen_mass : p.mass[i];
+    const double mass = p.frozen[i] && frozen_mass > 0.0 ? frozen_mass : p.mass[i];
     const double density = mass / (k_sphere_volume_per_d3 * diameter * diameter * diameter);
     const Vec3 x = to_lammps<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i]);
     const int ix = p.image_x[i], iy = Dim == 3 ? p.image_y[i] : 0;
-    emit(std::snprintf(buf, sizeof buf, "%u %d %.17g %.17g %.17g %.17g %.17g %d %d 0\n", p.id[i].value + summary.id_offset,
-                             p.frozen[i] ? 2 : 1, diameter, density, x.x, x.y, x.z, ix, iy));
+    out.emit(std::snprintf(out.buf, sizeof out.buf, "%u %d %.17g %.17g %.17g %.17g %.17g %d %d 0\n",
+                           p.id[i].value + id_offset, p.frozen[i] ? 2 : 1, diameter, density, x.x, x.y, x.z, ix, iy));
   }
-  data += "\nVelocities\n\n";
+}
+
+template <int Dim>
+void emit_velocities(DataText& out, const ParticleColumns<Dim>& p, const std::vector<ParticleIndex>& order,
+                     std::uint32_t id_offset) {
+  out.text += "\nVelocities\n\n";
   for (const ParticleIndex i : order) {
     const Vec3 v = to_lammps<Dim>(p.vel_x[i], p.vel_y[i], p.vel_z[i]);
     const Vec3 w = to_lammps<Dim>(p.omega_x[i], p.omega_y[i], p.omega_z[i]);
-    emit(std::snprintf(buf, sizeof buf, "%u %.17g %.17g %.17g %.17g %.17g %.17g\n", p.id[i].value + summary.id_offset,
-                             v.x, v.y, v.z, w.x, w.y, w.z));
+    out.emit(std::snprintf(out.buf, sizeof out.buf, "%u %.17g %.17g %.17g %.17g %.17g %.17g\n",
+                           p.id[i].value + id_offset, v.x, v.y, v.z, w.x, w.y, w.z));
   }
+}
 
-  // The input script: a commented header saying what was mapped and what differs, then commands.
+template <int Dim>
+std::string data_file_text(const ParticleColumns<Dim>& p, const PeriodicBox& box, const std::vector<ParticleIndex>& order,
+                           const LammpsExportSummary& summary) {
+  DataText out;
+  out.text.reserve(512 + p.size() * 300);
+  emit_data_header(out, p, box, summary.frozen);
+  emit_atoms(out, p, order, summary.id_offset, summary.mapping.frozen_mass);
+  emit_velocities(out, p, order, summary.id_offset);
+  return std::move(out.text);
+}
+
+// in.scene's commented header: what was mapped and what differs.
+template <int Dim>
+std::string script_comments(const PeriodicBox& box, const ContactModel& model, const LammpsExportSummary& summary) {
+  const LammpsContactMapping& map = summary.mapping;
   std::string in;
   in += "# LAMMPS input from dem::export_lammps_scene (tools/chute/lammps_export.cpp); reads data.scene.\n";
   in += "# Run:  lmp -in in.scene [-var steps N]   or   mpirun --allow-run-as-root -np 2 lmp -in in.scene\n";
-  in += comment("Scene: " + std::to_string(n) + " particles, " + std::to_string(summary.frozen) + " frozen (type 2), " +
-                std::to_string(Dim) + "D, box " + brief(box.length_x) +
+  in += comment("Scene: " + std::to_string(summary.atoms) + " particles, " + std::to_string(summary.frozen) +
+                " frozen (type 2), " + std::to_string(Dim) + "D, box " + brief(box.length_x) +
                 (Dim == 3 ? " x " + brief(box.length_y) : std::string()) + " periodic, open in " +
                 (Dim == 3 ? "z." : "y (our z)."));
   in += comment("Our contact model: " + model.describe());
@@ -296,6 +340,13 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
                   " (the mobile mass) and no fix integrates them (no fix freeze), so the damping's m_eff is m/2 at "
                   "base contacts as everywhere.");
   in += comment("No contact history is carried over: every contact starts with zero tangential displacement.");
+  return in;
+}
+
+// The variables, then the commands up to the groups: units, box, data, pair style, neighbours, time step.
+template <int Dim>
+std::string setup_commands(const LammpsContactMapping& map, double dt, const LammpsExportOptions& options) {
+  std::string in;
   in += "variable      steps index " + std::to_string(options.steps) + "\n";
   in += std::string("variable      newton index ") + (options.newton ? "on" : "off") + "\n";
   in += "variable      skin index " + exact(options.skin) + "\n";
@@ -314,24 +365,43 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
   in += "group         mobile type 1\n";
   in += "group         base type 2\n";
   in += "neigh_modify  exclude group base base\n";
-  // Gravity of magnitude g = 1 tilted by the configured angle, which is written as configured
-  // (LAMMPS turns it into the same sine and cosine as BodyForce::chute).
+  return in;
+}
+
+// Gravity of magnitude g = 1 tilted by the configured angle, which is written as configured
+// (LAMMPS turns it into the same sine and cosine as BodyForce::chute).
+template <int Dim>
+std::string gravity_command(double tilt_degrees) {
   if constexpr (Dim == 3) {
-    in += "fix           gravity all gravity 1 chute " + exact(tilt_degrees) + "\n";
+    return "fix           gravity all gravity 1 chute " + exact(tilt_degrees) + "\n";
   } else {
     // The chute style is for 3D only; in LAMMPS's 2D plane the same gravity is a vector (LAMMPS
     // normalises it).
     const BodyForce b = BodyForce::chute(tilt_degrees);
     const Vec3 g = to_lammps<Dim>(b.g_x, b.g_y, b.g_z);
-    in += "# gravity 1 tilted " + exact(tilt_degrees) + " degrees from -y towards +x\n";
+    std::string in = "# gravity 1 tilted " + exact(tilt_degrees) + " degrees from -y towards +x\n";
     in += "fix           gravity all gravity 1 vector " + exact(g.x) + ' ' + exact(g.y) + ' ' + exact(g.z) + "\n";
+    return in;
   }
+}
+
+// The fixes that hold the base and integrate the mobile particles.
+template <int Dim>
+std::string integration_commands(const LammpsContactMapping& map) {
+  std::string in;
   if (map.freeze_base)
     in += "fix           hold base freeze\n";
   else
     in += "# base: no fix integrates it, so it stays where it is at rest (its velocities are zero)\n";
   in += std::string("fix           integrate mobile nve/sphere") + (Dim == 2 ? " disc" : "") + "\n";
   if constexpr (Dim == 2) in += "fix           plane all enforce2d\n";
+  return in;
+}
+
+// The energies, thermo and dump output, the run and the final print.
+template <int Dim>
+std::string output_and_run_commands(const LammpsExportOptions& options) {
+  std::string in;
   in += "compute       ke_mobile mobile ke\n";
   in += "compute       rot_mobile mobile erotate/sphere\n";
   // compute erotate/sphere takes the sphere's inertia 2/5 m r^2 in 2D too; a disk has 1/2 m r^2.
@@ -345,12 +415,46 @@ LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, 
           "dump_modify   snapshots sort id format float %.17g\n";
   in += "run           ${steps}\n";
   in += "print         \"dem_export final step $(step) ke_trans $(c_ke_mobile:%.17g) ke_rot $(v_ke_rot:%.17g)\"\n";
+  return in;
+}
 
+// The input script: a commented header saying what was mapped and what differs, then commands.
+template <int Dim>
+std::string input_script_text(const PeriodicBox& box, const ContactModel& model, double tilt_degrees, double dt,
+                              const LammpsExportOptions& options, const LammpsExportSummary& summary) {
+  std::string in = script_comments<Dim>(box, model, summary);
+  in += setup_commands<Dim>(summary.mapping, dt, options);
+  in += gravity_command<Dim>(tilt_degrees);
+  in += integration_commands<Dim>(summary.mapping);
+  in += output_and_run_commands<Dim>(options);
+  return in;
+}
+
+void write_export_files(const std::filesystem::path& directory, const std::string& data, const std::string& in,
+                        LammpsExportSummary& summary) {
   std::filesystem::create_directories(directory);
   summary.data_file = directory / "data.scene";
   summary.input_file = directory / "in.scene";
   write_file_atomically(summary.data_file, data);
   write_file_atomically(summary.input_file, in);
+}
+
+}  // namespace
+
+template <int Dim>
+LammpsExportSummary export_lammps_scene(const std::filesystem::path& directory, const ParticleColumns<Dim>& p,
+                                        const PeriodicBox& box, const ContactModel& model,
+                                        double tilt_degrees, double dt, const LammpsExportOptions& options) {
+  check_export_arguments(tilt_degrees, dt, options);
+  LammpsExportSummary summary;
+  summary.mapping = map_contact_model_to_lammps(model, p);
+  const std::vector<ParticleIndex> order = slots_by_id(p);
+  summary.id_offset = lammps_id_offset(p, order);
+  summary.atoms = p.size();
+  summary.frozen = count_frozen(p);
+  const std::string data = data_file_text(p, box, order, summary);
+  const std::string in = input_script_text<Dim>(box, model, tilt_degrees, dt, options, summary);
+  write_export_files(directory, data, in, summary);
   return summary;
 }
 
