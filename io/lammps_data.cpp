@@ -210,7 +210,7 @@ void check_room_for_atoms(const LineReader& r, const Header& h, std::size_t head
   constexpr double k_min_atom_line_bytes = 14.0;
   if (!size_error && static_cast<double>(h.atoms) * k_min_atom_line_bytes > static_cast<double>(file_bytes))
     r.fail_at(header_end, "the header declares " + std::to_string(h.atoms) + " atoms, which need at least " +
-                              std::to_string(static_cast<std::uint64_t>(h.atoms * k_min_atom_line_bytes)) +
+                              std::to_string(static_cast<std::uint64_t>(static_cast<double>(h.atoms) * k_min_atom_line_bytes)) +
                               " bytes of Atoms lines; the file has " + std::to_string(file_bytes) + " bytes");
   check_memory_for(static_cast<double>(h.atoms), k_simulation_bytes_per_particle,
                    path + ": a simulation of its " + std::to_string(h.atoms) + " atoms");
