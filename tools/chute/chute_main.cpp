@@ -83,8 +83,9 @@ std::string read_text(const std::string& path) {
 
 // The config of a file (or, with no file, the defaults), its warnings printed.
 ChuteConfig load_config(const std::string& path, const std::vector<std::string>& overrides) {
-  ChuteConfig c = path.empty() ? parse_chute_config("", "(defaults)", overrides)
-                               : parse_chute_config(read_text(path), path, overrides);
+  // Errors name where the value came from: the file, or the --set values (no file: only those).
+  const std::string source = path.empty() ? "--set" : overrides.empty() ? path : path + " or --set";
+  ChuteConfig c = parse_chute_config(path.empty() ? "" : read_text(path), source, overrides);
   if (path.empty() && overrides.empty()) c.warnings.clear();  // no file: the defaults, as documented
   for (const std::string& w : c.warnings) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
   return c;

@@ -48,6 +48,9 @@ SimulationSettings settings_for(const ChuteConfig& c) {
 
 void use_threads(const ChuteConfig& c) {
 #ifdef _OPENMP
+  if (c.run.threads > omp_get_num_procs())
+    std::fprintf(stderr, "chute: warning: run.threads = %d is above the %d processors: every step waits for threads that "
+                 "share a core, many times slower\n", c.run.threads, omp_get_num_procs());
   if (c.run.threads > 0) omp_set_num_threads(c.run.threads);
 #else
   (void)c;
@@ -197,7 +200,9 @@ template <int Dim>
 std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint, const std::vector<std::string>& overrides) {
   check_resume_overrides(overrides);
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
-  ChuteConfig config = parse_chute_config(saved.config_toml, checkpoint.string() + " (its stored config)", overrides);
+  ChuteConfig config = parse_chute_config(
+      saved.config_toml, checkpoint.string() + (overrides.empty() ? " (its stored config)" : " (its stored config) or --set"),
+      overrides);
   if (config.scene.dimension != Dim)
     throw CheckpointError(checkpoint, "its stored config says scene.dimension = " + std::to_string(config.scene.dimension) +
                                           " but its header and particles are " + std::to_string(Dim) + "D");
