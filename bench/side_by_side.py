@@ -82,12 +82,12 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 PAIR_STYLE = {"hooke": "gran/hooke/history", "hertz": "gran/hertz/history"}
 
-# LAMMPS's best configuration (newton, skin) for each scene and law at 2 MPI processes
-# (--lammps-sweep; bench/README.md gives the measurement). Skin 0.1 won everywhere; newton on and
-# off were within the rounds' spread where the off is named.
-LAMMPS_BEST = {("chute", "hooke"): ("off", 0.1), ("chute", "hertz"): ("on", 0.1),
-               ("paper3d", "hooke"): ("off", 0.1), ("paper3d", "hertz"): ("on", 0.1),
-               ("paper2d", "hooke"): ("on", 0.1)}
+# LAMMPS's best configuration (newton, skin) for each scene and law at 2 MPI processes on the
+# project's current host kind (the Zen 5 sweep of bench/README.md; --sweep-first measures it
+# afresh on any host).
+LAMMPS_BEST = {("chute", "hooke"): ("on", 0.1), ("chute", "hertz"): ("on", 0.1),
+               ("paper3d", "hooke"): ("on", 0.2), ("paper3d", "hertz"): ("on", 0.2),
+               ("paper2d", "hooke"): ("off", 0.3)}
 IN_HOOKE_SKIN = 0.1
 
 LAMMPS_INPUT = """\
