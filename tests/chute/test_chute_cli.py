@@ -193,6 +193,22 @@ def two_runs_one_directory(work):
           f"exit {r.returncode}: {r.stderr.strip()[-300:]}")
 
 
+def cut_time_series(work):
+    """A resume whose time series ends before its checkpoint says so, rather than leaving a gap
+    unnamed; one whose series is whole says nothing."""
+    out = work / "cut-series"
+    run(CHUTE, "run", *SMALL_3D, "--set", "run.steps=2000", "--set", f"output.directory={out}", "--stop-after", "1000")
+    whole = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--stop-after", "1100")
+    check("a resume of a whole time series warns of nothing", whole.returncode == 130 and "warning" not in whole.stderr,
+          whole.stderr.strip()[-300:])
+    lines = (out / "timeseries.csv").read_text().splitlines(keepends=True)
+    (out / "timeseries.csv").write_text("".join(lines[:7]))  # the units, the header and 5 rows
+    cut = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--stop-after", "1200")
+    check("a resume of a series cut before the checkpoint names the gap",
+          cut.returncode == 130 and "ends at step 500, before the checkpoint's step 1100" in cut.stderr,
+          f"exit {cut.returncode}: {cut.stderr.strip()[-300:]}")
+
+
 def address_space_limit(work):
     """A scene that fits the machine but not the process's address-space limit (ulimit -v) is
     refused at once, naming the memory, and leaves no directory."""
@@ -219,6 +235,7 @@ def main():
         sighup_during_run(work)
         two_runs_one_directory(work)
         address_space_limit(work)
+        cut_time_series(work)
         signal_during_setup(work)
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -142,6 +142,7 @@ TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t 
     }
     std::string line;
     std::size_t dropped = 0, line_number = 0;
+    std::uint64_t last_kept = 0;
     while (std::getline(in, line)) {
       ++line_number;
       if (line.empty() || line[0] == '#' || line.rfind("step,", 0) == 0) continue;
@@ -150,12 +151,19 @@ TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t 
         ++dropped;
         continue;
       }
-      if (std::stoull(row->substr(0, row->find(','))) > keep_until_step) break;
+      const std::uint64_t step = std::stoull(row->substr(0, row->find(',')));
+      if (step > keep_until_step) break;
       kept << *row << '\n';
+      last_kept = step;
     }
     if (dropped > 0)
       warnings_.push_back("time series " + from.string() + ": dropped " + std::to_string(dropped) +
                           " rows that are not whole rows (a cut write or damage)");
+    // A checkpoint is taken at a sample, whose row the series holds: one that ends earlier was cut.
+    if (in.eof() && last_kept < keep_until_step)
+      warnings_.push_back("time series " + from.string() + " ends at step " + std::to_string(last_kept) +
+                          ", before the checkpoint's step " + std::to_string(keep_until_step) +
+                          ": the rows between are missing (the file was cut short or replaced)");
     write_file_atomically(file, kept.str());
     out_.open(file, std::ios::app);
   } else {
