@@ -150,6 +150,17 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
   CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);
 }
 
+TEST_CASE("a run whose output cannot be written ends with an error and says failed, not running") {
+  ScratchDirectory dir("unwritable");
+  const std::atomic<bool> no_stop{false};
+  auto run = ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=20000", "run.average_steps=0"}));
+  // A directory where the first checkpoint goes: its rename over the target fails, as on a full disk.
+  std::filesystem::create_directories(dir / "checkpoint.bin" / "in-the-way");
+  CHECK_THROWS_WITH_AS(run->run(no_stop), doctest::Contains("(at step 10000); metadata.json says failed"),
+                       std::runtime_error);
+  CHECK(recorded_status(dir / "metadata.json") == "failed");
+}
+
 TEST_CASE("a resume may lengthen the run but not change its physics") {
   ScratchDirectory dir("resume-keys");
   const std::atomic<bool> no_stop{false};

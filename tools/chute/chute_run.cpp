@@ -324,6 +324,20 @@ RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_
     }
     throw RunOutOfMemory("out of memory at step " + std::to_string(step) + " (" + e.what() +
                          "); metadata.json says failed" + fault_epilogue());
+  } catch (const RunStateError&) {
+    throw;  // metadata.json already says failed
+  } catch (const std::exception& e) {
+    // An output that cannot be written (a full disk, a directory gone): the run cannot go on, and
+    // its directory must not go on saying "running" if that much can still be written.
+    bool recorded = false;
+    try {
+      write_metadata(summarize(false), "failed");
+      recorded = true;
+    } catch (const std::exception&) {
+    }
+    throw std::runtime_error(std::string(e.what()) + " (at step " + std::to_string(sim_->steps_done()) + ")" +
+                             (recorded ? "; metadata.json says failed" : "; metadata.json could not be updated either") +
+                             fault_epilogue());
   }
 }
 
