@@ -522,9 +522,10 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
       if (std::isfinite(phi.mean[k]) && phi.mean[k] >= 0.5 * peak) s.surface_height = profiles.z[k];
     // Bulk: clear of the base's layering and of the loose surface layer (5-8 d thick, the paper).
     double lo = s.base_top + k_bulk_above_base, hi = s.surface_height - k_bulk_below_top;
-    if (hi <= lo) {
+    if (hi <= lo) {  // a layer under 10 d: 1 d clear of each end, and under 2 d the whole layer
       lo = s.base_top + 1.0;
       hi = s.surface_height - 1.0;
+      if (hi <= lo) lo = s.base_top, hi = s.surface_height;
     }
     s.bulk_phi = profiles.bulk("phi", lo, hi);
     s.bulk_low = lo;
