@@ -330,6 +330,13 @@ void write_checkpoint(const std::filesystem::path& file, const CheckpointContent
   write_file_atomically(file, bytes);
 }
 
+bool looks_like_checkpoint(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  char head[k_magic.size()] = {};
+  in.read(head, static_cast<std::streamsize>(sizeof head));
+  return in.gcount() == static_cast<std::streamsize>(sizeof head) && std::string_view(head, sizeof head) == k_magic;
+}
+
 int checkpoint_dimension(const std::filesystem::path& file) {
   const Header header = parse_header(file, read_bytes(file, k_header_bytes));
   check_dimension_known(file, header.dimension);

@@ -165,7 +165,7 @@ int main(int argc, char** argv) {
       ->check(k_positive_steps);
 
   CLI::App* export_cmd = app.add_subcommand("export", "write a scene (config or checkpoint) as LAMMPS data + input");
-  export_cmd->add_option("source", export_source, "a TOML config (*.toml) or a checkpoint")->required()->check(CLI::ExistingFile);
+  export_cmd->add_option("source", export_source, "a TOML config or a checkpoint")->required()->check(CLI::ExistingFile);
   export_cmd->add_option("--to", export_to, "directory for data.scene and in.scene")->required();
   export_cmd->add_option("--steps", export_steps, "steps the LAMMPS input runs")->check(k_positive_steps);
   export_cmd->add_option("--set", overrides, "override a config key (config sources only)");
@@ -199,8 +199,9 @@ int main(int argc, char** argv) {
       return with_dimension(checkpoint_dimension(checkpoint_path), [&]<int Dim>() {
         return execute(ChuteRun<Dim>::resume(checkpoint_path, overrides), stop_after);
       });
-    // export: a config (*.toml: its initial scene) or a checkpoint (its running state).
-    const bool from_checkpoint = std::filesystem::path(export_source).extension() != ".toml";
+    // export: a config (its initial scene) or a checkpoint (its running state), told apart by the
+    // checkpoint's magic bytes, not by the file's name.
+    const bool from_checkpoint = looks_like_checkpoint(export_source);
     if (from_checkpoint && !overrides.empty()) throw std::invalid_argument("export: --set applies to config sources only");
     const ChuteConfig c = from_checkpoint ? ChuteConfig{} : load_config(export_source, overrides);
     return with_dimension(from_checkpoint ? checkpoint_dimension(export_source) : c.scene.dimension, [&]<int Dim>() {
