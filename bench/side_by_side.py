@@ -83,8 +83,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAIR_STYLE = {"hooke": "gran/hooke/history", "hertz": "gran/hertz/history"}
 
 # LAMMPS's best configuration (newton, skin) for each scene and law at 2 MPI processes on the
-# project's current host kind (the Zen 5 sweep of bench/README.md; --sweep-first measures it
-# afresh on any host).
+# project's current host kind (the sweep bench/README.md gives; --sweep-first measures it afresh
+# on any host).
 LAMMPS_BEST = {("chute", "hooke"): ("on", 0.1), ("chute", "hertz"): ("on", 0.1),
                ("paper3d", "hooke"): ("on", 0.2), ("paper3d", "hertz"): ("on", 0.2),
                ("paper2d", "hooke"): ("off", 0.3)}

@@ -53,12 +53,19 @@ FLOW_STATES = ("developing", "steady", "stopped", "accelerating", "lifted_off") 
 # The driver's verdicts that say the tilt is above theta_max: lifted off the base and accelerating
 # (the paper's criterion), or accelerating past run.max_speed.
 ABOVE_THETA_MAX = ("accelerating", "lifted_off")
-# The analysis' label of a finished run the driver judged steady whose flow then drifted (Run.flow_state).
-DRIFTING = "drifting"
-# States that show a flow which neither stops nor accelerates: they bound theta_r from above and
-# theta_max from below. A drifting run flowed for its whole averaging window after a steady
-# verdict, which is all a bracket needs; its averages carry the drift (the tables flag it).
-FLOWING = ("steady", DRIFTING)
+# The analysis' labels of a finished run the driver judged steady whose flow then drifted while it
+# was averaged (Run.flow_state), by the sign of the drift of KE/N (or of the flux).
+DRIFTING_UP, DRIFTING_DOWN = "drifting_up", "drifting_down"
+DRIFTING = (DRIFTING_UP, DRIFTING_DOWN)
+# A drifting run flowed through its whole averaging window after a steady verdict, which is what a
+# bracket needs, but its drift could be the start of what the bracket excludes: a rising one may
+# be accelerating, a falling one may be stopping. So each counts only for the bound its drift
+# cannot threaten: a flow that does not stop bounds theta_r from above, one that does not
+# accelerate bounds theta_max from below.
+NOT_STOPPING = ("steady", DRIFTING_UP)
+NOT_ACCELERATING = ("steady", DRIFTING_DOWN)
+# The version of the rule Run.flow_state applies: a cached verdict of another version is judged again.
+FLOW_STATE_RULE = 2
 
 
 @dataclass(frozen=True)
@@ -153,16 +160,20 @@ class Run:
 
     @property
     def flow_state(self) -> str:
-        """The driver's final state, with the steady label replaced by DRIFTING when the flow
-        drifted after the verdict: the window means after the verdict have a significant trend
-        (`drift_after`, from the run's time series when it has one), or the driver's detector says
-        developing at the end of a finished run it had judged steady. A drifting run's averages
-        include the drift; it still shows a flow for the brackets (FLOWING)."""
+        """The driver's final state, with the steady label replaced by DRIFTING_UP or _DOWN (the
+        sign of the trend) when the flow drifted after the verdict: the window means after the
+        verdict have a significant trend (`drift_after`, from the run's time series), or the
+        driver's detector says developing at the end of a finished run it had judged steady and
+        averaged. A drifting run's averages include the drift; for the brackets see
+        NOT_STOPPING and NOT_ACCELERATING."""
         state = self.summary.get("flow_state", "developing")
-        if state == "steady" and self.drift is not None and self.drift.drifting:
-            return DRIFTING
-        if state == "developing" and self.status == "finished" and int(self.summary.get("steady_at_step") or 0) > 0:
-            return DRIFTING
+        drift = self.drift
+        if state == "steady" and drift is not None and drift.drifting:
+            return DRIFTING_UP if drift.slope > 0 else DRIFTING_DOWN
+        averaged = self.summary.get("averaged_from_step") is not None
+        if (state == "developing" and self.status == "finished" and averaged and drift is not None
+                and int(self.summary.get("steady_at_step") or 0) > 0 and math.isfinite(drift.slope)):
+            return DRIFTING_UP if drift.slope > 0 else DRIFTING_DOWN
         return state
 
     @property
@@ -575,34 +586,37 @@ class Bracket:
 
 
 def bracket_angles(states: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracket, list[str]]:
-    """The angle of repose theta_r (highest stopped tilt, lowest flowing tilt] and the largest
-    stable tilt theta_max (highest flowing tilt, lowest tilt above it: lifted off or accelerating),
-    flowing meaning steady or drifting (FLOWING); 'developing' runs decide nothing. Returns both
-    brackets and notes on tilts that contradict the ordering and on drifting tilts used.
+    """The angle of repose theta_r (highest stopped tilt, lowest tilt that flowed without
+    stopping] and the largest stable tilt theta_max (highest tilt that flowed without
+    accelerating, lowest tilt above it: lifted off or accelerating): steady runs count for both,
+    drifting ones for the bound their drift cannot threaten (NOT_STOPPING, NOT_ACCELERATING);
+    'developing' runs decide nothing. Returns both brackets and notes on tilts that contradict the
+    ordering and on the drifting tilts used.
     """
     stopped = sorted(t for t, s in states if s == "stopped")
-    steady = sorted(t for t, s in states if s in FLOWING)
+    flows = sorted(t for t, s in states if s in NOT_STOPPING)
+    holds = sorted(t for t, s in states if s in NOT_ACCELERATING)
     accel = sorted(t for t, s in states if s in ABOVE_THETA_MAX)
     named = {t: s for t, s in states if s in ABOVE_THETA_MAX}
-    notes = [f"drifting at {t:g} deg: counted as flowing" for t, s in sorted(states) if s == DRIFTING]
+    notes = [f"drifting up at {t:g} deg: bounds theta_r only (a rising energy may be an acceleration)"
+             for t, s in sorted(states) if s == DRIFTING_UP]
+    notes += [f"drifting down at {t:g} deg: bounds theta_max only (a falling energy may be a flow that stops)"
+              for t, s in sorted(states) if s == DRIFTING_DOWN]
     nan = math.nan
-    if steady:
-        lo_steady, hi_steady = steady[0], steady[-1]
-        below = [t for t in stopped if t < lo_steady]
-        repose = Bracket(below[-1] if below else nan, lo_steady)
-        above = [t for t in accel if t > hi_steady]
-        largest = Bracket(hi_steady, above[0] if above else nan)
-        for t in stopped:
-            if t > lo_steady:
-                notes.append(f"stopped at {t:g} deg above the steady flow at {lo_steady:g} deg (hysteresis?)")
-        for t in accel:
-            if t < hi_steady:
-                notes.append(f"{named[t].replace('_', ' ')} at {t:g} deg below the steady flow at {hi_steady:g} deg")
-    else:
-        repose = Bracket(stopped[-1] if stopped else nan, accel[0] if accel else nan)
-        largest = Bracket(nan, nan)
+    if not flows and not holds:
         if stopped or accel:
             notes.append("no steady run: the bracket spans the whole steady range")
+        return Bracket(stopped[-1] if stopped else nan, accel[0] if accel else nan), Bracket(nan, nan), notes
+    repose = largest = Bracket(nan, nan)
+    if flows:
+        below = [t for t in stopped if t < flows[0]]
+        repose = Bracket(below[-1] if below else nan, flows[0])
+        notes += [f"stopped at {t:g} deg above the flow at {flows[0]:g} deg (hysteresis?)" for t in stopped if t > flows[0]]
+    if holds:
+        above = [t for t in accel if t > holds[-1]]
+        largest = Bracket(holds[-1], above[0] if above else nan)
+        notes += [f"{named[t].replace('_', ' ')} at {t:g} deg below the steady flow at {holds[-1]:g} deg"
+                  for t in accel if t < holds[-1]]
     return repose, largest, notes
 
 
@@ -1003,17 +1017,20 @@ def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
 def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[str]]:
     """theta_r by the paper's definition: the tilt of a flowing state lowered step by step until it
     stops. `steps` are (tilt, flow state) in the order run. theta_r is in (the tilt where the flow
-    stopped, the lowest tilt above it at which it flowed (FLOWING)]; steps still developing
-    (creeping at run.max_steps) decide nothing and are named in the notes."""
+    stopped, the lowest tilt above it at which it flowed without stopping (NOT_STOPPING)]; steps
+    still developing (creeping at run.max_steps) or drifting down (a flow that may be stopping)
+    decide nothing and are named in the notes."""
     notes, stopped, flowing = [], math.nan, math.nan
     for tilt, state in steps:
         if state == "stopped":
             stopped = tilt
             break
-        if state in FLOWING:
+        if state in NOT_STOPPING:
             flowing = tilt if not math.isfinite(flowing) else min(flowing, tilt)
         elif state == "developing":
             notes.append(f"{tilt:g} deg: still developing when it ended (neither steady nor stopped)")
+        elif state == DRIFTING_DOWN:
+            notes.append(f"{tilt:g} deg: drifting down when it ended (it may be stopping)")
         elif state in ABOVE_THETA_MAX:
             notes.append(f"{tilt:g} deg: {state.replace('_', ' ')} on lowering")
     if not math.isfinite(stopped):

@@ -16,7 +16,7 @@ series, metadata, config and profiles into study/runs/<name>; commit study/ to c
   study.py sweep --scene 3d|2d --tilts 20,22,24,26 --root runs/study-3d [--set key=value]...
                  [--chute PATH] [--hysteresis] [--dry-run]
   study.py figures --root runs/study-3d [--root2d runs/study-2d] --out docs/figures
-                 [--base-margin 4] [--surface-margin 6] [--theta-r3d DEG[,ERR]] [--states steady,drifting,developing]
+                 [--base-margin 4] [--surface-margin 6] [--theta-r3d DEG[,ERR]] [--states steady,drifting_up,drifting_down,developing]
 
 sweep: one run directory per tilt, root/tilt-XX.X, run with the paper's example config
 (examples/paper-3d-hertz.toml or paper-2d-linear.toml) and `--set run.tilt=XX.X`. A directory that
@@ -582,7 +582,7 @@ def paper_definitions(runs, brackets, plan_path) -> list:
     base layer dilating while the energy grows, from each run's base_layer.csv)."""
     rows = []
     for dim, (states, repose, largest) in sorted(brackets.items()):
-        rows.append((f"{dim}D", "theta_r, loose start: (highest stopped, lowest flowing]",
+        rows.append((f"{dim}D", "theta_r, loose start: (highest stopped, lowest not stopping]",
                      ", ".join(f"{t:g}" for t, _ in states), repose.text()))
     if plan_path:
         plan = read_plan(Path(plan_path))
@@ -659,9 +659,9 @@ def figures(args) -> int:
     roots = [args.root] + ([args.root2d] if args.root2d else [])
     region = ca.BulkRegion(args.base_margin, args.surface_margin)
     states = set(s.strip() for s in args.states.split(","))
-    unknown = states - set(ca.FLOW_STATES) - {ca.DRIFTING}
+    unknown = states - set(ca.FLOW_STATES) - set(ca.DRIFTING)
     if unknown:
-        raise UsageError(f"--states: unknown flow states {sorted(unknown)} (known: {', '.join(ca.FLOW_STATES + (ca.DRIFTING,))})")
+        raise UsageError(f"--states: unknown flow states {sorted(unknown)} (known: {', '.join(ca.FLOW_STATES + ca.DRIFTING)})")
     notes = []
     runs_all = load_runs(roots, notes)
     runs = [r for r in runs_all if r.status == "finished"]
@@ -735,7 +735,7 @@ def main(argv=None) -> int:
     f.add_argument("--surface-margin", type=float, default=6.0, help="bulk ends this far below the surface (d)")
     f.add_argument("--theta-r3d", help="3D angle of repose DEG[,ERR] for the phi fit (default: bracketed)")
     f.add_argument("--plan", help="a study plan (study/plan.toml): its chains give theta_r by lowering")
-    f.add_argument("--states", default="steady,drifting,developing",
+    f.add_argument("--states", default="steady,drifting_up,drifting_down,developing",
                    help="flow states whose profiles are analysed (developing: fixed-length runs)")
     for name, text in (("status", "what is done, running and left, from the live runs and the saved state"),
                        ("resume", "restore saved checkpoints and start the background scheduler"),

@@ -344,14 +344,15 @@ def judged_state(directory: Path, steps: int) -> str:
         info = json.loads(info_path.read_text()) if info_path.exists() else {}
     except (OSError, json.JSONDecodeError):
         info = {}
-    if info.get("judged_at_step") == steps and info.get("judged_flow"):
+    if (info.get("judged_at_step") == steps and info.get("judged_rule") == ca.FLOW_STATE_RULE
+            and info.get("judged_flow")):
         return info["judged_flow"]
     try:
         state = ca.read_run(directory).flow_state
     except (OSError, ValueError, KeyError) as e:
         return f"unreadable ({type(e).__name__})"
-    info.pop("judged_state", None)  # the cache of the rule before DRIFTING
-    info.update({"judged_flow": state, "judged_at_step": steps})
+    info.pop("judged_state", None)  # the cache's key before judged_rule
+    info.update({"judged_flow": state, "judged_rule": ca.FLOW_STATE_RULE, "judged_at_step": steps})
     try:
         write_json_atomically(info_path, info)
     except OSError:
@@ -619,7 +620,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
             "window_means": [[float(v) for v in row] for row in c.windows]}
     try:
         previous = json.loads((directory / "study.json").read_text())
-        info.update({k: previous[k] for k in ("judged_flow", "judged_at_step") if k in previous})
+        info.update({k: previous[k] for k in ("judged_flow", "judged_rule", "judged_at_step") if k in previous})
     except (OSError, json.JSONDecodeError):
         pass
     write_json_atomically(directory / "study.json", info)

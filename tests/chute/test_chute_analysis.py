@@ -341,12 +341,15 @@ def test_brackets():
     assert (largest.lower, largest.upper) == (24, 26) and not notes
     _, largest, notes = ca.bracket_angles([(22, "lifted_off"), (24, "steady")])
     assert math.isnan(largest.upper) and len(notes) == 1 and "lifted off at 22" in notes[0]
-    # A drifting run flowed through its averaging window without stopping or accelerating: it
-    # bounds theta_r from above and theta_max from below as a steady one does, and is named.
-    repose, largest, notes = ca.bracket_angles([(20, "stopped"), (22, "drifting"), (24, "drifting"),
+    # A drifting run flowed through its averaging window, but counts only for the bound its drift
+    # cannot threaten: drifting up (maybe accelerating) bounds theta_r, drifting down (maybe
+    # stopping) bounds theta_max; each is named.
+    repose, largest, notes = ca.bracket_angles([(20, "stopped"), (22, "drifting_down"), (24, "drifting_up"),
                                                  (28, "accelerating"), (26, "developing")])
-    assert (repose.lower, repose.upper) == (20, 22) and (largest.lower, largest.upper) == (24, 28)
-    assert len(notes) == 2 and "22" in notes[0] and "24" in notes[1], notes
+    assert (repose.lower, repose.upper) == (20, 24) and (largest.lower, largest.upper) == (22, 28)
+    assert len(notes) == 2 and "up at 24" in notes[0] and "down at 22" in notes[1], notes
+    repose, largest, _ = ca.bracket_angles([(22, "drifting_up")])
+    assert repose.upper == 22 and math.isnan(largest.lower)
 
 
 def test_theta_r_by_lowering():
@@ -355,8 +358,10 @@ def test_theta_r_by_lowering():
     assert (bracket.lower, bracket.upper) == (18, 20) and len(notes) == 1 and "19" in notes[0], (bracket, notes)
     bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "steady")])
     assert math.isnan(bracket.lower) and bracket.upper == 20 and "not stopped" in notes[-1]
-    bracket, _ = ca.bracket_lowering([(21, "steady"), (20, "drifting"), (19, "stopped")])
-    assert (bracket.lower, bracket.upper) == (19, 20), bracket  # a drifting step still flowed
+    bracket, _ = ca.bracket_lowering([(21, "steady"), (20, "drifting_up"), (19, "stopped")])
+    assert (bracket.lower, bracket.upper) == (19, 20), bracket  # it flowed and was not stopping
+    bracket, notes = ca.bracket_lowering([(21, "steady"), (20, "drifting_down"), (19, "stopped")])
+    assert (bracket.lower, bracket.upper) == (19, 21) and "20 deg: drifting down" in notes[0], (bracket, notes)
 
 
 def lift_off_series(dilate: bool, accelerate: bool, n=40):
@@ -760,12 +765,11 @@ def test_relaxation_recovers_a_known_approach():
 
 def test_flow_state_of_a_run_that_drifted_after_steady():
     # The driver's own detector saw the flow drift again by the end of the run it judged steady
-    # (flow_state developing, steady_at_step set): drifting, not steady; a run that never had a
-    # verdict, or one still going, is developing.
+    # (flow_state developing, steady_at_step set): without a time series the drift's sign is not
+    # known, so it stays developing (test_steady_label_revoked... has the series).
     def run(summary, status="finished"):
         return ca.Run(Path("/nonexistent"), status, 3, 24.0, {}, summary, None)
-    assert run({"flow_state": "developing", "steady_at_step": 500}).flow_state == "drifting"
-    assert run({"flow_state": "developing", "steady_at_step": 500}, "running").flow_state == "developing"
+    assert run({"flow_state": "developing", "steady_at_step": 500, "averaged_from_step": 500}).flow_state == "developing"
     assert run({"flow_state": "developing", "steady_at_step": 0}).flow_state == "developing"
     assert run({"flow_state": "stopped", "steady_at_step": 500}).flow_state == "stopped"
     assert run({"flow_state": "steady", "steady_at_step": 500}).flow_state == "steady"  # no series: as judged
@@ -800,9 +804,21 @@ def test_steady_label_revoked_when_a_later_window_drifts():
         drifting = series_run(root / "drift", trend_per_window=0.01, scatter=0.0)
         assert drifting.drift.windows == 6 and drifting.drift.drifting, drifting.drift
         assert close(drifting.drift.slope, 0.01 / 1.03, 0.002), drifting.drift  # relative to the mean level
-        assert drifting.flow_state == "drifting"
+        assert drifting.flow_state == "drifting_up"
+        assert series_run(root / "down", trend_per_window=-0.01, scatter=0.0).flow_state == "drifting_down"
         assert series_run(root / "flat", 0.0, 0.0).flow_state == "steady"
-        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "drifting"  # the flux drifts
+        assert series_run(root / "flux", 0.0, 0.0, flux_trend=0.01).flow_state == "drifting_up"  # the flux drifts
+        # The driver's detector revoked the verdict itself by the end of its averaging window: the
+        # series gives the sign; a run that ended before it averaged anything decides nothing.
+        revoked = series_run(root / "revoked", trend_per_window=-0.002, scatter=0.0)
+        revoked.summary.update({"flow_state": "developing", "averaged_from_step": 20000})
+        assert revoked.flow_state == "drifting_down"
+        del revoked.summary["averaged_from_step"]
+        assert revoked.flow_state == "developing"
+        running = series_run(root / "running", trend_per_window=-0.002, scatter=0.0)
+        running.summary.update({"flow_state": "developing", "averaged_from_step": 20000})
+        running.status = "running"
+        assert running.flow_state == "developing"
         # Window means scattering far beyond their block errors, without a trend: no drift.
         scattered = series_run(root / "scatter", 0.0, 0.02)
         assert scattered.flow_state == "steady", scattered.drift

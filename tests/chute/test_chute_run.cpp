@@ -140,6 +140,18 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
                          doctest::Contains("is at step 2000 and finished; nothing to do"), std::invalid_argument);
   CHECK(read_all(done_dir / "metadata.json") == metadata);
   CHECK(read_all(done_dir / "checkpoint.bin") == checkpoint);
+  // A --stop-after at or before the checkpoint's step is refused before the extension moves the
+  // finished run's profiles aside.
+  ScratchDirectory averaged_dir("finished-averaged");
+  ChuteRun<2>::start(small_chute(averaged_dir.path(), {"run.steps=10000", "run.average_steps=5000"}))->run(no_stop);
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(averaged_dir / "checkpoint.bin", {"run.steps=15000"}, 10000),
+                       doctest::Contains("--stop-after 10000 is not after the run's step 10000"), std::invalid_argument);
+  CHECK(std::filesystem::exists(averaged_dir / "profiles.csv"));
+  // A finished state whose finish never reached metadata.json (killed in between) is resumed as
+  // it is: no steps, and the outputs of a finished run.
+  std::ofstream(done_dir / "metadata.json") << "{\"status\": \"running\"}\n";
+  CHECK(ChuteRun<2>::resume(done_dir / "checkpoint.bin", {})->run(no_stop).steps == 2000);
+  CHECK(recorded_status(done_dir / "metadata.json") == "finished");
   // Stopped at step 40000 while averaging steps 30000-50000: shortening it would lose the window.
   ChuteRun<2>::start(small_chute(mid_dir.path()))->run(no_stop, 40000);
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=45000"}),
@@ -159,6 +171,14 @@ TEST_CASE("a run whose output cannot be written ends with an error and says fail
   CHECK_THROWS_WITH_AS(run->run(no_stop), doctest::Contains("(at step 10000); metadata.json says failed"),
                        std::runtime_error);
   CHECK(recorded_status(dir / "metadata.json") == "failed");
+  // With a good checkpoint behind it the run is resumable, and says interrupted (what a scheduler
+  // resumes): here the final profiles cannot be written.
+  ScratchDirectory later("unwritable-later");
+  auto second = ChuteRun<2>::start(small_chute(later.path(), {"run.steps=20000", "run.average_steps=10000"}));
+  std::filesystem::create_directories(later / "profiles.csv" / "in-the-way");
+  CHECK_THROWS_WITH_AS(second->run(no_stop), doctest::Contains("metadata.json says interrupted"), std::runtime_error);
+  CHECK(recorded_status(later / "metadata.json") == "interrupted");
+  CHECK(std::filesystem::is_regular_file(later / "checkpoint.bin"));
 }
 
 TEST_CASE("a resume may lengthen the run but not change its physics") {

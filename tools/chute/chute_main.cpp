@@ -99,9 +99,6 @@ void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
 
 template <int Dim>
 int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
-  if (stop_after > 0 && stop_after <= run->simulation().steps_done())
-    throw std::invalid_argument("--stop-after " + std::to_string(stop_after) + " is not after the run's step " +
-                                std::to_string(run->simulation().steps_done()));
   std::printf("chute: %s; %s; tilt %g deg, dt %g, %d threads\n", run->scene_description().c_str(),
               run->config().contact.describe().c_str(), run->config().run.tilt_degrees, run->config().run.dt,
               max_threads());
@@ -197,7 +194,7 @@ int main(int argc, char** argv) {
     }
     if (*resume_cmd)
       return with_dimension(checkpoint_dimension(checkpoint_path), [&]<int Dim>() {
-        return execute(ChuteRun<Dim>::resume(checkpoint_path, overrides), stop_after);
+        return execute(ChuteRun<Dim>::resume(checkpoint_path, overrides, stop_after), stop_after);
       });
     // export: a config (its initial scene) or a checkpoint (its running state), told apart by the
     // checkpoint's magic bytes, not by the file's name.
@@ -214,7 +211,7 @@ int main(int argc, char** argv) {
         const auto saved = read_checkpoint<Dim>(c.scene.checkpoint);
         export_state(saved.particles, saved.box, c, export_to, export_steps, export_lammps_law);
       } else {
-        check_scene_memory(c.scene);
+        if (c.scene.start == StartKind::loose) check_scene_memory(c.scene);
         const ChuteScene<Dim> scene = make_chute_scene<Dim>(c.scene);
         export_state(scene.particles, scene.box, c, export_to, export_steps, export_lammps_law);
       }

@@ -197,7 +197,8 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
 }
 
 template <int Dim>
-std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint, const std::vector<std::string>& overrides) {
+std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint, const std::vector<std::string>& overrides,
+                                                     std::uint64_t stop_after_step) {
   check_resume_overrides(overrides);
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
   ChuteConfig config = parse_chute_config(
@@ -226,8 +227,16 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   run->series_source_ = source_dir / "timeseries.csv";
   run->scene_description_ = "resumed from " + checkpoint.string() + " at step " + std::to_string(run->resumed_from_);
   run->check_starting_state();  // a bad state first: it is what the user must know
-  run->check_resumed_length();
-  if (run->phase_ == RunPhase::done) run->extend();  // a finished fixed-length run given more steps
+  // A finished state whose finish was never recorded (killed between the last checkpoint and the
+  // metadata) resumed as it is: no steps, then the outputs of a finished run.
+  const bool finishes = recorded_status(source_dir / "metadata.json") != "finished" &&
+                        !sets_key(overrides, "run.steps") && !sets_key(overrides, "run.max_steps");
+  run->check_resumed_length(finishes);
+  if (stop_after_step > 0 && stop_after_step <= run->resumed_from_)
+    throw std::invalid_argument("--stop-after " + std::to_string(stop_after_step) + " is not after the run's step " +
+                                std::to_string(run->resumed_from_));
+  if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->resumed_from_ < config.run.steps)
+    run->extend();  // a finished fixed-length run given more steps
   return run;
 }
 
@@ -257,10 +266,11 @@ void ChuteRun<Dim>::extend() {
 // begun or should have: a resumed run that did nothing would still rewrite its metadata and
 // checkpoint, and one cut short would end without the profiles it was averaging.
 template <int Dim>
-void ChuteRun<Dim>::check_resumed_length() const {
+void ChuteRun<Dim>::check_resumed_length(bool finishes) const {
   const RunConfig& rc = config_.run;
   const std::uint64_t now = resumed_from_;
   const std::string at = "the run is at step " + std::to_string(now);
+  if (phase_ == RunPhase::done && finishes) return;
   if (phase_ == RunPhase::done) {
     if (rc.mode == RunMode::steady)
       throw std::invalid_argument("resume: " + at + " and finished in steady mode; to go on from its state start a "
@@ -329,14 +339,17 @@ RunSummary ChuteRun<Dim>::run(const std::atomic<bool>& stop, std::uint64_t stop_
   } catch (const std::exception& e) {
     // An output that cannot be written (a full disk, a directory gone): the run cannot go on, and
     // its directory must not go on saying "running" if that much can still be written.
+    // With a good checkpoint the run is resumable once the output can be written again, so it
+    // says interrupted (what a scheduler resumes), not failed.
+    const std::string status = fs::is_regular_file(directory() / "checkpoint.bin") ? "interrupted" : "failed";
     bool recorded = false;
     try {
-      write_metadata(summarize(false), "failed");
+      write_metadata(summarize(false), status);
       recorded = true;
     } catch (const std::exception&) {
     }
     throw std::runtime_error(std::string(e.what()) + " (at step " + std::to_string(sim_->steps_done()) + ")" +
-                             (recorded ? "; metadata.json says failed" : "; metadata.json could not be updated either") +
+                             (recorded ? "; metadata.json says " + status : std::string("; metadata.json could not be updated either")) +
                              fault_epilogue());
   }
 }
@@ -345,6 +358,8 @@ template <int Dim>
 RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step) {
   const RunConfig& rc = config_.run;
   const std::uint64_t every = config_.measure.sample_every;
+  // metadata.json first: files without it are not taken for a run's (check_fresh_directory).
+  write_metadata(summarize(false), "running");
   TimeSeriesFile series(directory() / "timeseries.csv", resumed_from_, series_source_, mobile_);
   for (const std::string& w : series.warnings()) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
   // The configuration the run goes on with (a resume's lengths and directory included).
@@ -352,7 +367,6 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
   const std::uint64_t last_step = rc.mode == RunMode::fixed ? rc.steps : rc.max_steps;
   ProgressLine progress(config_.output.progress_every, sim_->steps_done());
   ThreadGovernor governor(max_threads(), "chute");
-  write_metadata(summarize(false), "running");
   while (phase_ != RunPhase::done) {
     if (stop.load()) {
       progress.finish();

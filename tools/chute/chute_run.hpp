@@ -43,8 +43,10 @@ class ChuteRun {
   // run is writing, and one that holds files of the names a run writes but is not a run's.
   static std::unique_ptr<ChuteRun> start(const ChuteConfig& config);
   // A run taken up from its checkpoint (overrides may lengthen it: run.steps, run.max_steps).
+  // stop_after_step: the step the run will be asked to stop at (0: none), refused when it is not
+  // after the checkpoint's, before anything changes.
   static std::unique_ptr<ChuteRun> resume(const std::filesystem::path& checkpoint,
-                                          const std::vector<std::string>& overrides);
+                                          const std::vector<std::string>& overrides, std::uint64_t stop_after_step = 0);
 
   // Runs until done or until `stop` is set (then checkpoints and returns, interrupted = true).
   // Throws RunStateError when the state goes bad and RunOutOfMemory when memory runs out, each
@@ -63,7 +65,7 @@ class ChuteRun {
   RunSummary run_steps(const std::atomic<bool>& stop, std::uint64_t stop_after_step);
   void sample(bool& stop_now);
   void extend();
-  void check_resumed_length() const;
+  void check_resumed_length(bool finishes) const;
   void check_starting_state();
   std::string fault_epilogue() const;
   void begin_averaging();
