@@ -5,7 +5,8 @@
 // request of a given size or more made outside a parallel region: the small scene's state (its
 // checkpoint, a few tens of kB) is then the first thing the run loop cannot allocate, while the
 // metadata (a few kB) still fits. (An exception cannot leave an OpenMP region: a bad_alloc inside
-// the force stage ends the program, and no driver can write anything then.)
+// the force stage ends the program, and no driver can write anything then.) And the memory check:
+// a cgroup's limit counts its page cache as free.
 #include <doctest/doctest.h>
 
 #include <atomic>
@@ -19,6 +20,7 @@
 #include <omp.h>
 #endif
 
+#include "io/memory_budget.hpp"
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/chute_run.hpp"
 
@@ -95,4 +97,19 @@ TEST_CASE("running out of memory in the run loop ends the run as failed, with th
   CHECK(meta.find("\"status\": \"failed\"") != std::string::npos);
   CHECK(meta.find("\"status\": \"running\"") == std::string::npos);
   CHECK(recorded_status(dir / "metadata.json") == "failed");
+}
+
+TEST_CASE("a cgroup's limit leaves what is not taken, the page cache counted as free") {
+  dem::test::ScratchDirectory dir("cgroup");
+  std::filesystem::create_directories(dir.path());
+  auto write = [&](const char* name, const std::string& text) { std::ofstream(dir / name) << text; };
+  // 4 GB allowed, 3.5 GB charged of which 3 GB is page cache: 3.5 GB is left, not 0.5 GB.
+  write("memory.max", "4000000000\n");
+  write("memory.current", "3500000000\n");
+  write("memory.stat", "anon 400000000\nfile 3000000000\nkernel 100000000\n");
+  CHECK(dem::cgroup_headroom(dir.path().string()) == doctest::Approx(3.5e9));
+  write("memory.stat", "anon 3400000000\nfile 0\n");
+  CHECK(dem::cgroup_headroom(dir.path().string()) == doctest::Approx(0.5e9));
+  write("memory.max", "max\n");
+  CHECK(dem::cgroup_headroom(dir.path().string()) == 0.0);  // no limit
 }
