@@ -18,7 +18,7 @@ if(TARGET chute)
   set_tests_properties(chute_cli_unknown_key PROPERTIES LABELS chute
                        PASS_REGULAR_EXPRESSION "run\\.tlit is not a known key of \\[run\\]")
   add_test(NAME chute_cli_bad_value COMMAND chute config ${PROJECT_SOURCE_DIR}/examples/quickstart.toml --set run.tilt=95)
-  set_tests_properties(chute_cli_bad_value PROPERTIES LABELS chute PASS_REGULAR_EXPRESSION "run\\.tilt must be in \\[0, 90\\]")
+  set_tests_properties(chute_cli_bad_value PROPERTIES LABELS chute PASS_REGULAR_EXPRESSION "run\\.tilt must be in \\[0, 90\\) degrees, got 95")
   add_test(NAME chute_cli_missing_config COMMAND chute run no-such-config.toml)
   set_tests_properties(chute_cli_missing_config PROPERTIES LABELS chute PASS_REGULAR_EXPRESSION "no-such-config\\.toml")
   add_test(NAME chute_cli_bad_checkpoint COMMAND chute resume ${PROJECT_SOURCE_DIR}/examples/quickstart.toml)

@@ -63,7 +63,9 @@ TEST_CASE("bad configs are refused with the file, the key and the problem") {
   refused("[run]\ntlit = 24\n", "bad.toml:2: run.tlit is not a known key of [run]");
   refused("[runs]\ntilt = 24\n", "'runs' is not a known table");
   refused("[run]\ntilt = \"steep\"\n", "run.tilt must be a number");
-  refused("[run]\ntilt = 95\n", "run.tilt must be in [0, 90]");
+  refused("[run]\ntilt = 95\n", "run.tilt must be in [0, 90) degrees, got 95");
+  refused("[run]\ntilt = 90\n", "run.tilt must be in [0, 90) degrees, got 90");
+  refused("[run]\ntilt = -5\n", "run.tilt must be in [0, 90) degrees, got -5");
   refused("[run]\nsteps = 1.5\n", "run.steps must be an integer");
   refused("[run]\nsteps = -3\n", "run.steps must be in [0,");
   refused("[run]\nmode = \"forever\"\n", "run.mode is 'forever', not one of: fixed, steady");
@@ -82,6 +84,20 @@ TEST_CASE("bad configs are refused with the file, the key and the problem") {
                        std::invalid_argument);
   CHECK_THROWS_WITH_AS(parse_chute_config("", "c.toml", {"run.tilt=steep"}), doctest::Contains("run.tilt must be a number"),
                        std::invalid_argument);
+}
+
+TEST_CASE("a run length the mode does not read is warned about, unless left at its default") {
+  auto warned = [](const std::string& text, const std::string& fragment) {
+    for (const std::string& w : parse_chute_config(text, "c.toml").warnings)
+      if (w.find(fragment) != std::string::npos) return true;
+    return false;
+  };
+  CHECK(warned("[run]\nmode = \"steady\"\nsteps = 1000\n", "run.steps has no effect in steady mode"));
+  CHECK(warned("[run]\nmode = \"fixed\"\nmax_steps = 1000\n", "run.max_steps has no effect in a fixed run"));
+  CHECK(!warned("[run]\nmode = \"steady\"\nmax_steps = 1000\n", "no effect"));
+  // A config written by `chute config` sets every key, the unread one at its default: no word.
+  const std::string full = to_toml(parse_chute_config("[run]\nmode = \"steady\"\n", "c.toml"));
+  CHECK(!warned(full, "no effect"));
 }
 
 TEST_CASE("a large step runs when explicitly allowed") {

@@ -289,8 +289,9 @@ const std::vector<KeyDeclaration>& declarations() {
     // [run]
     KeyDeclaration tilt = real_key("run", "tilt", [](auto& c) -> auto& { return c.run.tilt_degrees; }, 0.0, 90.0);
     tilt.read = [](TableReader& t, ChuteConfig& c) {
-      t.read("tilt", c.run.tilt_degrees, 0.0, 90.0);
-      if (c.run.tilt_degrees >= 90.0) t.fail("tilt", "must be below 90 degrees", nullptr);
+      t.read("tilt", c.run.tilt_degrees, -std::numeric_limits<double>::max(), std::numeric_limits<double>::max());
+      if (!(c.run.tilt_degrees >= 0.0 && c.run.tilt_degrees < 90.0))
+        t.fail("tilt", "must be in [0, 90) degrees, got " + exact_text(c.run.tilt_degrees), nullptr);
     };
     k.push_back(tilt);
     k.push_back(real_key("run", "dt", [](auto& c) -> auto& { return c.run.dt; }, 0.0, 1.0, true));
@@ -420,6 +421,16 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
   return unused;
 }
 
+// The run length a mode does not read, set away from its default: said aloud rather than ignored.
+std::vector<std::string> unused_run_keys(const TableReader& t, const ChuteConfig& c, const ChuteConfig& defaults) {
+  std::vector<std::string> unused;
+  if (c.run.mode == RunMode::steady && t.has("steps") && c.run.steps != defaults.run.steps)
+    unused.push_back("run.steps has no effect in steady mode: run.max_steps bounds the run");
+  if (c.run.mode == RunMode::fixed && t.has("max_steps") && c.run.max_steps != defaults.run.max_steps)
+    unused.push_back("run.max_steps has no effect in a fixed run: run.steps is its length");
+  return unused;
+}
+
 // A step that resolves a collision in fewer than 20 steps is refused (velocity Verlet goes unstable
 // near 0.64 of the contact time, and e_n is already off by percents well before). The contact time
 // is pi / omega_0 of the stiffest contact between two flowing particles (d = m = 1).
@@ -493,6 +504,8 @@ ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& 
     check_table(table, reader, c);
     reader.finish();
     if (table == "scene") c.warnings = unused_scene_keys(reader, c, defaults_for(dimension));
+    if (table == "run")
+      for (std::string& w : unused_run_keys(reader, c, defaults_for(dimension))) c.warnings.push_back(std::move(w));
   }
   if (root.empty())
     c.warnings.push_back(source_name + " sets no key: the paper's " + std::to_string(dimension) + "D scene, every key at its default");

@@ -284,6 +284,11 @@ void ChuteRun<Dim>::check_resumed_length(bool finishes) const {
     if (rc.max_steps <= now)
       throw std::invalid_argument("resume: " + at + "; run.max_steps = " + std::to_string(rc.max_steps) +
                                   " leaves no steps (give more)");
+    if (phase_ == RunPhase::averaging && rc.max_steps < averaging_from_ + rc.average_steps)
+      throw std::invalid_argument("resume: " + at + ", averaging since step " + std::to_string(averaging_from_) +
+                                  "; to average " + std::to_string(rc.average_steps) +
+                                  " steps run.max_steps must be at least " +
+                                  std::to_string(averaging_from_ + rc.average_steps));
     return;
   }
   const std::uint64_t needed = phase_ == RunPhase::averaging ? averaging_from_ + rc.average_steps : now + rc.average_steps;
