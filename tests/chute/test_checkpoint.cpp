@@ -284,6 +284,16 @@ TEST_CASE("cut, damaged, foreign, newer and wrong-dimension files are refused, n
                        doctest::Contains(refusal(text, "not a checkpoint (a foreign file").c_str()), CheckpointError);
   CHECK_THROWS_WITH_AS(checkpoint_dimension(text),
                        doctest::Contains(refusal(text, "not a checkpoint").c_str()), CheckpointError);
+  CHECK(!looks_like_checkpoint(text));
+  CHECK(looks_like_checkpoint(good));
+
+  // The study's saved form (checkpoint.bin.xz) is named as compressed, with the command that opens it.
+  const fs::path compressed = dir / "checkpoint.bin.xz";
+  put_file_bytes(compressed, std::string("\xFD" "7zXZ\0\0\x04\xE6\xD6\xB4\x46", 12));
+  CHECK(looks_like_checkpoint(compressed));
+  CHECK_THROWS_WITH_AS(read_checkpoint<3>(compressed),
+                       doctest::Contains(refusal(compressed, "an xz-compressed file").c_str()), CheckpointError);
+  CHECK_THROWS_WITH_AS(read_checkpoint<3>(compressed), doctest::Contains("xz -dk"), CheckpointError);
 
   const fs::path newer = dir / "newer.ckpt";
   std::string version_2 = bytes;

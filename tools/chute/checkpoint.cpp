@@ -24,6 +24,7 @@ static_assert(std::numeric_limits<double>::is_iec559, "checkpoints store IEEE 75
 static_assert(sizeof(ParticleId) == 4 && std::is_trivially_copyable_v<ParticleId>);
 
 constexpr std::string_view k_magic{"DEM-CKPT", 8};
+constexpr std::string_view k_xz_magic{"\xFD" "7zXZ\0", 6};
 constexpr std::uint32_t k_byte_order_mark = 0x01020304;
 constexpr double k_float_check = 1.0;
 // Header offsets (docs/checkpoint.md).
@@ -247,6 +248,10 @@ struct Header {
 
 // Magic, byte order and version: what must hold before any other field means anything.
 Header parse_header(const std::filesystem::path& file, std::string_view bytes) {
+  // The study keeps its checkpoints xz-compressed (checkpoint.bin.xz): say so rather than "foreign".
+  if (bytes.substr(0, k_xz_magic.size()) == k_xz_magic)
+    throw CheckpointError(file, "an xz-compressed file (the study's saved form of a checkpoint): decompress it first, "
+                                "xz -dk " + file.string());
   // A file shorter than the magic that starts like it is a cut checkpoint, not a foreign file.
   if (bytes.substr(0, k_magic.size()) != k_magic.substr(0, std::min(bytes.size(), k_magic.size())))
     throw CheckpointError(file, "not a checkpoint (a foreign file: it does not start with the magic bytes \"" +
@@ -334,7 +339,9 @@ bool looks_like_checkpoint(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
   char head[k_magic.size()] = {};
   in.read(head, static_cast<std::streamsize>(sizeof head));
-  return in.gcount() == static_cast<std::streamsize>(sizeof head) && std::string_view(head, sizeof head) == k_magic;
+  const std::string_view read(head, static_cast<std::size_t>(in.gcount()));
+  // A compressed one too, so that the reader names it (parse_header).
+  return read == k_magic || read.substr(0, k_xz_magic.size()) == k_xz_magic;
 }
 
 int checkpoint_dimension(const std::filesystem::path& file) {

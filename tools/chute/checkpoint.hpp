@@ -79,7 +79,8 @@ void write_checkpoint(const std::filesystem::path& file, const CheckpointContent
 // driver can choose read_checkpoint<2> or <3>.
 int checkpoint_dimension(const std::filesystem::path& file);
 
-// Whether `file` starts with a checkpoint's magic bytes (what it is, whatever its name).
+// Whether `file` starts with a checkpoint's magic bytes, or an xz stream's (the study's saved
+// checkpoints), whatever its name.
 bool looks_like_checkpoint(const std::filesystem::path& file);
 
 template <int Dim>
