@@ -168,11 +168,13 @@ class Run:
         NOT_STOPPING and NOT_ACCELERATING."""
         state = self.summary.get("flow_state", "developing")
         drift = self.drift
-        if state == "steady" and drift is not None and drift.drifting:
-            return DRIFTING_UP if drift.slope > 0 else DRIFTING_DOWN
-        averaged = self.summary.get("averaged_from_step") is not None
-        if (state == "developing" and self.status == "finished" and averaged and drift is not None
-                and int(self.summary.get("steady_at_step") or 0) > 0 and math.isfinite(drift.slope)):
+        if drift is None or not math.isfinite(drift.slope):
+            return state
+        revoked_here = state == "steady" and drift.drifting
+        revoked_by_driver = (state == "developing" and self.status == "finished"
+                             and self.summary.get("averaged_from_step") is not None
+                             and int(self.summary.get("steady_at_step") or 0) > 0)
+        if revoked_here or revoked_by_driver:
             return DRIFTING_UP if drift.slope > 0 else DRIFTING_DOWN
         return state
 

@@ -466,9 +466,9 @@ def remaining_text(s: RunState) -> str:
     return "?"
 
 
-# One run on one core at the paper's size, two runs at once on an otherwise idle 2-core host, as
-# docs/results.md gives them (the Zen 5 host, with the flow-frame rebuild test, the lanes in 2D
-# and the profile-guided build; the Zen 3 host made 2000 and 1200).
+# One run on one core at the paper's size, two runs at once on an otherwise idle 2-core host of the
+# project's current kind, with the flow-frame rebuild test and the profile-guided build, as
+# docs/results.md gives them.
 REFERENCE_RATE = {"3d": 3000, "2d": 5000}
 
 

@@ -89,13 +89,20 @@ def signal_during_setup(work):
               f"exit {p.returncode} after {took:.1f} s: {err.strip()[-200:]}")
 
 
-def sighup_during_run(work):
-    out = work / "hup"
-    p = subprocess.Popen([CHUTE, "run", *SMALL_3D, "--set", "run.steps=2000000", "--set", f"output.directory={out}"],
+def started_run(out, steps):
+    """A SMALL_3D run of `steps` steps into `out`, in the background, once it has begun its time
+    series (or ended, or 60 s passed)."""
+    p = subprocess.Popen([CHUTE, "run", *SMALL_3D, "--set", f"run.steps={steps}", "--set", f"output.directory={out}"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not (out / "timeseries.csv").exists() and time.monotonic() < deadline and p.poll() is None:
         time.sleep(0.1)
+    return p
+
+
+def sighup_during_run(work):
+    out = work / "hup"
+    p = started_run(out, 2000000)
     time.sleep(0.5)
     p.send_signal(signal.SIGHUP)
     _, err = p.communicate(timeout=60)
@@ -171,13 +178,9 @@ def snapshots_and_plots(work):
 
 def two_runs_one_directory(work):
     """Two processes writing one run directory: the second is refused (exit 1, the first's pid
-    named) and the first goes on undisturbed to its own end."""
+    named); the first, stopped, resumes there, its lock released with it."""
     out = work / "shared-dir"
-    first = subprocess.Popen([CHUTE, "run", *SMALL_3D, "--set", "run.steps=400000", "--set", f"output.directory={out}"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 60
-    while not (out / "timeseries.csv").exists() and time.monotonic() < deadline and first.poll() is None:
-        time.sleep(0.1)
+    first = started_run(out, 400000)
     second = run(CHUTE, "run", *SMALL_3D, "--set", "run.tilt=22", "--set", f"output.directory={out}", timeout=60)
     check("a second run into a directory a live run writes is refused with exit 1, naming the holder",
           second.returncode == 1 and f"in use by another chute run (pid {first.pid})" in second.stderr,

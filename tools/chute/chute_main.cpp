@@ -211,7 +211,7 @@ int main(int argc, char** argv) {
         const auto saved = read_checkpoint<Dim>(c.scene.checkpoint);
         export_state(saved.particles, saved.box, c, export_to, export_steps, export_lammps_law);
       } else {
-        if (c.scene.start == StartKind::loose) check_scene_memory(c.scene);
+        check_scene_memory(c.scene);
         const ChuteScene<Dim> scene = make_chute_scene<Dim>(c.scene);
         export_state(scene.particles, scene.box, c, export_to, export_steps, export_lammps_law);
       }

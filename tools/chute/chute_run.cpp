@@ -184,7 +184,7 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     run->check_starting_state();
     return run;
   }
-  if (config.scene.start == StartKind::loose) check_scene_memory(config.scene);
+  check_scene_memory(config.scene);
   ChuteScene<Dim> scene = make_chute_scene<Dim>(config.scene);
   RunDirectoryLock lock = claim_fresh_directory(dir);
   auto sim = std::make_unique<Simulation<Dim>>(std::move(scene.particles), scene.box, settings_for(config));

@@ -286,6 +286,7 @@ double base_hole_diameter(const ParticleColumns<Dim>& p, const PeriodicBox& box)
 }
 
 void check_scene_memory(const SceneConfig& s) {
+  if (s.start != StartKind::loose) return;
   const double base = s.dimension == 3 ? s.length_x * s.length_y * s.base_thickness * 0.64 / (M_PI / 6.0)
                                        : s.length_x / s.base_diameter;
   check_memory_for(static_cast<double>(s.flowing) + base, k_simulation_bytes_per_particle,

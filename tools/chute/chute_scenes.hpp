@@ -67,7 +67,8 @@ ChuteScene<Dim> make_chute_scene(const SceneConfig& config);
 
 // Refuses (std::invalid_argument, from io/memory_budget.hpp) a loose scene whose simulation would
 // not fit the memory available, before anything is built: its flowing particles and its base
-// (3D: a slab cut from a packing at phi ~ 0.64; 2D: a row of touching disks).
+// (3D: a slab cut from a packing at phi ~ 0.64; 2D: a row of touching disks). Other starts are
+// checked where their particles are read (the data-file reader) or were already held.
 void check_scene_memory(const SceneConfig& config);
 
 // The hole measure of ChuteSceneReport over the frozen particles of `particles`: the largest, over
