@@ -552,10 +552,14 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
     (out / "derived.md").write_text("\n".join(md) + "\n")
 
 
+PAPER_SHAPE = {3: "hertz", 2: "linear"}   # the contact law of the paper's results in each dimension
+
+
 def main_series(runs) -> list:
-    """The runs of each dimension's tilt series: from a loose start, seed 1, the default law of
-    the preset, and the most common size; the others (lowered or raised states, replicas,
-    robustness runs) are tabulated but kept out of the fits and brackets."""
+    """The runs of each dimension's tilt series: from a loose start, seed 1, the paper's law of
+    the dimension (Table I: Hertz in 3D, linear in 2D) at k_n = 2e5, and the most common size; the
+    others (lowered or raised states, replicas, robustness runs, the other law) are tabulated but
+    kept out of the fits and brackets."""
     def size(r):
         scene = r.config.get("scene", {})
         return (r.dimension, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"))
@@ -563,7 +567,8 @@ def main_series(runs) -> list:
     def plain(r):
         scene, contact = r.config.get("scene", {}), r.config.get("contact", {})
         return (scene.get("start", "loose") == "loose" and int(scene.get("seed", 1)) == 1
-                and float(contact.get("k_n", 2e5)) == 2e5)
+                and float(contact.get("k_n", 2e5)) == 2e5
+                and contact.get("shape", PAPER_SHAPE[r.dimension]) == PAPER_SHAPE[r.dimension])
 
     candidates = [r for r in runs if plain(r)]
     common = {}

@@ -161,7 +161,7 @@ def read_plan(path: Path) -> Plan:
         if kind == "run":
             e = next(runs)
             name, sets = named(e, "run")
-            order.append(Unit(name, e["scene"], float(e["tilt"]), sets, e.get("purpose", "")))
+            order.append(Unit(name, e["scene"], float(e["tilt"]), sets, e.get("purpose", ""), e.get("from")))
         elif kind == "chain":
             e = next(chains)
             name, sets = named(e, "chain")
@@ -176,9 +176,17 @@ def read_plan(path: Path) -> Plan:
             order.append(c)
             for u in chain_units(c):
                 names.add(u.name)
+    plain_runs = {item.name: item for item in order if isinstance(item, Unit)}
     for item in order:
-        if isinstance(item, Chain) and item.source not in names:
-            raise UsageError(f"{path}: chain {item.name}: from {item.source!r} is not a run of the plan")
+        kind = "chain" if isinstance(item, Chain) else "run"
+        if item.source is None:
+            continue
+        origin = plain_runs.get(item.source)
+        if origin is None or origin is item or origin.source is not None:
+            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r} is not another run of the plan "
+                             "started from a loose packing")
+        if origin.scene != item.scene:
+            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r}, a {origin.scene} run, not {item.scene}")
     every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
     if not isinstance(head.get("flow_frame", False), bool):
         raise UsageError(f"{path}: study.flow_frame must be true or false")
@@ -380,7 +388,11 @@ def resolve(plan: Plan, states: dict) -> dict:
     out = {}
     for item in plan.order:
         if not isinstance(item, Chain):
-            out[item.name] = (True, None, "")
+            if item.source is None:
+                out[item.name] = (True, None, "")
+            else:
+                ok, why = source_ready(item.source, states)
+                out[item.name] = (ok, item.source if ok else None, why)
             continue
         steps = chain_units(item)
         lowering = [u for u in steps if u.role == "lower"]
@@ -907,9 +919,12 @@ def window_table(directory: Path, config: dict) -> str:
 
 
 def checkpoint_sources(plan: Plan) -> set:
-    """The runs whose final state another run starts from: each chain's source and its steps."""
+    """The runs whose final state another run starts from: each chain's source and its steps, and
+    each run's `from`."""
     names = set()
     for item in plan.order:
+        if item.source is not None:
+            names.add(item.source)
         if isinstance(item, Chain):
             names.add(item.source)
             names.update(u.name for u in chain_units(item))

@@ -510,6 +510,36 @@ def test_chain_lowers_until_stopped_then_raises():
     assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
 
 
+def test_a_run_from_another_waits_for_its_flowing_final_state():
+    source = study_state.Unit("src", "2d", 22.0, [], "")
+    stiff = study_state.Unit("stiff", "2d", 22.0, ["contact.k_n=2e6"], "", "src")
+    plan = study_state.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, stiff], Path("plan.toml"))
+
+    def resolved(status, flow):
+        out = {u.name: study_state.RunState(u) for u in plan.units()}
+        out["src"].status, out["src"].flow_state = status, flow
+        return study_state.resolve(plan, out)["stiff"]
+    assert resolved("not started", None) == (False, None, "waits for src (not started)")
+    assert resolved("running", "developing") == (False, None, "waits for src (running)")
+    assert resolved("finished", "drifting_up") == (True, "src", "")
+    assert not resolved("finished", "stopped")[0] and not resolved("finished", "accelerating")[0]
+    assert resolved("finished", "steady") == (True, "src", "")
+    # The source's checkpoint is one the save keeps, so that the next machine can start the run.
+    assert study_state.checkpoint_sources(plan) == {"src"}
+    command = " ".join(study_state.chute_command(plan, stiff, "src", Path("live"), "chute"))
+    assert 'scene.start="checkpoint"' in command and "src/checkpoint.bin" in command and "k_n=2e6" in command
+
+
+def test_tilt_series_takes_the_papers_law_from_a_loose_start():
+    def run(name, dim, shape, **scene):
+        config = {"scene": {"flowing": 8000, **scene}, "contact": {"shape": shape, "k_n": 2e5}}
+        return ca.Run(Path(name), "finished", dim, 22.0, config, {}, None)
+    runs = [run("hertz", 3, "hertz"), run("linear", 3, "linear"), run("disks", 2, "linear"),
+            run("raised", 3, "hertz", start="checkpoint"), run("replica", 3, "hertz", seed=2),
+            run("small", 3, "hertz", flowing=2000), run("small2", 3, "hertz", flowing=2000, seed=3)]
+    assert sorted(r.directory.name for r in study.main_series(runs)) == ["disks", "hertz"]
+
+
 def test_plan_and_its_chute_commands():
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
@@ -558,7 +588,12 @@ sets = ["run.max_steps=4000"]
                           "unique"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
                          ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody"),
-                         ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed")):
+                         ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nfrom = "a"\n', "another run"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "3d"\ntilt = 1\n'
+                          'from = "a"\n[[run]]\nname = "c"\nscene = "3d"\ntilt = 1\nfrom = "b"\n', "loose packing"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "2d"\ntilt = 1\n'
+                          'from = "a"\n', "a 3d run")):
             plan_path.write_text(bad)
             try:
                 study_state.read_plan(plan_path)
