@@ -286,6 +286,13 @@ TEST_CASE("cut, damaged, foreign, newer and wrong-dimension files are refused, n
                        doctest::Contains(refusal(text, "not a checkpoint").c_str()), CheckpointError);
   CHECK(!looks_like_checkpoint(text));
   CHECK(looks_like_checkpoint(good));
+  // Cut inside the magic: still a checkpoint to its readers (chute export names it truncated), as
+  // is no empty file.
+  const fs::path stub = dir / "stub.ckpt";
+  put_file_bytes(stub, bytes.substr(0, 5));
+  CHECK(looks_like_checkpoint(stub));
+  put_file_bytes(stub, "");
+  CHECK(!looks_like_checkpoint(stub));
 
   // The study's saved form (checkpoint.bin.xz) is named as compressed, with the command that opens it.
   const fs::path compressed = dir / "checkpoint.bin.xz";

@@ -210,6 +210,12 @@ def cut_time_series(work):
     check("a resume of a series cut before the checkpoint names the gap",
           cut.returncode == 130 and "ends at step 500, before the checkpoint's step 1100" in cut.stderr,
           f"exit {cut.returncode}: {cut.stderr.strip()[-300:]}")
+    elsewhere = work / "refused-elsewhere"
+    refused = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--set", f"output.directory={elsewhere}",
+                  "--set", "run.steps=1000")
+    check("a resume refused after creating its new directory leaves no directory behind",
+          refused.returncode == 1 and "run.steps = 1000 is behind it" in refused.stderr and not elsewhere.exists(),
+          f"exit {refused.returncode}, exists {elsewhere.exists()}: {refused.stderr.strip()[-300:]}")
 
 
 def address_space_limit(work):

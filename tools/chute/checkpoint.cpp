@@ -340,8 +340,10 @@ bool looks_like_checkpoint(const std::filesystem::path& file) {
   char head[k_magic.size()] = {};
   in.read(head, static_cast<std::streamsize>(sizeof head));
   const std::string_view read(head, static_cast<std::size_t>(in.gcount()));
-  // A compressed one too, so that the reader names it (parse_header).
-  return read == k_magic || read.substr(0, k_xz_magic.size()) == k_xz_magic;
+  // A compressed one too, and one cut inside its magic, so that the reader names them
+  // (parse_header).
+  const bool cut_in_magic = !read.empty() && read.size() < k_magic.size() && k_magic.substr(0, read.size()) == read;
+  return read == k_magic || cut_in_magic || read.substr(0, k_xz_magic.size()) == k_xz_magic;
 }
 
 int checkpoint_dimension(const std::filesystem::path& file) {

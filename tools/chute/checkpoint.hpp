@@ -80,7 +80,7 @@ void write_checkpoint(const std::filesystem::path& file, const CheckpointContent
 int checkpoint_dimension(const std::filesystem::path& file);
 
 // Whether `file` starts with a checkpoint's magic bytes, or an xz stream's (the study's saved
-// checkpoints), whatever its name.
+// checkpoints), or is a checkpoint cut inside its magic, whatever its name.
 bool looks_like_checkpoint(const std::filesystem::path& file);
 
 template <int Dim>

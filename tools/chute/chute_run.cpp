@@ -114,8 +114,7 @@ void check_fresh_directory(const fs::path& dir) {
 // have taken it while this one built its scene); the leftovers of a run that died before its first
 // checkpoint (nothing can resume it) are removed.
 RunDirectoryLock claim_fresh_directory(const fs::path& dir) {
-  fs::create_directories(dir);
-  RunDirectoryLock lock(dir);
+  RunDirectoryLock lock = RunDirectoryLock::creating(dir);
   check_fresh_directory(dir);
   if (holds_run_files(dir)) {
     std::fprintf(stderr, "chute: warning: %s holds a run that left no checkpoint (status '%s'); starting afresh there\n",
@@ -213,8 +212,7 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   if (!sets_key(overrides, "output.directory")) config.output.directory = source_dir.string();
   const fs::path target_dir = config.output.directory;
   const bool elsewhere = !fs::exists(target_dir) || !fs::equivalent(target_dir, source_dir);
-  if (elsewhere) fs::create_directories(target_dir);
-  RunDirectoryLock lock(target_dir);
+  RunDirectoryLock lock = elsewhere ? RunDirectoryLock::creating(target_dir) : RunDirectoryLock(target_dir);
   if (elsewhere && holds_run_files(target_dir))
     throw std::invalid_argument("output directory " + target_dir.string() +
                                 " already holds a run; choose another output.directory to resume into");
@@ -292,6 +290,9 @@ void ChuteRun<Dim>::check_resumed_length(bool finishes) const {
     return;
   }
   const std::uint64_t needed = phase_ == RunPhase::averaging ? averaging_from_ + rc.average_steps : now + rc.average_steps;
+  if (rc.average_steps == 0 && rc.steps < now)
+    throw std::invalid_argument("resume: " + at + "; run.steps = " + std::to_string(rc.steps) +
+                                " is behind it (give more)");
   if (rc.steps < needed)
     throw std::invalid_argument("resume: " + at + (phase_ == RunPhase::averaging
                                                         ? ", averaging since step " + std::to_string(averaging_from_)

@@ -51,18 +51,41 @@ RunDirectoryLock::RunDirectoryLock(const std::filesystem::path& directory) {
     std::fprintf(stderr, "chute: warning: cannot write the pid into %s\n", file.c_str());
 }
 
-RunDirectoryLock::RunDirectoryLock(RunDirectoryLock&& other) noexcept : fd_(std::exchange(other.fd_, -1)) {}
+RunDirectoryLock RunDirectoryLock::creating(const std::filesystem::path& directory) {
+  const bool missing = !std::filesystem::exists(directory);
+  std::filesystem::create_directories(directory);
+  RunDirectoryLock lock(directory);
+  if (missing) lock.created_ = directory;
+  return lock;
+}
+
+RunDirectoryLock::RunDirectoryLock(RunDirectoryLock&& other) noexcept
+    : fd_(std::exchange(other.fd_, -1)), created_(std::exchange(other.created_, {})) {}
 
 RunDirectoryLock& RunDirectoryLock::operator=(RunDirectoryLock&& other) noexcept {
   if (this != &other) {
     if (fd_ >= 0) ::close(fd_);
+    remove_if_left_empty();
     fd_ = std::exchange(other.fd_, -1);
+    created_ = std::exchange(other.created_, {});
   }
   return *this;
 }
 
 RunDirectoryLock::~RunDirectoryLock() {
   if (fd_ >= 0) ::close(fd_);  // closing releases the flock
+  remove_if_left_empty();
+}
+
+void RunDirectoryLock::remove_if_left_empty() noexcept {
+  if (created_.empty()) return;
+  std::error_code error;
+  std::filesystem::directory_iterator entry(created_, error), end;
+  for (; !error && entry != end; entry.increment(error))
+    if (entry->path().filename() != k_file) return;
+  if (error) return;
+  std::filesystem::remove(created_ / k_file, error);
+  std::filesystem::remove(created_, error);
 }
 
 }  // namespace dem

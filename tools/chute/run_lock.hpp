@@ -16,6 +16,10 @@ class RunDirectoryLock {
   // holder's pid when another process holds it. Where the file system has no locks (flock fails
   // otherwise) it warns and goes on unlocked.
   explicit RunDirectoryLock(const std::filesystem::path& directory);
+  // Creates `directory` when missing and takes its lock. A directory created here that holds
+  // nothing but the lock when the lock is released (the run was refused or failed before writing
+  // anything) is removed, so that a refused run leaves no trace.
+  static RunDirectoryLock creating(const std::filesystem::path& directory);
   RunDirectoryLock(RunDirectoryLock&& other) noexcept;
   RunDirectoryLock& operator=(RunDirectoryLock&& other) noexcept;
   RunDirectoryLock(const RunDirectoryLock&) = delete;
@@ -25,7 +29,10 @@ class RunDirectoryLock {
   static constexpr const char* k_file = ".chute.lock";
 
  private:
+  void remove_if_left_empty() noexcept;
+
   int fd_ = -1;
+  std::filesystem::path created_;  // the directory, when this lock created it
 };
 
 }  // namespace dem
