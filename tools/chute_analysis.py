@@ -233,7 +233,8 @@ def read_run(directory: str | Path) -> Run:
     config = tomllib.loads(config_path.read_text() if config_path.exists() else meta.get("config", ""))
     profiles_path = directory / "profiles.csv"
     profiles = read_profiles(profiles_path) if profiles_path.exists() else None
-    return Run(directory, meta.get("status", "unknown"), int(meta.get("dimension", config["scene"]["dimension"])),
+    dimension = meta["dimension"] if "dimension" in meta else config["scene"]["dimension"]
+    return Run(directory, meta.get("status", "unknown"), int(dimension),
                float(config["run"]["tilt"]), config, meta.get("summary", {}), profiles)
 
 

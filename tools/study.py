@@ -51,6 +51,7 @@ import datetime
 import fcntl
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -513,20 +514,22 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += [f"## {dim}D runs", "",
-               "| tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | gap bulk (mean) | gap bulk (fit) "
+               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | gap bulk (mean) | gap bulk (fit) "
                "| gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 | Bagnold chi2/dof |",
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        pinned = False
         for r in (r for r in rows if r["dimension"] == dim):
             gap = "*" if r["gap_pinned"] else ""
             bag = "*" if r["bagnold_pinned"] else ""
-            md.append(f"| {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
+            pinned = pinned or bool(gap or bag)
+            md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
                       f"{fmt(r['anomaly'])} | "
                       f"{fmt(r['yy_ratio'], 3)} | {fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
                       f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
                       f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
                       f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} |")
         md += ["", "\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): "
-               "not a measurement.", ""]
+               "not a measurement.", ""] if pinned else [""]
     md += ["## Fits of bulk phi against tilt", "", "| dimension | form | phi_max | c | theta_r | chi2/dof | note |",
            "|---|---|---|---|---|---|---|"]
     for dim, (fit, note) in sorted(fits.items()):
@@ -758,7 +761,8 @@ def main(argv=None) -> int:
             c.add_argument("--all-checkpoints", action="store_true",
                            help="keep the checkpoints of finished runs that no run starts from, too")
         if name == "progress":
-            c.add_argument("--out", default="docs/figures/paper-size/progress.png", help="the PNG to write")
+            c.add_argument("--out", default="docs/figures/paper-size/progress.png",
+                           help="the PNG to write (default: docs/figures/paper-size/progress.png, a committed figure)")
     args = parser.parse_args(argv)
     commands = {"sweep": sweep, "figures": figures, "status": study_state.status, "resume": study_state.resume,
                 "stop": study_state.stop, "save": study_state.save, "scheduler": study_state.scheduler,
@@ -768,6 +772,9 @@ def main(argv=None) -> int:
     except UsageError as e:
         print(f"study: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `study.py status | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -45,12 +45,14 @@ class UsageError(Exception):
 
 
 def find_chute(given: str | None) -> str:
-    """--chute, then $CHUTE, then the in-tree build, then `chute` on PATH."""
-    for candidate in (given, os.environ.get("CHUTE"), str(REPO / "build" / "tools" / "chute" / "chute")):
+    """--chute (which must be an executable file), else $CHUTE, the in-tree build, `chute` on PATH."""
+    if given:
+        if Path(given).is_file() and os.access(given, os.X_OK):
+            return given
+        raise UsageError(f"--chute {given}: not an executable file")
+    for candidate in (os.environ.get("CHUTE"), str(REPO / "build" / "tools" / "chute" / "chute")):
         if candidate and Path(candidate).is_file() and os.access(candidate, os.X_OK):
             return candidate
-    if given:
-        raise UsageError(f"--chute {given}: not an executable file")
     found = shutil.which("chute")
     if not found:
         raise UsageError("no chute binary: build it (cmake --build BUILD --target chute) and pass --chute PATH")
@@ -131,22 +133,41 @@ def chain_units(c: Chain) -> list:
 
 
 def read_plan(path: Path) -> Plan:
+    """The plan at `path`; any fault in it is a UsageError naming the file and the entry."""
     if not path.is_file():
         raise UsageError(f"{path}: no study plan")
     try:
         doc = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise UsageError(f"{path}: {e}") from None
-    head = doc.get("study", {})
+    try:
+        order = plan_entries(doc, path)
+        check_sources(order, path)
+        return plan_with_header(doc.get("study", {}), order, path)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:  # a value of the wrong kind
+        raise UsageError(f"{path}: malformed plan ({type(e).__name__}: {e})") from None
+
+
+def number(entry: dict, key: str, where: str, path: Path) -> float:
+    value = entry.get(key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise UsageError(f"{path}: {where}: {key} must be a number, found {value!r}")
+    return float(value)
+
+
+def plan_entries(doc: dict, path: Path) -> list:
+    """The plan's runs and chains, in the file's order."""
     order, names = [], set()
 
     def named(entry, kind):
         name = entry.get("name")
-        if not name or "/" in name or name in names:
+        if not isinstance(name, str) or not name or "/" in name or name in names:
             raise UsageError(f"{path}: a {kind} needs a unique name without '/', found {name!r}")
         if entry.get("scene") not in EXAMPLES:
             raise UsageError(f"{path}: {name}: scene must be one of {sorted(EXAMPLES)}")
         sets = entry.get("sets", [])
+        if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
+            raise UsageError(f"{path}: {name}: sets must be a list of strings, found {sets!r}")
         for s in sets:
             if "=" not in s or s.startswith(SWEEP_OWNED):
                 raise UsageError(f"{path}: {name}: set {s!r}: expected table.key=value, not one the study sets")
@@ -161,33 +182,58 @@ def read_plan(path: Path) -> Plan:
         if kind == "run":
             e = next(runs)
             name, sets = named(e, "run")
-            order.append(Unit(name, e["scene"], float(e["tilt"]), sets, e.get("purpose", ""), e.get("from")))
+            order.append(Unit(name, e["scene"], number(e, "tilt", name, path), sets, e.get("purpose", ""),
+                              e.get("from")))
         elif kind == "chain":
             e = next(chains)
             name, sets = named(e, "chain")
+            if not isinstance(e.get("from"), str):
+                raise UsageError(f"{path}: chain {name}: from must name the run whose final state it lowers")
             hold = e.get("hold", {})
             if hold and (int(hold.get("steps", 0)) <= 0 or int(hold["steps"]) % 2000000):
                 raise UsageError(f"{path}: {name}: hold needs steps, a positive multiple of 2000000")
             c = Chain(name, e["scene"], e["from"], [float(t) for t in e.get("tilts", [])],
                       [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"),
-                      float(hold["tilt"]) if hold else None, int(hold.get("steps", 0)) if hold else 0)
+                      number(hold, "tilt", f"{name}: hold", path) if hold else None,
+                      int(hold.get("steps", 0)) if hold else 0)
             if c.until != "stopped":
                 raise UsageError(f"{path}: {name}: until must be \"stopped\"")
             order.append(c)
             for u in chain_units(c):
                 names.add(u.name)
+    return order
+
+
+def check_sources(order: list, path: Path) -> None:
+    """Each `from` names another plan run of the same scene that starts from a loose packing."""
     plain_runs = {item.name: item for item in order if isinstance(item, Unit)}
     for item in order:
         kind = "chain" if isinstance(item, Chain) else "run"
         if item.source is None:
             continue
+        if not isinstance(item.source, str):
+            raise UsageError(f"{path}: {kind} {item.name}: from must be a run's name, found {item.source!r}")
         origin = plain_runs.get(item.source)
-        if origin is None or origin is item or origin.source is not None:
-            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r} is not another run of the plan "
-                             "started from a loose packing")
+        if origin is None or origin is item:
+            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r} is not another run of the plan")
+        if origin.source is not None:
+            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r}, which itself starts from "
+                             f"{origin.source!r}: a source must start from a loose packing")
         if origin.scene != item.scene:
             raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r}, a {origin.scene} run, not {item.scene}")
+
+
+def plan_with_header(head: dict, order: list, path: Path) -> Plan:
+    """The [study] table's settings around the entries."""
+    for key in ("slots", "threads", "nice"):
+        if key in head and (isinstance(head[key], bool) or not isinstance(head[key], int)):
+            raise UsageError(f"{path}: study.{key} must be a whole number, found {head[key]!r}")
     every, longest = head.get("checkpoint_every", {}), head.get("max_steps", {})
+    for key, table in (("checkpoint_every", every), ("max_steps", longest)):
+        if not isinstance(table, dict) or any(k not in EXAMPLES or not isinstance(v, int) or v <= 0
+                                              for k, v in table.items()):
+            raise UsageError(f"{path}: study.{key} must map scenes ({', '.join(sorted(EXAMPLES))}) to positive "
+                             f"step counts, e.g. {{ 3d = 50000, 2d = 50000 }}, found {table!r}")
     if not isinstance(head.get("flow_frame", False), bool):
         raise UsageError(f"{path}: study.flow_frame must be true or false")
     speeds = head.get("max_speed", {})
@@ -220,6 +266,15 @@ class RunState:
     note: str = ""
     window_steps: int = 0
     windows: list = field(default_factory=list)  # the detector's windows: KE/N, error, flux, error
+    has_checkpoint: bool = False     # live, or saved compressed: a run can start from its state
+
+
+FAILED_MARK = "study-failed"   # in a live run directory: the scheduler starts the run no more
+
+
+def failure_note(directory: Path) -> str:
+    return (f"{(directory / FAILED_MARK).read_text().strip()}; to retry, fix the cause and delete "
+            f"{os.path.relpath(directory / FAILED_MARK, REPO)}")
 
 
 def live_dir(unit: Unit, live: Path) -> Path:
@@ -230,13 +285,22 @@ def saved_dir(unit: Unit, study: Path) -> Path:
     return study / "runs" / unit.name
 
 
+def in_this_checkout(pid: int) -> bool:
+    """Whether pid runs in this repository (the scheduler and its chute runs start there): a pid
+    file copied from, or outliving, another checkout's study must not name that study's process."""
+    try:
+        return Path(os.readlink(f"/proc/{pid}/cwd")).resolve() == REPO.resolve()
+    except OSError:
+        return False
+
+
 def process_alive(pid: int, word: str) -> bool:
-    """True when pid is a live process whose command line contains `word`."""
+    """True when pid is a live process of this checkout whose command line contains `word`."""
     try:
         cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
     except OSError:
         return False
-    return word in cmdline
+    return word in cmdline and in_this_checkout(pid)
 
 
 def chute_alive(pid: int, directory: Path) -> bool:
@@ -248,7 +312,7 @@ def chute_alive(pid: int, directory: Path) -> bool:
         return False
     rel = os.path.relpath(directory, REPO)
     return (bool(argv) and Path(argv[0]).name == "chute"
-            and any(a in (f"output.directory={rel}", f"{rel}/checkpoint.bin") for a in argv))
+            and any(a in (f"output.directory={rel}", f"{rel}/checkpoint.bin") for a in argv) and in_this_checkout(pid))
 
 
 def read_pid(path: Path) -> int | None:
@@ -283,6 +347,7 @@ def last_series_row(path: Path) -> dict[str, str] | None:
 def run_state(unit: Unit, live: Path, study: Path) -> RunState:
     s = RunState(unit)
     here, saved = live_dir(unit, live), saved_dir(unit, study)
+    s.has_checkpoint = (here / "checkpoint.bin").exists() or (saved / "checkpoint.bin.xz").exists()
     if (here / "metadata.json").exists() or (here / "checkpoint.bin").exists():
         s.where, directory = "live", here
     elif (saved / "metadata.json").exists():
@@ -291,6 +356,8 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
         pid = read_pid(here / "chute.pid")
         if pid is not None and chute_alive(pid, here):
             s.pid, s.status, s.where = pid, "running", "live"  # still building its scene
+        elif (here / FAILED_MARK).exists():  # refused before it wrote anything: not to be retried blindly
+            s.status, s.where, s.note = "failed", "live", failure_note(here)
         return s
     meta = {}
     try:
@@ -334,13 +401,16 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
             s.pid, s.status = pid, "running"
         elif s.status == "running":
             s.status = "interrupted"   # killed without a word: the last checkpoint continues it
-        if (here / "study-failed").exists():
-            s.status, s.note = "failed", (here / "study-failed").read_text().strip()
+        if (here / FAILED_MARK).exists():
+            s.status, s.note = "failed", failure_note(here)
     elif s.status in ("running", "interrupted"):
         s.status = "resumable"     # a saved state in mid-run: `resume` continues it
     if s.status == "finished" and s.flow_state:
         s.flow_state = judged_state(directory, s.steps)
     return s
+
+
+JUDGED_KEYS = ("judged_flow", "judged_rule", "judged_at_step")   # judged_state's cache in study.json
 
 
 def judged_state(directory: Path, steps: int) -> str:
@@ -368,16 +438,29 @@ def judged_state(directory: Path, steps: int) -> str:
     return state
 
 
-def source_ready(name: str, states: dict) -> tuple[bool, str]:
-    """Whether run `name` has finished flowing (its final state can start a lowered run)."""
+BLOCKED = "blocked: "   # the start of a reason that no further running of the study removes
+
+
+def final_state_ready(name: str, states: dict, flowing: bool) -> tuple[bool, str]:
+    """Whether run `name` has finished with a final state another run can start from; `flowing`:
+    one that still flows (not stopped)."""
     s = states.get(name)
     if s is None:
-        return False, f"{name}: not in the plan"
+        return False, f"{BLOCKED}{name} is not in the plan"
+    if s.status == "failed":
+        return False, f"{BLOCKED}{name} failed"
     if s.status != "finished":
         return False, f"waits for {name} ({s.status})"
-    if s.flow_state == "stopped" or s.flow_state in ca.ABOVE_THETA_MAX:
-        return False, f"{name} ended {s.flow_state}: no flowing state to start from"
+    if s.flow_state in ca.ABOVE_THETA_MAX or (flowing and s.flow_state == "stopped"):
+        return False, f"{BLOCKED}{name} ended {s.flow_state}: no flowing state to start from"
+    if not s.has_checkpoint:
+        return False, f"{BLOCKED}{name} finished without its final state kept (no checkpoint)"
     return True, ""
+
+
+def source_ready(name: str, states: dict) -> tuple[bool, str]:
+    """Whether run `name` has finished flowing (its final state can start a lowered run)."""
+    return final_state_ready(name, states, flowing=True)
 
 
 def resolve(plan: Plan, states: dict) -> dict:
@@ -404,33 +487,29 @@ def resolve(plan: Plan, states: dict) -> dict:
             if stopped_at is not None:
                 out[u.name] = (False, None, f"not needed: the chain stopped at {stopped_at}")
                 continue
-            if previous == item.source:
-                ok, why = source_ready(previous, states)
-            else:
-                p = states[previous]
-                ok = p.status == "finished"
-                why = "" if ok else f"waits for {previous} ({p.status})"
-                if ok and p.flow_state in ca.ABOVE_THETA_MAX:
-                    ok, why = False, f"{previous} ended {p.flow_state}"
+            ok, why = final_state_ready(previous, states, flowing=previous == item.source)
             out[u.name] = (ok, previous if ok else None, why)
             s = states[u.name]
             if s.status == "finished" and s.flow_state == "stopped":
                 stopped_at = u.name
             previous = u.name
         previous = stopped_at
+        lowered_to_the_end = all(states[u.name].status == "finished" for u in lowering)
+        no_stop = (f"{BLOCKED}no lowering step stopped" if lowered_to_the_end
+                   else "waits for a lowering step that stops")
         for u in raising:
             if previous is None:
-                out[u.name] = (False, None, "waits for a lowering step that stops")
+                out[u.name] = (False, None, no_stop)
                 continue
-            p = states[previous]
-            ok = p.status == "finished"
-            out[u.name] = (ok, previous if ok else None, "" if ok else f"waits for {previous} ({p.status})")
+            ok, why = final_state_ready(previous, states, flowing=False)
+            out[u.name] = (ok, previous if ok else None, why)
             previous = u.name
         for u in holding:
             if stopped_at is None:
-                out[u.name] = (False, None, "waits for a lowering step that stops")
+                out[u.name] = (False, None, no_stop)
             else:
-                out[u.name] = (True, stopped_at, "")
+                ok, why = final_state_ready(stopped_at, states, flowing=False)
+                out[u.name] = (ok, stopped_at if ok else None, why)
     return out
 
 
@@ -495,6 +574,15 @@ def unit_max_steps(plan: Plan, unit: Unit) -> int:
     return value
 
 
+def unit_average_steps(unit: Unit) -> int:
+    """run.average_steps of a run not started yet: its own set, else the examples' 2e6."""
+    value = 2000000
+    for s in unit.sets:
+        if s.startswith("run.average_steps="):
+            value = int(float(s.split("=", 1)[1]))
+    return value
+
+
 def machine_hours(series: Path) -> float:
     """Hours of running behind a time series: the sum over its rows of the steps since the row
     before over the row's steps/s (the driver's rate of the last progress interval)."""
@@ -541,7 +629,8 @@ def status(args) -> int:
         ok, source, why = ready.get(name, (True, None, ""))
         label = s.status
         if s.status == "not started":
-            label = "not needed" if why.startswith("not needed") else ("ready" if ok else "waiting")
+            label = ("not needed" if why.startswith("not needed") else "blocked" if why.startswith(BLOCKED)
+                     else "ready" if ok else "waiting")
         counts[label] = counts.get(label, 0) + 1
         note = s.note or (why if s.status == "not started" else remaining_text(s))
         layer = base_layer_text(live_dir(s.unit, live) if s.where == "live" else saved_dir(s.unit, study))
@@ -573,10 +662,11 @@ def status(args) -> int:
     left = {}
     for name, st in states.items():
         ok, _, why = ready.get(name, (True, None, ""))
-        if st.status in ("finished", "failed") or why.startswith("not needed"):
+        if st.status in ("finished", "failed") or why.startswith(("not needed", BLOCKED)):
             continue
         longest = st.max_steps or unit_max_steps(plan, st.unit)
-        left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + (st.average_steps or 2000000)
+        averaged = st.average_steps or unit_average_steps(st.unit)
+        left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + averaged
     if left:
         print("steps left, at most (each run to its max_steps, then averaged; chain steps after a stop not counted): "
               + "; ".join(f"{k.upper()} {v:.3g} = {v / REFERENCE_RATE[k] / 3600:.0f} run-hours at "
@@ -598,7 +688,8 @@ def status(args) -> int:
         print(f"{scene.upper()} by tilt: {done}")
         # The brackets from the main series' final verdicts (plan runs without extra sets, finished).
         verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
-                    if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.status == "finished"]
+                    if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.unit.source is None
+                    and s.status == "finished"]
         if verdicts:
             repose, largest, _ = ca.bracket_angles(verdicts)
             print(f"{scene.upper()} from the finished runs' verdicts: theta_r in {repose.text()}, theta_max in "
@@ -632,7 +723,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
             "window_means": [[float(v) for v in row] for row in c.windows]}
     try:
         previous = json.loads((directory / "study.json").read_text())
-        info.update({k: previous[k] for k in ("judged_flow", "judged_rule", "judged_at_step") if k in previous})
+        info.update({k: previous[k] for k in JUDGED_KEYS if k in previous})
     except (OSError, json.JSONDecodeError):
         pass
     write_json_atomically(directory / "study.json", info)
@@ -738,7 +829,7 @@ class Scheduler:
             self.record(name)
             self.log(f"{name}: chute exited with {rc}")
             if rc not in (0, 130):
-                (here / "study-failed").write_text(f"chute exited with {rc} (see chute.log)\n")
+                (here / FAILED_MARK).write_text(f"chute exited with {rc} (see chute.log)\n")
 
     def loop(self):
         while True:
@@ -764,9 +855,13 @@ class Scheduler:
                     self.log(f"{name}: could not start ({type(e).__name__}: {e})")
                     here = live_dir(s.unit, self.live)
                     here.mkdir(parents=True, exist_ok=True)
-                    (here / "study-failed").write_text(f"could not start: {e}\n")
+                    (here / FAILED_MARK).write_text(f"could not start: {e}\n")
             if not self.children:
-                self.log("nothing left to run")
+                blocked = [f"{n} ({why})" for n, (ok, _, why) in ready.items()
+                           if states[n].status == "not started" and why.startswith(BLOCKED)]
+                failed = [n for n, st in states.items() if st.status == "failed"]
+                self.log("nothing left to run" + (f"; failed: {', '.join(failed)}" if failed else "")
+                         + (f"; blocked: {'; '.join(blocked)}" if blocked else ""))
                 return
             for _ in range(60):
                 if self.stopping or any(c.poll() is not None for c in self.children.values()):
@@ -905,16 +1000,14 @@ def thinned_series(source: Path, target: Path, every: int) -> None:
     os.replace(tmp, target)
 
 
-def window_table(directory: Path, config: dict) -> str:
-    """windows.csv: the detector's window means of KE/N and flux over the whole run, with block
-    errors, from the time series."""
-    series = ca.read_timeseries(directory / "timeseries.csv")
+def window_table(windows: list, config: dict) -> str:
+    """windows.csv: the detector's window means of KE/N and flux over the whole run, with their
+    block errors, as the checkpoint holds them (study.json's window_means): the numbers its
+    verdicts were drawn from, whatever became of the time series (a restored run's is thinned).
+    Window k ends at step (k + 1) window_steps (a run from another's state counts from 0)."""
     window = int(config.get("run", {}).get("window_steps", 500000))
-    mobile = int(config.get("scene", {}).get("flowing", 1)) or 1
-    ends, ke, ke_err = ca.window_means(series["step"], series["kinetic_translational"] / mobile, window)
-    _, flux, flux_err = ca.window_means(series["step"], series["mass_flux"], window)
     lines = ["window_end_step,ke_per_particle,ke_err,mass_flux,mass_flux_err"]
-    lines += [f"{int(e)},{a:.6g},{b:.3g},{c:.6g},{d:.3g}" for e, a, b, c, d in zip(ends, ke, ke_err, flux, flux_err)]
+    lines += [f"{(k + 1) * window},{a:.6g},{b:.3g},{c:.6g},{d:.3g}" for k, (a, b, c, d) in enumerate(windows)]
     return "\n".join(lines) + "\n"
 
 
@@ -969,9 +1062,13 @@ def save(args) -> int:
         tmp.mkdir(parents=True)
         # The checkpoint is replaced by rename, so a copy is always one whole checkpoint.
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
-        info = record(tmp) or info
-        (tmp / "base_layer.csv").unlink(missing_ok=True)
         finished = run_status(here) == "finished"
+        if finished:
+            judged_state(here, info.get("step", 0))  # cached in the live study.json, kept below
+        live_info = json.loads((here / "study.json").read_text())
+        info = record(tmp) or info
+        info.update({k: live_info[k] for k in JUDGED_KEYS if k in live_info})
+        (tmp / "base_layer.csv").unlink(missing_ok=True)
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
         else:
@@ -989,7 +1086,7 @@ def save(args) -> int:
                 config = tomllib.loads(json.loads((here / "metadata.json").read_text()).get("config", ""))
             except (OSError, ValueError):
                 pass
-            (tmp / "windows.csv").write_text(window_table(here, config))
+            (tmp / "windows.csv").write_text(window_table(info.get("window_means", []), config))
             xz_file(tmp / "timeseries.csv", tmp / "timeseries.csv.xz", "-9")
             (tmp / "timeseries.csv").unlink()
         if saved.exists():

@@ -488,6 +488,7 @@ def test_chain_lowers_until_stopped_then_raises():
         out = {name: study_state.RunState(u) for name, u in units.items()}
         for name, (status, flow) in given.items():
             out[name].status, out[name].flow_state = status, flow
+            out[name].has_checkpoint = status == "finished"
         return out
     names = list(units)  # src, low-01-t21.0 ... low-04-t18.0, low-up-01-t20.0, low-up-02-t22.0, low-hold-t16.0
     assert names[7] == "low-hold-t16.0" and 'run.mode="fixed"' in units[names[7]].sets
@@ -508,6 +509,15 @@ def test_chain_lowers_until_stopped_then_raises():
     # Nothing stopped yet: no raise.
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("finished", "steady")}))
     assert r[names[2]] == (True, names[1], "") and "stops" in r[names[5]][2] and not r[names[7]][0]
+    assert not r[names[5]][2].startswith(study_state.BLOCKED)
+    # Lowered to the last tilt without a stop: the raises and the hold can never start.
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{n: ("finished", "steady") for n in names[1:5]}))
+    assert all(r[n][2] == study_state.BLOCKED + "no lowering step stopped" for n in names[5:8]), r
+    # A failed step blocks the rest of the chain; a running one only delays it.
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("failed", "")}))
+    assert r[names[2]] == (False, None, study_state.BLOCKED + f"{names[1]} failed")
+    r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("running", "developing")}))
+    assert r[names[2]] == (False, None, f"waits for {names[1]} (running)")
 
 
 def test_a_run_from_another_waits_for_its_flowing_final_state():
@@ -515,15 +525,19 @@ def test_a_run_from_another_waits_for_its_flowing_final_state():
     stiff = study_state.Unit("stiff", "2d", 22.0, ["contact.k_n=2e6"], "", "src")
     plan = study_state.Plan(2, 1, 19, {"3d": 1, "2d": 1}, [source, stiff], Path("plan.toml"))
 
-    def resolved(status, flow):
+    def resolved(status, flow, kept=True):
         out = {u.name: study_state.RunState(u) for u in plan.units()}
-        out["src"].status, out["src"].flow_state = status, flow
+        out["src"].status, out["src"].flow_state, out["src"].has_checkpoint = status, flow, kept
         return study_state.resolve(plan, out)["stiff"]
     assert resolved("not started", None) == (False, None, "waits for src (not started)")
     assert resolved("running", "developing") == (False, None, "waits for src (running)")
     assert resolved("finished", "drifting_up") == (True, "src", "")
     assert not resolved("finished", "stopped")[0] and not resolved("finished", "accelerating")[0]
     assert resolved("finished", "steady") == (True, "src", "")
+    # A source whose final state was not kept, or that stopped, can never start it: blocked, not waiting.
+    assert resolved("finished", "steady", kept=False) == (
+        False, None, study_state.BLOCKED + "src finished without its final state kept (no checkpoint)")
+    assert resolved("finished", "stopped")[2].startswith(study_state.BLOCKED)
     # The source's checkpoint is one the save keeps, so that the next machine can start the run.
     assert study_state.checkpoint_sources(plan) == {"src"}
     command = " ".join(study_state.chute_command(plan, stiff, "src", Path("live"), "chute"))
@@ -591,7 +605,14 @@ sets = ["run.max_steps=4000"]
                          ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nfrom = "a"\n', "another run"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "3d"\ntilt = 1\n'
-                          'from = "a"\n[[run]]\nname = "c"\nscene = "3d"\ntilt = 1\nfrom = "b"\n', "loose packing"),
+                          'from = "a"\n[[run]]\nname = "c"\nscene = "3d"\ntilt = 1\nfrom = "b"\n', "itself starts from"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\n', "tilt must be a number"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = "steep"\n', "tilt must be a number"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = "run.x=3"\n', "list of strings"),
+                         ('[[chain]]\nname = "c"\nscene = "3d"\ntilts = [1]\n', "from must name"),
+                         ('[study]\nslots = "two"\n', "whole number"),
+                         ('[study]\ncheckpoint_every = 5000\n', "checkpoint_every must map"),
+                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "x"\ntilts = ["a"]\n', "malformed plan"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "2d"\ntilt = 1\n'
                           'from = "a"\n', "a 3d run")):
             plan_path.write_text(bad)
@@ -632,19 +653,39 @@ def test_a_pid_is_a_run_only_when_it_names_the_run():
         fake.symlink_to(sys.executable)
         live = study_state.REPO / "runs" / "pid-test"
         rel = os.path.relpath(live / "3d-24-seed2", study_state.REPO)
-        child = subprocess.Popen([str(fake), "-c", "import time; time.sleep(30)", "resume", f"{rel}/checkpoint.bin"])
-        try:
+        def started(cwd):
+            child = subprocess.Popen([str(fake), "-c", "import time; time.sleep(30)", "resume", f"{rel}/checkpoint.bin"],
+                                     cwd=cwd)
             for _ in range(100):  # until the exec has replaced the command line
                 if Path(f"/proc/{child.pid}/cmdline").read_bytes().count(b"checkpoint.bin"):
                     break
                 time.sleep(0.02)
+            return child
+        child, elsewhere = started(study_state.REPO), started(tmp)
+        try:
             assert study_state.chute_alive(child.pid, live / "3d-24-seed2")
             assert not study_state.chute_alive(child.pid, live / "3d-24")
             assert not study_state.chute_alive(os.getpid(), live / "3d-24-seed2")  # not a chute
+            # The same command line run from another checkout (its cwd) is that checkout's run.
+            assert not study_state.chute_alive(elsewhere.pid, live / "3d-24-seed2")
+            assert study_state.process_alive(child.pid, "resume")
+            assert not study_state.process_alive(elsewhere.pid, "resume")
         finally:
-            child.kill()
-            child.wait()
+            for c in (child, elsewhere):
+                c.kill()
+                c.wait()
         assert not study_state.chute_alive(child.pid, live / "3d-24-seed2")  # gone
+
+
+def test_a_run_refused_before_writing_anything_is_failed_not_ready():
+    with tempfile.TemporaryDirectory() as tmp:
+        live, study = Path(tmp) / "live", Path(tmp) / "study"
+        unit = study_state.Unit("bad", "3d", 22.0, ["run.window_steps=1234"], "")
+        (live / "bad").mkdir(parents=True)
+        assert study_state.run_state(unit, live, study).status == "not started"
+        (live / "bad" / study_state.FAILED_MARK).write_text("chute exited with 1 (see chute.log)\n")
+        s = study_state.run_state(unit, live, study)
+        assert s.status == "failed" and "to retry" in s.note and study_state.FAILED_MARK in s.note, s
 
 
 def test_save_and_restore_carry_a_run():
@@ -652,7 +693,10 @@ def test_save_and_restore_carry_a_run():
     # comes back with the same checkpoint, bit for bit, and its time series thinned to 1 row per
     # 1000 steps up to the end; a saved state older than the live one never replaces it.
     import argparse
-    driver = "phase 0 steady_at 0 averaging_from 0 flux 0\ndetector 500 10 0x1.9p+5 0 0 0\n"
+    # Two detector windows (KE/N, error, flux, error), unlike anything the time series below gives.
+    detected = [(1.5, 0.25, 30.0, 2.0), (7.0, 0.5, 60.0, 4.0)]
+    driver = ("phase 0 steady_at 0 averaging_from 0 flux 0\ndetector 500 10 0x1.9p+5 0 2 0 "
+              + " ".join(float(v).hex() for w in detected for v in w) + "\n")
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         plan_path = root / "plan.toml"
@@ -685,12 +729,13 @@ def test_save_and_restore_carry_a_run():
         assert (fresh / "r" / "checkpoint.bin").read_bytes() == data
         series = ca.read_timeseries(fresh / "r" / "timeseries.csv")
         assert np.array_equal(series["step"], np.arange(1000, 124001, 1000)), series["step"][:3]
+        # windows.csv: the detector's windows, as its verdicts saw them (not means of the series).
         windows = (kept / "windows.csv").read_text().splitlines()
-        assert len(windows) == 1 + 62 and windows[1].startswith("2000,"), windows[:2]
+        assert windows[1:] == ["2000,1.5,0.25,30,2", "4000,7,0.5,60,4"], windows
         # The live copy is now as new as the saved one: a second restore leaves it alone.
         assert study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
         # Saved again from the restored copy (its series thinned), not having run on: the saved
-        # windows stay those of the full series.
+        # windows stay the same.
         restored_args = argparse.Namespace(plan=str(plan_path), runs=str(fresh), study=str(saved), all_checkpoints=False)
         with contextlib.redirect_stdout(io.StringIO()) as out:
             assert study_state.save(restored_args) == 0
@@ -708,6 +753,13 @@ def test_save_and_restore_carry_a_run():
             assert study_state.save(args) == 0
         assert not (kept / "checkpoint.bin.xz").exists() and (kept / "windows.csv").exists()
         assert "not kept" in json.loads((kept / "study.json").read_text())["checkpoint"]
+        # The finished run's judged verdict is saved with it, so that status on a fresh clone
+        # finds it cached and writes nothing into study/.
+        judged = json.loads((kept / "study.json").read_text())
+        assert all(k in judged for k in study_state.JUDGED_KEYS), judged
+        before = (kept / "study.json").read_text()
+        s = study_state.run_state(study_state.Unit("r", "3d", 24.0, [], ""), root / "empty", saved)
+        assert s.status == "finished" and (kept / "study.json").read_text() == before
 
 
 def test_status_brackets_from_verdicts():
