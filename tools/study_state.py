@@ -215,7 +215,8 @@ def check_sources(order: list, path: Path) -> None:
             raise UsageError(f"{path}: {kind} {item.name}: from must be a run's name, found {item.source!r}")
         origin = plain_runs.get(item.source)
         if origin is None or origin is item:
-            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r} is not another run of the plan")
+            raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r} is not another [[run]] of the plan "
+                             "(chain steps cannot be sources)")
         if origin.source is not None:
             raise UsageError(f"{path}: {kind} {item.name}: from {item.source!r}, which itself starts from "
                              f"{origin.source!r}: a source must start from a loose packing")
@@ -464,11 +465,20 @@ def source_ready(name: str, states: dict) -> tuple[bool, str]:
 
 
 def resolve(plan: Plan, states: dict) -> dict:
-    """For each unit not yet started: (runnable, source run or None, why not). Chains: a lowering
-    step starts from the step before (the first from the chain's source) unless that one stopped;
-    once a step stops, the lowering steps after it are not needed and the raising steps start from
-    the stopped state, each from the one before."""
+    """For each unit: (runnable, source run or None, why not), which decides when a unit not yet
+    started may start (one started goes on from its own checkpoint). A run with `from` starts once
+    its source has finished flowing. Chains: a lowering step starts from the step before (the
+    first from the chain's source) unless that one stopped; once a step stops, the lowering steps
+    after it are not needed and the raising steps start from the stopped state, each from the one
+    before. A step whose predecessor is blocked is blocked too."""
     out = {}
+
+    def from_state(name: str, flowing: bool) -> tuple[bool, str]:
+        ok, why = final_state_ready(name, states, flowing)
+        if not ok and states[name].status == "not started" and out.get(name, (0, 0, ""))[2].startswith(BLOCKED):
+            why = f"{BLOCKED}{name} is blocked"
+        return ok, why
+
     for item in plan.order:
         if not isinstance(item, Chain):
             if item.source is None:
@@ -487,21 +497,21 @@ def resolve(plan: Plan, states: dict) -> dict:
             if stopped_at is not None:
                 out[u.name] = (False, None, f"not needed: the chain stopped at {stopped_at}")
                 continue
-            ok, why = final_state_ready(previous, states, flowing=previous == item.source)
+            ok, why = from_state(previous, flowing=previous == item.source)
             out[u.name] = (ok, previous if ok else None, why)
             s = states[u.name]
             if s.status == "finished" and s.flow_state == "stopped":
                 stopped_at = u.name
             previous = u.name
         previous = stopped_at
-        lowered_to_the_end = all(states[u.name].status == "finished" for u in lowering)
-        no_stop = (f"{BLOCKED}no lowering step stopped" if lowered_to_the_end
-                   else "waits for a lowering step that stops")
+        dead_end = all(states[u.name].status in ("finished", "failed") or out[u.name][2].startswith(BLOCKED)
+                       for u in lowering)
+        no_stop = f"{BLOCKED}no lowering step stopped" if dead_end else "waits for a lowering step that stops"
         for u in raising:
             if previous is None:
                 out[u.name] = (False, None, no_stop)
                 continue
-            ok, why = final_state_ready(previous, states, flowing=False)
+            ok, why = from_state(previous, flowing=False)
             out[u.name] = (ok, previous if ok else None, why)
             previous = u.name
         for u in holding:
@@ -847,7 +857,8 @@ class Scheduler:
                 if len(self.children) >= self.plan.slots:
                     break
                 ok, source, _ = ready[name]
-                if name in self.children or not ok or s.status in ("finished", "failed", "running"):
+                own = (live_dir(s.unit, self.live) / "checkpoint.bin").exists()  # started: goes on from its own
+                if name in self.children or not (ok or own) or s.status in ("finished", "failed", "running"):
                     continue
                 try:
                     self.start(s.unit, source, s)
@@ -1019,9 +1030,16 @@ def checkpoint_sources(plan: Plan) -> set:
         if item.source is not None:
             names.add(item.source)
         if isinstance(item, Chain):
-            names.add(item.source)
             names.update(u.name for u in chain_units(item))
     return names
+
+
+def judged_keys(directory: Path, step: int) -> dict:
+    """A finished run's cached verdict (judged_state) from its study.json, judged now if need be,
+    to be saved with it: so that status on a fresh clone finds it and writes nothing into study/."""
+    judged_state(directory, step)
+    info = json.loads((directory / "study.json").read_text())
+    return {k: info[k] for k in JUDGED_KEYS if k in info}
 
 
 def run_status(run_dir: Path) -> str:
@@ -1055,6 +1073,10 @@ def save(args) -> int:
         # would otherwise be computed again.
         if saved_step == info.get("step", 0) and run_status(saved) == run_status(here):
             report.append(f"{unit.name}: the saved state (step {saved_step}) is as new; kept")
+            kept = json.loads(old.read_text())
+            if run_status(here) == "finished" and not all(k in kept for k in JUDGED_KEYS):
+                kept.update(judged_keys(here, saved_step))  # saved before the verdict was cached
+                write_json_atomically(old, kept)
             continue
         tmp = saved.with_name(saved.name + ".saving")
         if tmp.exists():
@@ -1063,11 +1085,9 @@ def save(args) -> int:
         # The checkpoint is replaced by rename, so a copy is always one whole checkpoint.
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
         finished = run_status(here) == "finished"
-        if finished:
-            judged_state(here, info.get("step", 0))  # cached in the live study.json, kept below
-        live_info = json.loads((here / "study.json").read_text())
+        judged = judged_keys(here, info.get("step", 0)) if finished else {}
         info = record(tmp) or info
-        info.update({k: live_info[k] for k in JUDGED_KEYS if k in live_info})
+        info.update(judged)
         (tmp / "base_layer.csv").unlink(missing_ok=True)
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")

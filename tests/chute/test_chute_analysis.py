@@ -513,9 +513,14 @@ def test_chain_lowers_until_stopped_then_raises():
     # Lowered to the last tilt without a stop: the raises and the hold can never start.
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{n: ("finished", "steady") for n in names[1:5]}))
     assert all(r[n][2] == study_state.BLOCKED + "no lowering step stopped" for n in names[5:8]), r
-    # A failed step blocks the rest of the chain; a running one only delays it.
+    # A failed step blocks the rest of the chain, down to its raises and hold; a running one only
+    # delays it.
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("failed", "")}))
     assert r[names[2]] == (False, None, study_state.BLOCKED + f"{names[1]} failed")
+    assert r[names[3]] == (False, None, study_state.BLOCKED + f"{names[2]} is blocked")
+    assert all(r[n][2] == study_state.BLOCKED + "no lowering step stopped" for n in names[5:8]), r
+    r = study_state.resolve(plan, states(src=("failed", "")))
+    assert all(r[n][2].startswith(study_state.BLOCKED) for n in names[1:8]), r
     r = study_state.resolve(plan, states(src=("finished", "steady"), **{names[1]: ("running", "developing")}))
     assert r[names[2]] == (False, None, f"waits for {names[1]} (running)")
 
@@ -552,6 +557,15 @@ def test_tilt_series_takes_the_papers_law_from_a_loose_start():
             run("raised", 3, "hertz", start="checkpoint"), run("replica", 3, "hertz", seed=2),
             run("small", 3, "hertz", flowing=2000), run("small2", 3, "hertz", flowing=2000, seed=3)]
     assert sorted(r.directory.name for r in study.main_series(runs)) == ["disks", "hertz"]
+
+
+def test_an_explicit_chute_must_exist():
+    try:
+        study_state.find_chute("/nonexistent/chute")
+    except study_state.UsageError as e:
+        assert "not an executable file" in str(e), e
+    else:
+        raise AssertionError("a missing --chute was replaced by another binary")
 
 
 def test_plan_and_its_chute_commands():
@@ -603,7 +617,7 @@ sets = ["run.max_steps=4000"]
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
                          ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody"),
                          ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed"),
-                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nfrom = "a"\n', "another run"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nfrom = "a"\n', "another [[run]]"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "3d"\ntilt = 1\n'
                           'from = "a"\n[[run]]\nname = "c"\nscene = "3d"\ntilt = 1\nfrom = "b"\n', "itself starts from"),
                          ('[[run]]\nname = "a"\nscene = "3d"\n', "tilt must be a number"),
@@ -760,6 +774,11 @@ def test_save_and_restore_carry_a_run():
         before = (kept / "study.json").read_text()
         s = study_state.run_state(study_state.Unit("r", "3d", 24.0, [], ""), root / "empty", saved)
         assert s.status == "finished" and (kept / "study.json").read_text() == before
+        # A state saved before the verdict was cached gains it at the next save, though unchanged.
+        (kept / "study.json").write_text(json.dumps({k: v for k, v in judged.items() if k not in study_state.JUDGED_KEYS}))
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            assert study_state.save(args) == 0
+        assert "as new; kept" in out.getvalue() and json.loads((kept / "study.json").read_text()) == judged
 
 
 def test_status_brackets_from_verdicts():

@@ -210,6 +210,12 @@ def cut_time_series(work):
     check("a resume of a series cut before the checkpoint names the gap",
           cut.returncode == 130 and "ends at step 500, before the checkpoint's step 1100" in cut.stderr,
           f"exit {cut.returncode}: {cut.stderr.strip()[-300:]}")
+    stub = work / "stub.bin"
+    stub.write_bytes((out / "checkpoint.bin").read_bytes()[:5])  # cut inside its magic
+    cut_export = run(CHUTE, "export", str(stub), "--to", str(work / "stub-export"))
+    check("export names a checkpoint cut inside its magic as truncated",
+          cut_export.returncode == 1 and "truncated" in cut_export.stderr,
+          f"exit {cut_export.returncode}: {cut_export.stderr.strip()[-300:]}")
     elsewhere = work / "refused-elsewhere"
     refused = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--set", f"output.directory={elsewhere}",
                   "--set", "run.steps=1000")

@@ -64,8 +64,8 @@ RunDirectoryLock::RunDirectoryLock(RunDirectoryLock&& other) noexcept
 
 RunDirectoryLock& RunDirectoryLock::operator=(RunDirectoryLock&& other) noexcept {
   if (this != &other) {
-    if (fd_ >= 0) ::close(fd_);
     remove_if_left_empty();
+    if (fd_ >= 0) ::close(fd_);
     fd_ = std::exchange(other.fd_, -1);
     created_ = std::exchange(other.created_, {});
   }
@@ -73,8 +73,8 @@ RunDirectoryLock& RunDirectoryLock::operator=(RunDirectoryLock&& other) noexcept
 }
 
 RunDirectoryLock::~RunDirectoryLock() {
+  remove_if_left_empty();      // while the lock is held: no other run can have taken the directory
   if (fd_ >= 0) ::close(fd_);  // closing releases the flock
-  remove_if_left_empty();
 }
 
 void RunDirectoryLock::remove_if_left_empty() noexcept {

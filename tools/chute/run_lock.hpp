@@ -18,7 +18,8 @@ class RunDirectoryLock {
   explicit RunDirectoryLock(const std::filesystem::path& directory);
   // Creates `directory` when missing and takes its lock. A directory created here that holds
   // nothing but the lock when the lock is released (the run was refused or failed before writing
-  // anything) is removed, so that a refused run leaves no trace.
+  // anything) is removed, so that a refused run leaves no run directory behind (parents that
+  // create_directories made stay).
   static RunDirectoryLock creating(const std::filesystem::path& directory);
   RunDirectoryLock(RunDirectoryLock&& other) noexcept;
   RunDirectoryLock& operator=(RunDirectoryLock&& other) noexcept;
