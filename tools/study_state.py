@@ -1042,6 +1042,14 @@ def judged_keys(directory: Path, step: int) -> dict:
     return {k: info[k] for k in JUDGED_KEYS if k in info}
 
 
+def run_config(run_dir: Path) -> dict:
+    """The run's configuration as its metadata.json holds it ({} when unreadable)."""
+    try:
+        return tomllib.loads(json.loads((run_dir / "metadata.json").read_text()).get("config", ""))
+    except (OSError, ValueError):
+        return {}
+
+
 def run_status(run_dir: Path) -> str:
     """The driver's status in a run directory's metadata.json ("" when unreadable)."""
     try:
@@ -1077,6 +1085,8 @@ def save(args) -> int:
             if run_status(here) == "finished" and not all(k in kept for k in JUDGED_KEYS):
                 kept.update(judged_keys(here, saved_step))  # saved before the verdict was cached
                 write_json_atomically(old, kept)
+            # windows.csv as it is written now (a state saved with an older one gains it)
+            (saved / "windows.csv").write_text(window_table(kept.get("window_means", []), run_config(here)))
             continue
         tmp = saved.with_name(saved.name + ".saving")
         if tmp.exists():
@@ -1101,12 +1111,7 @@ def save(args) -> int:
         write_json_atomically(tmp / "study.json", info)
         if (here / "timeseries.csv").exists():
             thinned_series(here / "timeseries.csv", tmp / "timeseries.csv", SAVED_SERIES_EVERY)
-            config = {}
-            try:
-                config = tomllib.loads(json.loads((here / "metadata.json").read_text()).get("config", ""))
-            except (OSError, ValueError):
-                pass
-            (tmp / "windows.csv").write_text(window_table(info.get("window_means", []), config))
+            (tmp / "windows.csv").write_text(window_table(info.get("window_means", []), run_config(here)))
             xz_file(tmp / "timeseries.csv", tmp / "timeseries.csv.xz", "-9")
             (tmp / "timeseries.csv").unlink()
         if saved.exists():
