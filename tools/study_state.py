@@ -880,6 +880,18 @@ class Scheduler:
                 time.sleep(1)
 
 
+def lower_priority(nice: int) -> None:
+    """This process's nice, and its session's: with autogroup scheduling (Linux's default where
+    /proc/self/autogroup exists) a new session is a group of its own, whose share of the cores is
+    set by the group's nice, not by its processes': without it the study's runs took half of a
+    busy machine whatever their own nice. Its chute runs inherit both."""
+    os.nice(max(0, nice - os.nice(0)))
+    try:
+        Path("/proc/self/autogroup").write_text(f"{nice}\n")
+    except OSError:
+        pass  # no autogroup scheduling here: the processes' nice is the share
+
+
 def scheduler(args) -> int:
     plan = read_plan(Path(args.plan))
     live, study = Path(args.runs).resolve(), Path(args.study).resolve()
@@ -890,7 +902,7 @@ def scheduler(args) -> int:
     except BlockingIOError:
         print("study: a scheduler is already running", file=sys.stderr)
         return 2
-    os.nice(max(0, plan.nice - os.nice(0)))
+    lower_priority(plan.nice)
     (live / "scheduler.pid").write_text(f"{os.getpid()}\n")
     runner = Scheduler(plan, live, study, find_chute(args.chute))
     signal.signal(signal.SIGTERM, runner.on_signal)

@@ -559,6 +559,20 @@ def test_tilt_series_takes_the_papers_law_from_a_loose_start():
     assert sorted(r.directory.name for r in study.main_series(runs)) == ["disks", "hertz"]
 
 
+def test_the_scheduler_session_yields_the_cores():
+    # In a new session (as resume starts the scheduler), lower_priority lowers the process's nice
+    # and, where autogroup scheduling is, the session's: otherwise a nice 19 study in its own
+    # session takes an equal share of the cores from everything else.
+    import subprocess
+    code = (f"import sys; sys.path.insert(0, {str(study_state.REPO / 'tools')!r}); import os, study_state; "
+            "study_state.lower_priority(19); print(os.nice(0)); "
+            "print(open('/proc/self/autogroup').read() if os.path.exists('/proc/self/autogroup') else 'none')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, start_new_session=True,
+                         check=True).stdout.split("\n")
+    assert out[0] == "19", out
+    assert out[1] == "none" or out[1].endswith("nice 19"), out
+
+
 def test_an_explicit_chute_must_exist():
     try:
         study_state.find_chute("/nonexistent/chute")
