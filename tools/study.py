@@ -492,7 +492,7 @@ def run_row(a: ca.RunAnalysis) -> dict:
             "bagnold_pinned": " ".join(a.bagnold.at_bounds) if a.bagnold else "", "directory": str(r.directory)}
 
 
-def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), replicas=()):
+def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), replicas=(), laws=()):
     rows = [run_row(a) for a in analyses]
     header = []
     for c in RUN_COLUMNS:
@@ -550,6 +550,13 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
                "| dimension | tilt | quantity | seeds | mean (error from the scatter) | scatter / block error |",
                "|---|---|---|---|---|---|"]
         md += [f"| {d}D | {t:g} | {q} | {n} | {fmt(m)} | {r:.2f} |" for d, t, q, n, m, r in replicas]
+    if laws:
+        md += ["", "## 3D linear against Hertz (same tilt and cell)", "",
+               "| tilt | runs (Hertz, linear) | bulk phi H, L | (sxx-szz)/szz H, L | syy/szz H, L "
+               "| bulk shear rate H / L | surface v_x H / L |", "|---|---|---|---|---|---|---|"]
+        md += [f"| {t:g} | {h.run.directory.name}, {lin.run.directory.name} | {fmt(h.phi)}, {fmt(lin.phi)} | "
+               f"{fmt(h.anomaly)}, {fmt(lin.anomaly)} | {fmt(h.yy_ratio, 3)}, {fmt(lin.yy_ratio, 3)} | "
+               f"{fmt(shear, 3)} | {fmt(speed, 3)} |" for t, h, lin, shear, speed in laws]
     if notes:
         md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     (out / "derived.md").write_text("\n".join(md) + "\n")
@@ -661,6 +668,44 @@ def replica_rows(analyses) -> list:
     return rows
 
 
+def quotient(a: ca.Measured, b: ca.Measured) -> ca.Measured:
+    """a / b with the errors combined as independent."""
+    if not (math.isfinite(a.value) and math.isfinite(b.value)) or b.value == 0:
+        return ca.NOT_MEASURED
+    q = a.value / b.value
+    return ca.Measured(q, abs(q) * math.hypot(a.error / a.value if a.value else 0.0, b.error / b.value))
+
+
+def law_rows(analyses) -> list:
+    """3D linear against Hertz (Table I's two 3D laws) at one tilt and cell: each law's run, and the
+    ratios Hertz / linear of the bulk shear rate (the mean of dv_x/dz over the bulk slices) and of
+    the surface velocity; the paper finds the shear rates differ by a global factor of about 1.35.
+    A loose-start Hertz run is preferred where there are several."""
+    def cell(a):
+        scene, contact = a.run.config.get("scene", {}), a.run.config.get("contact", {})
+        return (a.run.tilt, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"),
+                float(contact.get("k_n", 2e5)), int(scene.get("seed", 1)))
+    by_law = {"hertz": {}, "linear": {}}
+    for a in analyses:
+        shape = a.run.config.get("contact", {}).get("shape", PAPER_SHAPE[3])
+        if a.run.dimension == 3 and shape in by_law:
+            by_law[shape].setdefault(cell(a), []).append(a)
+
+    def shear_rate(a):
+        p = a.run.profiles
+        return ca.bulk_mean(p["shear_rate"], p.error("shear_rate"), a.bulk) if "shear_rate" in p else ca.NOT_MEASURED
+
+    def surface(a):
+        s = a.run.summary
+        return ca.Measured(float(s.get("surface_velocity", math.nan)), float(s.get("surface_velocity_error", 0.0)))
+    rows = []
+    for key in sorted(set(by_law["hertz"]) & set(by_law["linear"])):
+        h = min(by_law["hertz"][key], key=lambda a: a.run.config.get("scene", {}).get("start", "loose") != "loose")
+        for lin in by_law["linear"][key]:
+            rows.append((key[0], h, lin, quotient(shear_rate(h), shear_rate(lin)), quotient(surface(h), surface(lin))))
+    return rows
+
+
 def figures(args) -> int:
     import matplotlib
     matplotlib.use("Agg")
@@ -714,7 +759,7 @@ def figures(args) -> int:
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
     definitions = paper_definitions(runs_all, brackets, args.plan)
-    write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses))
+    write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {len(analyses)} runs' figures and tables to {out}: fig1_profiles.png fig2_tilt_dependence.png "

@@ -826,7 +826,7 @@ def test_status_brackets_from_verdicts():
 # A synthetic steady run, end to end
 
 
-def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.07):
+def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.07, contact=""):
     """Steady-flow profiles: phi flat, sigma_zz the weight above, sigma_xz = tan(theta) sigma_zz,
     sigma_xx on the circle tangent at A (gap 0), sigma_yy = 0.9 sigma_zz, Bagnold shear rate."""
     directory.mkdir(parents=True)
@@ -840,13 +840,14 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
               "v_x": np.where(inside, z, np.nan)}
     errors = {k: np.where(inside, 0.01 * np.maximum(np.abs(v), 1.0), 0.0) for k, v in values.items()}
     write_profiles(directory / "profiles.csv", z, values, errors)
-    (directory / "config.toml").write_text(f"[scene]\ndimension = 3\n\n[run]\ntilt = {theta}\n")
+    (directory / "config.toml").write_text(f"[scene]\ndimension = 3\n\n[run]\ntilt = {theta}\n\n[contact]\n{contact}\n")
     summary = {"flow_state": "steady", "verdict": "steady flow", "steps": 1000, "steady_at_step": 500,
                "base_top": base_top, "surface_height": surface - 0.25, "bulk_packing_fraction": 0.58,
                "bulk_packing_fraction_error": 0.001,
                # The driver's ratios of bulk sums, a little off the profiles' mean of slice ratios.
                "bulk_normal_stress_anomaly": 2 * t * t + 0.001, "bulk_normal_stress_anomaly_error": 0.002,
-               "bulk_sigma_yy_over_sigma_zz": 0.901, "bulk_sigma_yy_over_sigma_zz_error": 0.003}
+               "bulk_sigma_yy_over_sigma_zz": 0.901, "bulk_sigma_yy_over_sigma_zz_error": 0.003,
+               "surface_velocity": 100 * a, "surface_velocity_error": 0.0}
     (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "summary": summary}))
 
 
@@ -975,6 +976,30 @@ def test_synthetic_run_end_to_end():
         cells = dict(zip(header.split(","), row.split(",")))
         assert close(float(cells["anomaly"]), 2 * t * t + 0.001, 1e-5) and cells["flow_state"] == "steady", cells
         assert "| 3D | 24: steady | (?, 24] | (24, ?] |" in (out / "derived.md").read_text()
+
+
+def test_linear_against_hertz_pairs_the_laws_at_one_tilt():
+    # The same stresses, Bagnold coefficients 0.07 (Hertz) and 0.05 (linear): the shear rates of the
+    # two laws differ by 0.07 / 0.05 = 1.4 in every slice, and so do the surface speeds. A Hertz run
+    # at another tilt has no partner.
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        synthetic_run(root / "hertz-24")
+        synthetic_run(root / "linear-24", a=0.05, contact='shape = "linear"')
+        synthetic_run(root / "hertz-22", theta=22.0)
+        analyses = [ca.analyse_run(r) for r in ca.find_runs(root)]
+        rows = study.law_rows(analyses)
+        assert [(t, h.run.directory.name, lin.run.directory.name) for t, h, lin, _, _ in rows] == [
+            (24.0, "hertz-24", "linear-24")], rows
+        _, h, lin, shear, speed = rows[0]
+        assert close(shear.value, 1.4, 1e-9) and close(speed.value, 1.4, 1e-9), rows
+        # Each slice's error is 0.01 (shear rates below 1): each bulk mean's too; independent.
+        means = [float(np.mean(a.run.profiles["shear_rate"][a.bulk])) for a in (h, lin)]
+        assert close(shear.error, 1.4 * math.hypot(0.01 / means[0], 0.01 / means[1]), 1e-9), shear
+        out = root / "tables"
+        out.mkdir()
+        study.write_tables(analyses, {}, {}, [], out, laws=rows)
+        assert "| 24 | hertz-24, linear-24 |" in (out / "derived.md").read_text()
 
 
 # ---------------------------------------------------------------------------------------------
