@@ -619,8 +619,14 @@ def paper_definitions(runs, brackets, plan_path) -> list:
         b = ca.read_base_layer(path)
         lifted, why = ca.lift_off(b["step"], b["ke_per_particle"], b["phi_base_layer"], b["phi_bulk"])
         rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
-                     f"{r.status}, {r.flow_state}", ("lift-off: " if lifted else "no lift-off: ") + why))
+                     f"{resumable(r.status)}, {r.flow_state}", ("lift-off: " if lifted else "no lift-off: ") + why))
     return rows
+
+
+def resumable(status: str) -> str:
+    """A run's status as `study.py status` names it: one that ended mid-run (a signal, a kill, or
+    saved while running) goes on from its checkpoint."""
+    return "resumable" if status in ("running", "interrupted") else status
 
 
 def restart_rows(chain: Chain, by_name: dict) -> list:
@@ -643,7 +649,7 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
             continue
         after = ca.read_base_layer(path)
         rows.append((chain.scene.upper(), f"bulk phi: stopped at {stopped.tilt:g}, then {u.role} at {u.tilt:g}",
-                     f"{by_name[u.name].status}, {by_name[u.name].flow_state}",
+                     f"{resumable(by_name[u.name].status)}, {by_name[u.name].flow_state}",
                      f"{phi_stop:.4f} at the stop; {after['phi_bulk'][0]:.4f} at step {int(after['step'][0]):,}, "
                      f"{after['phi_bulk'][-1]:.4f} at step {int(after['step'][-1]):,}"))
     return rows
