@@ -1,6 +1,7 @@
 // The thread governor's rule (tools/chute/thread_governor.hpp) on measured periods with known
 // answers: a core held by another process sends a 2-thread run to 1 thread; a core found idle in
-// two periods in a row brings it back; the run's own use never counts as another process's.
+// two periods in a row brings it back, as does one held by niced processes; the run's own use never
+// counts as another process's.
 #include <doctest/doctest.h>
 
 #include "tools/chute/thread_governor.hpp"
@@ -31,6 +32,22 @@ TEST_CASE("on 1 thread, a core idle for two periods in a row brings the full tea
   const CoreUse two_free{1.0, 2.0, 1.0, 4};
   CHECK(next_team_size(1, 4, two_free, idle) == 1);
   CHECK(next_team_size(1, 4, two_free, idle) == 1);
+}
+
+TEST_CASE("on 1 thread, a core held by niced processes counts as free for the return") {
+  int idle = 0;
+  // The other core busy with a nice-19 study in the background: it yields when the run wants it.
+  const CoreUse niced_core{1.0, 2.0, 1.0, 2, 1.0};
+  CHECK(next_team_size(1, 2, niced_core, idle) == 1);
+  CHECK(next_team_size(1, 2, niced_core, idle) == 2);
+  // Held by a process at normal priority, it is not free (the held_core case above).
+  idle = 0;
+  const CoreUse normal_core{1.0, 2.0, 1.0, 2, 0.0};
+  CHECK(next_team_size(1, 2, normal_core, idle) == 1);
+  CHECK(next_team_size(1, 2, normal_core, idle) == 1);
+  // A niced process that does not yield (its session's autogroup at nice 0) holds a core against
+  // the 2-thread team, which goes back to 1 thread as for any other process.
+  CHECK(next_team_size(2, 2, CoreUse{1.0, 2.0, 1.2, 2, 0.8}, idle) == 1);
 }
 
 TEST_CASE("after a return that did not last, going back asks for a longer idle spell") {

@@ -10,8 +10,12 @@
 // cores it may run on (/proc/stat, its affinity mask) with its own CPU time (getrusage): when
 // other processes used more than half a core, the next batches run on one thread; on one thread,
 // when a whole core (less 10 %) stayed idle for two periods in a row (twice as many after each
-// return that the next period undid), they run on the team size the run began with again. Each
-// switch is said on stderr.
+// return that the next period undid), they run on the team size the run began with again. A core
+// held by niced processes (nice > 0: a study in the background) counts as idle for the return: such
+// a process fills any core the run leaves free, and yields it when the run wants it back, where
+// the scheduler lets it (autogroup scheduling compares sessions, so a niced job in a session whose
+// autogroup nice is 0 does not yield: the return then lasts one period and the backoff grows).
+// Each switch is said on stderr.
 // DEM_FIXED_THREADS=1 in the environment turns this off.
 #pragma once
 
@@ -20,6 +24,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -37,6 +42,7 @@ struct CoreUse {
   double busy = 0.0;    // core-seconds the whole machine was busy
   double ours = 0.0;    // core-seconds this process used
   int cores = 1;
+  double niced = 0.0;   // core-seconds other processes with nice > 0 used (part of busy)
 };
 
 // The team size for the next period, given the one just used (`now`), the one the run began with
@@ -50,7 +56,8 @@ inline int next_team_size(int now, int full, const CoreUse& use, int& idle_perio
     idle_periods = 0;
     return others > 0.5 ? 1 : now;
   }
-  idle_periods = idle > 0.9 * (full - 1) ? idle_periods + 1 : 0;
+  const double yielding = use.niced / use.wall;                       // cores niced processes held
+  idle_periods = idle + yielding > 0.9 * (full - 1) ? idle_periods + 1 : 0;
   return idle_periods >= idle_periods_to_return ? full : now;
 }
 
@@ -64,6 +71,8 @@ class ThreadGovernor {
     const char* fixed = std::getenv("DEM_FIXED_THREADS");
     enabled_ = full > 1 && !(fixed && std::string(fixed) == "1") && read(last_);
     cores_ = allowed_cores();
+    errno = 0;
+    niced_self_ = ::getpriority(PRIO_PROCESS, 0) > 0 && errno == 0;
   }
 
   // Between batches of steps: at the end of each period, maybe a new team size (applied here).
@@ -75,7 +84,9 @@ class ThreadGovernor {
     ++periods_;
     Sample s;
     if (!read(s)) return;
-    const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_};
+    // Niced CPU time includes this process's own when it runs niced itself.
+    const double niced = (s.niced - last_.niced) - (niced_self_ ? s.ours - last_.ours : 0.0);
+    const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_, std::max(niced, 0.0)};
     last_ = s;
     const int next = next_team_size(now_, full_, use, idle_periods_, idle_periods_to_return_);
     if (next == now_) return;
@@ -99,7 +110,7 @@ class ThreadGovernor {
 
  private:
   struct Sample {
-    double wall = 0.0, busy = 0.0, ours = 0.0;
+    double wall = 0.0, busy = 0.0, ours = 0.0, niced = 0.0;
   };
 
   static double wall_now() {
@@ -115,7 +126,7 @@ class ThreadGovernor {
     std::ifstream stat("/proc/stat");
     std::string line;
     const double tick = 1.0 / static_cast<double>(::sysconf(_SC_CLK_TCK));
-    double busy = 0.0;
+    double busy = 0.0, niced = 0.0;
     bool any = false;
     while (std::getline(stat, line)) {
       unsigned cpu = 0;
@@ -125,10 +136,12 @@ class ThreadGovernor {
         continue;
       if (cpu >= CPU_SETSIZE || !CPU_ISSET(cpu, &allowed)) continue;
       busy += (user + nice + system + irq + softirq + steal) * tick;
+      niced += nice * tick;
       any = true;
     }
     if (!any) return false;
     s.busy = busy;
+    s.niced = niced;
     rusage r{};
     ::getrusage(RUSAGE_SELF, &r);
     s.ours = static_cast<double>(r.ru_utime.tv_sec + r.ru_stime.tv_sec) +
@@ -144,7 +157,7 @@ class ThreadGovernor {
   }
 
   int full_, now_, cores_ = 1, idle_periods_ = 0, periods_ = 0, idle_periods_to_return_ = 2, returned_at_ = 0;
-  bool enabled_ = false;
+  bool enabled_ = false, niced_self_ = false;
   std::string program_;
   Sample last_;
 };
