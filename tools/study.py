@@ -624,9 +624,9 @@ def paper_definitions(runs, brackets, plan_path) -> list:
 
 
 def resumable(status: str) -> str:
-    """A run's status as `study.py status` names it: one that ended mid-run (a signal, a kill, or
-    saved while running) goes on from its checkpoint."""
-    return "resumable" if status in ("running", "interrupted") else status
+    """A run that a signal ended mid-run, as `study.py status` names it: it goes on from its
+    checkpoint."""
+    return "resumable" if status == "interrupted" else status
 
 
 def restart_rows(chain: Chain, by_name: dict) -> list:
@@ -688,9 +688,13 @@ def law_rows(analyses) -> list:
     the surface velocity; the paper finds the shear rates differ by a global factor of about 1.35.
     A loose-start Hertz run is preferred where there are several."""
     def cell(a):
-        scene, contact = a.run.config.get("scene", {}), a.run.config.get("contact", {})
-        return (a.run.tilt, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"),
-                float(contact.get("k_n", 2e5)), int(scene.get("seed", 1)))
+        # The particles the run held (metadata.json): a run started from another's state keeps
+        # that state's cell, whatever the scene keys of its config say.
+        try:
+            particles = int(json.loads((a.run.directory / "metadata.json").read_text()).get("particles", -1))
+        except (OSError, ValueError, TypeError):
+            particles = -1
+        return (a.run.tilt, particles, float(a.run.config.get("contact", {}).get("k_n", 2e5)))
     by_law = {"hertz": {}, "linear": {}}
     for a in analyses:
         shape = a.run.config.get("contact", {}).get("shape", PAPER_SHAPE[3])

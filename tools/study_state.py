@@ -886,10 +886,19 @@ def lower_priority(nice: int) -> None:
     set by the group's nice, not by its processes': without it the study's runs took half of a
     busy machine whatever their own nice. Its chute runs inherit both."""
     os.nice(max(0, nice - os.nice(0)))
-    try:
-        Path("/proc/self/autogroup").write_text(f"{nice}\n")
-    except OSError:
-        pass  # no autogroup scheduling here: the processes' nice is the share
+    group = Path("/proc/self/autogroup")
+    if not group.exists() or os.getsid(0) != os.getpid():
+        return  # no autogroup scheduling, or a session not ours to lower (a scheduler run by hand)
+    for attempt in range(3):
+        try:
+            group.write_text(f"{nice}\n")
+            return
+        except BlockingIOError:  # the kernel rate-limits autogroup changes (EAGAIN)
+            time.sleep(0.2)
+        except OSError as e:
+            print(f"study: cannot lower the session's autogroup priority ({e}); other work will share the cores "
+                  "with the study", file=sys.stderr)
+            return
 
 
 def scheduler(args) -> int:
@@ -1098,7 +1107,8 @@ def save(args) -> int:
                 kept.update(judged_keys(here, saved_step))  # saved before the verdict was cached
                 write_json_atomically(old, kept)
             # windows.csv as it is written now (a state saved with an older one gains it)
-            (saved / "windows.csv").write_text(window_table(kept.get("window_means", []), run_config(here)))
+            if kept.get("window_means"):
+                (saved / "windows.csv").write_text(window_table(kept["window_means"], run_config(saved)))
             continue
         tmp = saved.with_name(saved.name + ".saving")
         if tmp.exists():

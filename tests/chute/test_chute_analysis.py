@@ -763,7 +763,8 @@ def test_save_and_restore_carry_a_run():
         # The live copy is now as new as the saved one: a second restore leaves it alone.
         assert study_state.restore_one(study_state.Unit("r", "3d", 24.0, [], ""), fresh, saved) == ""
         # Saved again from the restored copy (its series thinned), not having run on: the saved
-        # windows stay the same.
+        # windows stay the same, and a windows.csv of an older form is written anew.
+        (kept / "windows.csv").write_text("window_end_step,ke_per_particle\n2000,9\n")
         restored_args = argparse.Namespace(plan=str(plan_path), runs=str(fresh), study=str(saved), all_checkpoints=False)
         with contextlib.redirect_stdout(io.StringIO()) as out:
             assert study_state.save(restored_args) == 0
@@ -826,7 +827,7 @@ def test_status_brackets_from_verdicts():
 # A synthetic steady run, end to end
 
 
-def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.07, contact=""):
+def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.07, contact="", particles=8321):
     """Steady-flow profiles: phi flat, sigma_zz the weight above, sigma_xz = tan(theta) sigma_zz,
     sigma_xx on the circle tangent at A (gap 0), sigma_yy = 0.9 sigma_zz, Bagnold shear rate."""
     directory.mkdir(parents=True)
@@ -848,7 +849,8 @@ def synthetic_run(directory: Path, theta=24.0, base_top=2.0, surface=30.0, a=0.0
                "bulk_normal_stress_anomaly": 2 * t * t + 0.001, "bulk_normal_stress_anomaly_error": 0.002,
                "bulk_sigma_yy_over_sigma_zz": 0.901, "bulk_sigma_yy_over_sigma_zz_error": 0.003,
                "surface_velocity": 100 * a, "surface_velocity_error": 0.0}
-    (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "summary": summary}))
+    (directory / "metadata.json").write_text(json.dumps({"status": "finished", "dimension": 3, "particles": particles,
+                                                         "summary": summary}))
 
 
 def test_relaxation_recovers_a_known_approach():
@@ -987,6 +989,8 @@ def test_linear_against_hertz_pairs_the_laws_at_one_tilt():
         synthetic_run(root / "hertz-24")
         synthetic_run(root / "linear-24", a=0.05, contact='shape = "linear"')
         synthetic_run(root / "hertz-22", theta=22.0)
+        # Another cell (a linear run started from a smaller layer's state): no partner either.
+        synthetic_run(root / "linear-24-small", a=0.05, contact='shape = "linear"', particles=2321)
         analyses = [ca.analyse_run(r) for r in ca.find_runs(root)]
         rows = study.law_rows(analyses)
         assert [(t, h.run.directory.name, lin.run.directory.name) for t, h, lin, _, _ in rows] == [

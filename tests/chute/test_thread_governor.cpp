@@ -45,9 +45,15 @@ TEST_CASE("on 1 thread, a core held by niced processes counts as free for the re
   const CoreUse normal_core{1.0, 2.0, 1.0, 2, 0.0};
   CHECK(next_team_size(1, 2, normal_core, idle) == 1);
   CHECK(next_team_size(1, 2, normal_core, idle) == 1);
-  // A niced process that does not yield (its session's autogroup at nice 0) holds a core against
-  // the 2-thread team, which goes back to 1 thread as for any other process.
+  // On the full team niced time is a competitor like any other: a niced process that does not
+  // yield (its session's autogroup at nice 0) sends the team back to 1 thread.
   CHECK(next_team_size(2, 2, CoreUse{1.0, 2.0, 1.2, 2, 0.8}, idle) == 1);
+}
+
+TEST_CASE("a niced run credits no niced time: its niced peers do not yield to it") {
+  CHECK(dem::yielding_niced_time(0.9, false) == 0.9);
+  CHECK(dem::yielding_niced_time(0.9, true) == 0.0);
+  CHECK(dem::yielding_niced_time(-0.01, false) == 0.0);  // counters read a tick apart
 }
 
 TEST_CASE("after a return that did not last, going back asks for a longer idle spell") {

@@ -11,10 +11,11 @@
 // other processes used more than half a core, the next batches run on one thread; on one thread,
 // when a whole core (less 10 %) stayed idle for two periods in a row (twice as many after each
 // return that the next period undid), they run on the team size the run began with again. A core
-// held by niced processes (nice > 0: a study in the background) counts as idle for the return: such
-// a process fills any core the run leaves free, and yields it when the run wants it back, where
-// the scheduler lets it (autogroup scheduling compares sessions, so a niced job in a session whose
-// autogroup nice is 0 does not yield: the return then lasts one period and the backoff grows).
+// held by niced processes (nice > 0: a study in the background) counts as idle for the return,
+// unless the run is niced itself (yielding_niced_time): such a process fills any core the run
+// leaves free, and yields it when the run wants it back, where the scheduler lets it (autogroup
+// scheduling compares sessions, so a niced job in a session whose autogroup nice is 0 does not
+// yield: the return then lasts one period and the backoff grows).
 // Each switch is said on stderr.
 // DEM_FIXED_THREADS=1 in the environment turns this off.
 #pragma once
@@ -44,6 +45,13 @@ struct CoreUse {
   int cores = 1;
   double niced = 0.0;   // core-seconds other processes with nice > 0 used (part of busy)
 };
+
+// The core-seconds of a period's niced CPU time (/proc/stat's nice column: user time of processes
+// with nice > 0) that may yield to this run: none when the run is niced itself (its peers run at
+// its level and do not yield), else all of it.
+inline double yielding_niced_time(double niced_user_time, bool run_is_niced) {
+  return run_is_niced ? 0.0 : std::max(niced_user_time, 0.0);
+}
 
 // The team size for the next period, given the one just used (`now`), the one the run began with
 // (`full`), what the period measured, how many periods in a row a core was found idle and how
@@ -84,9 +92,8 @@ class ThreadGovernor {
     ++periods_;
     Sample s;
     if (!read(s)) return;
-    // Niced CPU time includes this process's own when it runs niced itself.
-    const double niced = (s.niced - last_.niced) - (niced_self_ ? s.ours - last_.ours : 0.0);
-    const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_, std::max(niced, 0.0)};
+    const CoreUse use{s.wall - last_.wall, s.busy - last_.busy, s.ours - last_.ours, cores_,
+                      yielding_niced_time(s.niced - last_.niced, niced_self_)};
     last_ = s;
     const int next = next_team_size(now_, full_, use, idle_periods_, idle_periods_to_return_);
     if (next == now_) return;
