@@ -675,11 +675,9 @@ def replica_rows(analyses) -> list:
 
 
 def quotient(a: ca.Measured, b: ca.Measured) -> ca.Measured:
-    """a / b with the errors combined as independent."""
-    if not (math.isfinite(a.value) and math.isfinite(b.value)) or b.value == 0:
-        return ca.NOT_MEASURED
-    q = a.value / b.value
-    return ca.Measured(q, abs(q) * math.hypot(a.error / a.value if a.value else 0.0, b.error / b.value))
+    """a / b with the errors combined as independent (chute_analysis.ratio; nan unless b > 0)."""
+    value, error = ca.ratio(a.value, a.error, b.value, b.error)
+    return ca.Measured(float(value), float(error))
 
 
 def law_rows(analyses) -> list:

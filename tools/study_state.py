@@ -573,24 +573,27 @@ def remaining_text(s: RunState) -> str:
 REFERENCE_RATE = {"3d": 3000, "2d": 5000}
 
 
-def unit_max_steps(plan: Plan, unit: Unit) -> int:
-    """max_steps of a run not started yet: its own set, else the plan's for its scene (30e6)."""
-    value = (plan.max_steps or {}).get(unit.scene, 30000000)
+def last_set_steps(unit: Unit, keys: tuple, default: int) -> int:
+    """The step count of the unit's last set of one of `keys` (the driver takes the last value),
+    else `default`."""
+    value = default
     for s in unit.sets:
-        if s.startswith("run.max_steps="):
-            value = int(float(s.split("=", 1)[1]))
-        if s.startswith("run.steps=") and 'run.mode="fixed"' in unit.sets:
-            value = int(float(s.split("=", 1)[1]))
+        key, _, text = s.partition("=")
+        if key in keys:
+            value = int(float(text))
     return value
+
+
+def unit_max_steps(plan: Plan, unit: Unit) -> int:
+    """max_steps of a run not started yet: its own set (a fixed run's run.steps), else the plan's
+    for its scene (30e6)."""
+    keys = ("run.max_steps", "run.steps") if 'run.mode="fixed"' in unit.sets else ("run.max_steps",)
+    return last_set_steps(unit, keys, (plan.max_steps or {}).get(unit.scene, 30000000))
 
 
 def unit_average_steps(unit: Unit) -> int:
     """run.average_steps of a run not started yet: its own set, else the examples' 2e6."""
-    value = 2000000
-    for s in unit.sets:
-        if s.startswith("run.average_steps="):
-            value = int(float(s.split("=", 1)[1]))
-    return value
+    return last_set_steps(unit, ("run.average_steps",), 2000000)
 
 
 def machine_hours(series: Path) -> float:
@@ -1100,10 +1103,12 @@ def save(args) -> int:
         # A state restored and not run on since is kept as saved (unless it has finished since):
         # its live time series is the saved, thinned one, from which the windows and the hours
         # would otherwise be computed again.
-        if saved_step == info.get("step", 0) and run_status(saved) == run_status(here):
+        status_here = run_status(here)
+        finished = status_here == "finished"
+        if saved_step == info.get("step", 0) and run_status(saved) == status_here:
             report.append(f"{unit.name}: the saved state (step {saved_step}) is as new; kept")
             kept = json.loads(old.read_text())
-            if run_status(here) == "finished" and not all(k in kept for k in JUDGED_KEYS):
+            if finished and not all(k in kept for k in JUDGED_KEYS):
                 kept.update(judged_keys(here, saved_step))  # saved before the verdict was cached
                 write_json_atomically(old, kept)
             # windows.csv as it is written now (a state saved with an older one gains it)
@@ -1116,7 +1121,6 @@ def save(args) -> int:
         tmp.mkdir(parents=True)
         # The checkpoint is replaced by rename, so a copy is always one whole checkpoint.
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
-        finished = run_status(here) == "finished"
         judged = judged_keys(here, info.get("step", 0)) if finished else {}
         info = record(tmp) or info
         info.update(judged)

@@ -340,10 +340,10 @@ bool looks_like_checkpoint(const std::filesystem::path& file) {
   char head[k_magic.size()] = {};
   in.read(head, static_cast<std::streamsize>(sizeof head));
   const std::string_view read(head, static_cast<std::size_t>(in.gcount()));
-  // A compressed one too, and one cut inside its magic, so that the reader names them
-  // (parse_header).
-  const bool cut_in_magic = !read.empty() && read.size() < k_magic.size() && k_magic.substr(0, read.size()) == read;
-  return read == k_magic || cut_in_magic || read.substr(0, k_xz_magic.size()) == k_xz_magic;
+  // The magic, or the start of it (a file cut inside it), or a compressed checkpoint: the reader
+  // names each (parse_header).
+  const bool magic = !read.empty() && k_magic.substr(0, read.size()) == read;
+  return magic || read.substr(0, k_xz_magic.size()) == k_xz_magic;
 }
 
 int checkpoint_dimension(const std::filesystem::path& file) {
