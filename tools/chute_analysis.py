@@ -414,15 +414,22 @@ def phi_tilt_model_2d(theta, phi_max, c, theta_r):
     return phi_max - c * (theta - theta_r) ** 2
 
 
-def fit_phi_tilt(tilts, phi, phi_err, dimension: int, theta_r: Measured | None = None) -> Fit:
-    """Bulk phi against tilt (degrees): Eq. 9 (2D) or Eq. 10 (3D).
+PHI_TILT_FORMS = ("vertex", "line")
 
-    In 2D the vertex form fixes all three of phi_max, c, theta_r. In 3D a line cannot tell phi_max
-    from theta_r, so theta_r is given (the bracketed angle of repose) and its error is carried into
-    phi_max as c * error(theta_r).
+
+def fit_phi_tilt(tilts, phi, phi_err, dimension: int, theta_r: Measured | None = None, form: str | None = None) -> Fit:
+    """Bulk phi against tilt (degrees) in the paper's form of the dimension, Eq. 9 (2D: "vertex")
+    or Eq. 10 (3D: "line"), or in the form named.
+
+    The vertex form phi_max - c (theta - theta_r)^2 fixes all three of phi_max, c, theta_r. A line
+    cannot tell phi_max from theta_r, so theta_r is given (the bracketed angle of repose) and its
+    error is carried into phi_max as c * error(theta_r).
     """
+    form = form or ("vertex" if dimension == 2 else "line")
+    if form not in PHI_TILT_FORMS:
+        raise ValueError(f"unknown phi(theta) form {form!r} (known: {', '.join(PHI_TILT_FORMS)})")
     tilts, phi = np.asarray(tilts, float), np.asarray(phi, float)
-    if dimension == 2:
+    if form == "vertex":
         # Start from the parabola through the points (a linear fit): the vertex form alone is
         # easily lost when theta_r lies outside the tilts, as it does (flow needs theta > theta_r).
         p0 = [float(np.nanmax(phi)), 1e-4, float(np.nanmin(tilts)) - 1.0]
@@ -433,7 +440,7 @@ def fit_phi_tilt(tilts, phi, phi_err, dimension: int, theta_r: Measured | None =
                 p0 = [a0 - a1 * a1 / (4 * a2), -a2, -a1 / (2 * a2)]
         return weighted_fit(phi_tilt_model_2d, tilts, phi, phi_err, p0, ("phi_max", "c", "theta_r"))
     if theta_r is None or not math.isfinite(theta_r.value):
-        raise ValueError("the 3D fit needs theta_r (its line cannot separate phi_max from theta_r)")
+        raise ValueError("the line needs theta_r (it cannot separate phi_max from theta_r)")
     tr = theta_r.value
 
     def line(theta, phi_max, c):

@@ -32,7 +32,8 @@ velocities, spins and contact history into a fresh run at the new tilt (2D and 3
 
 figures: reads every finished run below the roots (2D and 3D told apart by their metadata) and
 writes into --out: fig1_profiles.png (phi(z), v_x(z)), fig2_tilt_dependence.png (bulk phi with the
-fits of Eqs. 9-10, the normal stress anomaly, sigma_yy/sigma_zz), fig3_gap_angle.png (the
+fits of Eqs. 9-10, the normal stress anomaly, sigma_yy/sigma_zz; with --plan, the flows its chains
+lowered, drawn open and fitted with the loose starts at theta_r by lowering), fig3_gap_angle.png (the
 Mohr-Coulomb gap angle against height with exponential fits, and its surface and bulk values against
 tilt), fig4_bagnold.png (shear rate against sigma_xz with Bagnold fits below the surface layer),
 and derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
@@ -56,6 +57,7 @@ import signal
 import subprocess
 import sys
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -318,61 +320,90 @@ def figure_profiles(by_dim, out: Path):
     plt.close(fig)
 
 
-def tilt_fits(by_dim, theta_r3d: dict) -> dict:
-    """phi(theta) fits per dimension: dim -> (Fit or None, note)."""
-    fits = {}
-    for dim, analyses in by_dim.items():
+# The runs a phi(theta) fit takes: the tilt series from loose starts, and with it the flows
+# lowered from a flowing state until they stop (a steady flow's phi should not depend on how it
+# was reached above theta_r; the paper finds no hysteresis in 3D).
+SERIES_LOOSE = "loose starts"
+SERIES_FLOWING = "loose starts and lowered flows"
+
+
+@dataclass
+class TiltFit:
+    """One fit of bulk phi against tilt: the dimension, the runs it took, its form
+    (chute_analysis.PHI_TILT_FORMS), the fit (None when it could not be made) and why not."""
+    dimension: int
+    series: str
+    form: str
+    fit: object
+    note: str = ""
+
+
+def tilt_fits(by_dim, theta_r: dict, series: str) -> list:
+    """phi(theta) fits of each dimension's runs: the paper's form (2D: the vertex form, Eq. 9; 3D: a
+    line at the given theta_r, Eq. 10) and, in 3D, the vertex form too, which the data may prefer
+    to the paper's approximate line."""
+    fits = []
+    for dim, analyses in sorted(by_dim.items()):
         pts = [(a.run.tilt, a.phi) for a in analyses if math.isfinite(a.phi.value)]
         tilts = [t for t, _ in pts]
         phi = [m.value for _, m in pts]
         err = [m.error for _, m in pts]
-        try:
-            if dim == 2:
-                fits[dim] = (ca.fit_phi_tilt(tilts, phi, err, 2), "")
-            else:
-                tr = theta_r3d.get(3)
-                if tr is None or not math.isfinite(tr.value):
-                    fits[dim] = (None, "no theta_r: give --theta-r3d or bracket it with stopped and steady runs")
-                else:
-                    fits[dim] = (ca.fit_phi_tilt(tilts, phi, err, 3, tr), "")
-        except (ValueError, RuntimeError) as e:
-            fits[dim] = (None, f"fit failed: {e}")
+        for form in ("vertex",) if dim == 2 else ("line", "vertex"):
+            tr = theta_r.get(dim)
+            if form == "line" and (tr is None or not math.isfinite(tr.value)):
+                fits.append(TiltFit(dim, series, form, None,
+                                    "no theta_r: give --theta-r3d or bracket it with stopped and steady runs"))
+                continue
+            try:
+                fits.append(TiltFit(dim, series, form, ca.fit_phi_tilt(tilts, phi, err, dim, tr, form)))
+            except (ValueError, RuntimeError) as e:
+                fits.append(TiltFit(dim, series, form, None, f"fit failed: {e}"))
     return fits
 
 
-def points(ax, analyses, attr):
+def points(ax, analyses, attr, marker="o-", face="k", label=None):
     """One RunAnalysis Measured attribute against tilt, with error bars."""
-    t = [a.run.tilt for a in analyses]
-    m = [getattr(a, attr) for a in analyses]
-    ax.errorbar(t, [x.value for x in m], yerr=[x.error for x in m], fmt="o-", color="k", ms=4, lw=0.8, capsize=2)
+    if not analyses:
+        return
+    ordered = sorted(analyses, key=lambda a: a.run.tilt)
+    t = [a.run.tilt for a in ordered]
+    m = [getattr(a, attr) for a in ordered]
+    ax.errorbar(t, [x.value for x in m], yerr=[x.error for x in m], fmt=marker, color="k", mfc=face, ms=4, lw=0.8,
+                capsize=2, label=label)
 
 
-def figure_tilt_dependence(by_dim, fits, out: Path):
+def figure_tilt_dependence(by_dim, lowered, fits, out: Path):
+    """Bulk phi, the anomaly and sigma_yy/sigma_zz against tilt: the loose starts filled, the
+    lowered flows open; every phi(theta) fit that could be made."""
     import matplotlib.pyplot as plt
-    dims = sorted(by_dim)
+    dims = sorted(set(by_dim) | set(lowered))
     fig, axes = plt.subplots(3, len(dims), figsize=(4.8 * len(dims), 9), squeeze=False)
+    styles = {(SERIES_LOOSE, "line"): "--", (SERIES_LOOSE, "vertex"): "-.", (SERIES_FLOWING, "line"): ":",
+              (SERIES_FLOWING, "vertex"): "-"}
     for col, dim in enumerate(dims):
-        analyses = by_dim[dim]
+        loose, down = by_dim.get(dim, []), lowered.get(dim, [])
+        for row, attr in enumerate(("phi", "anomaly", "yy_ratio")):
+            if attr == "yy_ratio" and dim == 2:
+                continue
+            points(axes[row, col], loose, attr, "o", "k", SERIES_LOOSE)
+            points(axes[row, col], down, attr, "o", "none", "lowered flows")
         ax = axes[0, col]
-        t = [a.run.tilt for a in analyses]
-        ax.errorbar(t, [a.phi.value for a in analyses], yerr=[a.phi.error for a in analyses], fmt="o", color="k",
-                    ms=4, capsize=2)
-        fit, note = fits.get(dim, (None, ""))
-        if fit is not None:
-            grid = ca.np.linspace(min(t) - 1, max(t) + 1, 100)
-            form = "(theta - theta_r)^2" if dim == 2 else "(theta - theta_r)"
-            ax.plot(grid, fit(grid), "--", color="C0",
-                    label=f"phi_max - c {form}\nphi_max = {fit['phi_max'].text(3)}")
-            ax.legend(fontsize=7)
-        elif note:
-            ax.text(0.02, 0.04, note, transform=ax.transAxes, fontsize=6)
+        tilts = [a.run.tilt for a in loose + down]
+        drawn = [f for f in fits if f.dimension == dim and f.fit is not None]
+        for k, f in enumerate(drawn):
+            grid = ca.np.linspace(min(tilts) - 1, max(tilts) + 1, 100)
+            ax.plot(grid, f.fit(grid), styles[(f.series, f.form)], color=f"C{k}", lw=1,
+                    label=f"{f.series}, {f.form}: phi_max {f.fit['phi_max'].text(3)}, "
+                          f"chi2/dof {f.fit.reduced_chi2:.3g}")
+        notes = [f"{f.series}, {f.form}: {f.note}" for f in fits if f.dimension == dim and f.fit is None]
+        if notes:
+            ax.text(0.02, 0.04, "\n".join(notes), transform=ax.transAxes, fontsize=5)
+        ax.legend(fontsize=5, loc="upper right")
         ax.set_ylabel("bulk phi")
         ax.set_title(f"{dim}D")
-        points(axes[1, col], analyses, "anomaly")
         axes[1, col].axhline(0, color="0.6", lw=0.5)
         axes[1, col].set_ylabel("(sigma_xx - sigma_zz) / sigma_zz")
         if dim == 3:
-            points(axes[2, col], analyses, "yy_ratio")
             axes[2, col].set_ylabel("sigma_yy / sigma_zz")
         else:
             axes[2, col].set_axis_off()
@@ -530,12 +561,14 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
                       f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} |")
         md += ["", "\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): "
                "not a measurement.", ""] if pinned else [""]
-    md += ["## Fits of bulk phi against tilt", "", "| dimension | form | phi_max | c | theta_r | chi2/dof | note |",
-           "|---|---|---|---|---|---|---|"]
-    for dim, (fit, note) in sorted(fits.items()):
-        form = "phi_max - c (theta - theta_r)^2" if dim == 2 else "phi_max - c (theta - theta_r), theta_r given"
-        md.append(f"| {dim}D | {form} | {fmt(fit_value(fit, 'phi_max'))} | {fmt(fit_value(fit, 'c'), 5)} | "
-                  f"{fmt(fit_value(fit, 'theta_r'), 2)} | {fit.reduced_chi2 if fit else math.nan:.2f} | {note} |")
+    md += ["## Fits of bulk phi against tilt", "",
+           "vertex: phi_max - c (theta - theta_r)^2, all three fitted (Eq. 9); line: phi_max - c (theta - theta_r) "
+           "at the theta_r given (Eq. 10), its error carried into phi_max.", "",
+           "| dimension | runs | form | phi_max | c | theta_r | chi2/dof | note |", "|---|---|---|---|---|---|---|---|"]
+    for f in fits:
+        md.append(f"| {f.dimension}D | {f.series} | {f.form} | {fmt(fit_value(f.fit, 'phi_max'))} | "
+                  f"{fmt(fit_value(f.fit, 'c'), 5)} | {fmt(fit_value(f.fit, 'theta_r'), 2)} | "
+                  f"{f.fit.reduced_chi2 if f.fit else math.nan:.3g} | {f.note} |")
     md += ["", "## Angle of repose and largest stable tilt (from the runs' flow states)", "",
            "| dimension | tilts: state | theta_r in | theta_max in |", "|---|---|---|---|"]
     for dim, (states, repose, largest) in sorted(brackets.items()):
@@ -591,27 +624,32 @@ def main_series(runs) -> list:
     return [r for r in candidates if size(r) == best[r.dimension][0]]
 
 
-def paper_definitions(runs, brackets, plan_path) -> list:
+def lowering_chains(plan_path, runs) -> list:
+    """Each chain of the plan with its finished lowering steps in the order run: (chain, [Run])."""
+    if not plan_path:
+        return []
+    plan = read_plan(Path(plan_path))
+    by_name = {r.directory.name: r for r in runs}
+    return [(item, [by_name[u.name] for u in chain_units(item) if u.role == "lower" and u.name in by_name
+                    and by_name[u.name].status == "finished"])
+            for item in plan.order if isinstance(item, Chain)]
+
+
+def paper_definitions(runs, brackets, chains) -> list:
     """Rows (dimension, definition, runs, result) of theta_r and theta_max: from a loose start (the
-    runs' flow states), by lowering a flowing state (the plan's chains), and by lift-off (the
-    base layer dilating while the energy grows, from each run's base_layer.csv)."""
+    runs' flow states), by lowering a flowing state (the plan's chains, from lowering_chains), and
+    by lift-off (the base layer dilating while the energy grows, from each run's base_layer.csv)."""
     rows = []
     for dim, (states, repose, largest) in sorted(brackets.items()):
         rows.append((f"{dim}D", "theta_r, loose start: (highest stopped, lowest not stopping]",
                      ", ".join(f"{t:g}" for t, _ in states), repose.text()))
-    if plan_path:
-        plan = read_plan(Path(plan_path))
-        by_name = {r.directory.name: r for r in runs}
-        for item in plan.order:
-            if not isinstance(item, Chain):
-                continue
-            steps = [(u.tilt, by_name[u.name].flow_state) for u in chain_units(item)
-                     if u.role == "lower" and u.name in by_name and by_name[u.name].status == "finished"]
-            bracket, chain_notes = ca.bracket_lowering(steps)
-            listed = ", ".join(f"{t:g}: {st}" for t, st in steps) or "none finished"
-            rows.append((item.scene.upper(), f"theta_r, lowering {item.name} from {item.source}", listed,
-                         bracket.text() + ("; " + "; ".join(chain_notes) if chain_notes else "")))
-            rows += restart_rows(item, by_name)
+    by_name = {r.directory.name: r for r in runs}
+    for chain, steps in chains:
+        bracket, chain_notes = ca.bracket_lowering([(r.tilt, r.flow_state) for r in steps])
+        listed = ", ".join(f"{r.tilt:g}: {r.flow_state}" for r in steps) or "none finished"
+        rows.append((chain.scene.upper(), f"theta_r, lowering {chain.name} from {chain.source}", listed,
+                     bracket.text() + ("; " + "; ".join(chain_notes) if chain_notes else "")))
+        rows += restart_rows(chain, by_name)
     for r in runs:
         path = r.directory / "base_layer.csv"
         if not path.exists() or r.tilt < 24:
@@ -621,6 +659,23 @@ def paper_definitions(runs, brackets, plan_path) -> list:
         rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
                      f"{resumable(r.status)}, {r.flow_state}", ("lift-off: " if lifted else "no lift-off: ") + why))
     return rows
+
+
+def lowered_flows(chains, analyses):
+    """The analysed lowering steps that still flowed, by dimension, and theta_r by lowering of each
+    dimension (the first chain of it that brackets theta_r)."""
+    lowered, theta_r = {}, {}
+    analysed = {id(a.run): a for a in analyses}
+    for _, steps in chains:
+        if not steps:
+            continue
+        estimate = ca.bracket_lowering([(r.tilt, r.flow_state) for r in steps])[0].estimate()
+        if math.isfinite(estimate.value):
+            theta_r.setdefault(steps[0].dimension, estimate)
+        for r in steps:
+            if r.flow_state != "stopped" and id(r) in analysed:
+                lowered.setdefault(r.dimension, []).append(analysed[id(r)])
+    return lowered, theta_r
 
 
 def resumable(status: str) -> str:
@@ -756,17 +811,27 @@ def figures(args) -> int:
         if id(a.run) in main_ids:
             by_dim.setdefault(a.run.dimension, []).append(a)
     others = [a for a in analyses if id(a.run) not in main_ids]
-    if others:
+    chains = lowering_chains(args.plan, runs_all)
+    lowered, theta_r_lowered = lowered_flows(chains, others)
+    lowered_ids = {id(a) for flows in lowered.values() for a in flows}
+    if lowered_ids:
+        notes.append("lowered flows in the tilt figure (open) and the fits of loose starts and lowered flows: "
+                     + ", ".join(a.run.directory.name for flows in lowered.values() for a in flows))
+    apart = [a for a in others if id(a) not in lowered_ids]
+    if apart:
         notes.append("not in the figures, the tilt fits or the loose-start brackets (other start, seed, contact "
-                     "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in others))
-    fits = tilt_fits(by_dim, theta_r)
+                     "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in apart))
+    if given is not None:
+        theta_r_lowered[3] = given
+    flowing = {dim: by_dim.get(dim, []) + lowered.get(dim, []) for dim in set(by_dim) | set(lowered)}
+    fits = tilt_fits(by_dim, theta_r, SERIES_LOOSE) + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figure_profiles(by_dim, out)
-    figure_tilt_dependence(by_dim, fits, out)
+    figure_tilt_dependence(by_dim, lowered, fits, out)
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
-    definitions = paper_definitions(runs_all, brackets, args.plan)
+    definitions = paper_definitions(runs_all, brackets, chains)
     write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:
         print(f"note: {n}")

@@ -559,6 +559,36 @@ def test_tilt_series_takes_the_papers_law_from_a_loose_start():
     assert sorted(r.directory.name for r in study.main_series(runs)) == ["disks", "hertz"]
 
 
+def test_lowered_flows_join_the_tilt_fit_at_theta_r_by_lowering():
+    # Bulk phi on the line 0.600 - 0.005 (theta - 19.5) at the loose starts 22 and 24 and at the
+    # flows lowered to 21 and 20; the chain stops at 19 (its packing, 0.62, is off the line) and
+    # so brackets theta_r by lowering in (19, 20]. The fit of loose starts and lowered flows takes
+    # the four flowing states and theta_r = 19.5(5): phi_max 0.600 exactly, its error c * 0.5
+    # (and, in quadrature, the line's own 1e-4 at theta_r, under 1e-4), chi^2 zero. Counting the stopped state, or missing theta_r by lowering, breaks it.
+    from types import SimpleNamespace
+
+    def run(name, tilt, state):
+        return ca.Run(Path(name), "finished", 3, tilt, {}, {"flow_state": state}, None)
+
+    def phi(tilt):
+        return 0.600 - 0.005 * (tilt - 19.5)
+    loose = [run("3d-22", 22.0, "steady"), run("3d-24", 24.0, "steady")]
+    steps = [run("down-01-t21.0", 21.0, "steady"), run("down-02-t20.0", 20.0, "steady"),
+             run("down-03-t19.0", 19.0, "stopped")]
+    analyses = {r.directory.name: SimpleNamespace(run=r, phi=ca.Measured(phi(r.tilt), 1e-4)) for r in loose + steps}
+    analyses["down-03-t19.0"].phi = ca.Measured(0.62, 1e-4)
+    lowered, theta_r = study.lowered_flows([(None, steps)], [analyses[r.directory.name] for r in steps])
+    assert [a.run.tilt for a in lowered[3]] == [21.0, 20.0], lowered
+    assert theta_r == {3: ca.Measured(19.5, 0.5)}, theta_r
+    flowing = {3: [analyses[r.directory.name] for r in loose] + lowered[3]}
+    fits = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING)}
+    line = fits["line"].fit
+    assert close(line["phi_max"].value, 0.600, 1e-9) and close(line["phi_max"].error, 0.005 * 0.5, 1e-5), line
+    assert close(line["c"].value, 0.005, 1e-9) and line.chi2 < 1e-12, line
+    loose_only = study.tilt_fits({3: flowing[3][:2]}, {}, study.SERIES_LOOSE)
+    assert all(f.fit is None for f in loose_only), loose_only  # no theta_r from loose starts; 2 points
+
+
 def test_the_scheduler_session_yields_the_cores():
     # In a new session (as resume starts the scheduler), lower_priority lowers the process's nice
     # and, where autogroup scheduling is, the session's: otherwise a nice 19 study in its own
@@ -972,7 +1002,7 @@ def test_synthetic_run_end_to_end():
         assert close(other.yy_ratio.value, 0.9, 1e-9), other.yy_ratio
         out = root / "tables"
         out.mkdir()
-        study.write_tables([a], {3: (None, "no theta_r")}, {3: ([(24.0, "steady")], ca.Bracket(math.nan, 24.0),
+        study.write_tables([a], [study.TiltFit(3, study.SERIES_LOOSE, "line", None, "no theta_r")], {3: ([(24.0, "steady")], ca.Bracket(math.nan, 24.0),
                                                                ca.Bracket(24.0, math.nan))}, [], out)
         header, row = (out / "derived.csv").read_text().splitlines()[:2]
         cells = dict(zip(header.split(","), row.split(",")))
@@ -1002,7 +1032,7 @@ def test_linear_against_hertz_pairs_the_laws_at_one_tilt():
         assert close(shear.error, 1.4 * math.hypot(0.01 / means[0], 0.01 / means[1]), 1e-9), shear
         out = root / "tables"
         out.mkdir()
-        study.write_tables(analyses, {}, {}, [], out, laws=rows)
+        study.write_tables(analyses, [], {}, [], out, laws=rows)
         assert "| 24 | hertz-24, linear-24 |" in (out / "derived.md").read_text()
 
 
