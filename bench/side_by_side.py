@@ -7,9 +7,9 @@ hertz: gran/hertz/history, both with in.hooke's numbers: kn 2e5, kt 2/7 kn, gamm
 (8000 Hertz spheres on a rough base, 18.6 d x 9.3 d, about 40 d deep) from a flowing state,
 study/runs/3d-22's checkpoint, under the LAMMPS-parametrised laws of the paper's 3d-hertz (law
 hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of
-2 d disks, L_x = 100 d, about 100 d deep) from a flowing state (bench/paper2d if it holds one,
-else one the chute driver builds into the work directory, once per --keep directory) under that
-of 2d-linear (law hooke). Each paper scene is written by `chute export --lammps-law` (a config
+2 d disks, L_x = 100 d, about 100 d deep) from a flowing state, study/runs/2d-22's checkpoint,
+under that of 2d-linear (law hooke). Both states are the study's final states at 22 degrees,
+judged steady by the driver's detector. Each paper scene is written by `chute export --lammps-law` (a config
 that starts from the checkpoint): the data file both programs read and the LAMMPS input, whose
 pair style, time step and gravity give dem_lammps_run its numbers, so both run one law (LAMMPS's
 gran/*/history, base held by fix freeze). It is the paper's law but for the spin lever (R, not
@@ -43,7 +43,8 @@ with the same skin it keeps the same contacts at every step as LAMMPS's lab-fram
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
 LAMMPS runs at its best configuration on each scene by default, as a ratio quoted against a peer
-must be: LAMMPS_BEST[scene, law], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
+must be (--sweep-first measures it in the invocation, and times ours at each skin too, so that
+each program runs at its own best skin): LAMMPS_BEST[scene, law], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
 --lammps-sweep (bench/README.md gives the measurement); in.hooke itself has newton off and skin
 0.1. --newton and --lammps-skin set every scene's. The skin is a parameter of the neighbour list, not of the physics:
 --lammps-skin sets LAMMPS's, --our-skin ours (in.hooke's 0.1 by default), --skin both. Every
@@ -128,15 +129,11 @@ dump_modify d sort id format float %.17g
 PAPER_SCENES = {
     "paper3d": {"dimension": 3, "state": os.path.join(REPO, "study", "runs", "3d-22"),
                 "laws": {"hertz": "3d-hertz", "hooke": "3d-linear"}},
-    "paper2d": {"dimension": 2, "state": os.path.join(REPO, "bench", "paper2d"),
+    "paper2d": {"dimension": 2, "state": os.path.join(REPO, "study", "runs", "2d-22"),
                 "laws": {"hooke": "2d-linear"}},
 }
 SCENES = ("chute", *PAPER_SCENES)
 
-# The 2D flowing state when bench/paper2d holds none: the chute driver runs examples/paper-2d-linear.toml
-# (10 000 disks, loose start) at this tilt for --paper2d-steps steps into the --keep directory, once.
-PAPER2D_TILT = 22.0
-PAPER2D_LOOSE_FRACTION = 0.5  # the densest loose start (2D): the layer lands sooner
 
 
 class Failure(Exception):
@@ -280,6 +277,7 @@ class Case:
         self.input_text = input_text  # a function: dump block ("" for none) -> the LAMMPS input
         self.label = law if scene == "chute" else f"{scene} {law}"
         self.newton, self.lammps_skin = LAMMPS_BEST[scene, law]  # main() applies --newton, --lammps-skin
+        self.our_skin = None  # main() sets it: --our-skin, or the fastest of our_sweep
 
     def write_input(self, name, dump_pattern=None):
         dumps = LAMMPS_DUMPS.format(pattern=dump_pattern) if dump_pattern else ""
@@ -323,28 +321,6 @@ def read_checkpoint_state(state, scene, into):
     return target, tilt
 
 
-def build_paper2d_state(args, into):
-    """A flowing 2D state made by the chute driver (paper-2d-linear.toml from a loose start on
-    --threads threads, --paper2d-steps steps at PAPER2D_TILT), kept in `into` so that it is built once."""
-    run_dir = os.path.join(into, "run")
-    if os.path.isfile(os.path.join(run_dir, "checkpoint.bin")):
-        with open(os.path.join(run_dir, "metadata.json")) as f:
-            if json.load(f).get("summary", {}).get("steps", 0) >= args.paper2d_steps:
-                return run_dir
-    print(f"paper2d: building a flowing 2D state ({args.paper2d_steps} steps of the chute driver) in {run_dir}",
-          flush=True)
-    sets = [f"run.tilt={PAPER2D_TILT!r}", "run.mode=fixed", f"run.steps={args.paper2d_steps}", "run.average_steps=0",
-            f"run.threads={args.threads}", f"output.directory={run_dir}", "output.checkpoint_every=0", "output.snapshot_every=0",
-            f"scene.loose_packing_fraction={PAPER2D_LOOSE_FRACTION!r}"]
-    cmd = [args.chute, "run", os.path.join(REPO, "examples", "paper-2d-linear.toml")]
-    for kv in sets:
-        cmd += ["--set", kv]
-    if os.path.isdir(run_dir):
-        shutil.rmtree(run_dir)
-    run(cmd, into, {}, os.path.join(into, "log.paper2d-state"))
-    return run_dir
-
-
 def parse_exported_input(path):
     """The pair style, its coefficients and the time step of an in.scene written by `chute export
     --lammps-law`, and the text itself."""
@@ -369,8 +345,6 @@ def paper_case(args, scene, law, workdir):
     scene_dir = os.path.join(workdir, scene)
     os.makedirs(scene_dir, exist_ok=True)
     state = getattr(args, f"{scene}_state") or spec["state"]
-    if scene == "paper2d" and not args.paper2d_state and not os.path.isdir(state):
-        state = build_paper2d_state(args, scene_dir)
     checkpoint, tilt = read_checkpoint_state(state, scene, scene_dir)
     config = os.path.join(scene_dir, f"{law}.toml")
     with open(config, "w") as f:
@@ -402,7 +376,7 @@ def lammps_cmd(args, case, input_name, steps):
 
 
 def ours_cmd(args, case, steps, extra=()):
-    return [args.dem, "--data", case.data, *case.ours, "--steps", str(steps), "--skin", repr(args.our_skin),
+    return [args.dem, "--data", case.data, *case.ours, "--steps", str(steps), "--skin", repr(case.our_skin),
             "--frozen-type", "2", "--thermo", "100", *(["--flow-frame"] if args.frame == "flow" else []), *extra]
 
 
@@ -410,7 +384,8 @@ def side_by_side(args, case):
     lmp_env = {"OMP_NUM_THREADS": "1"}
     our_env = {"OMP_NUM_THREADS": str(args.threads)}
     result = {"label": case.label, "scene": case.scene, "law": case.law,
-              "lammps_configuration": lammps_configuration(args, case)}
+              "lammps_configuration": lammps_configuration(args, case),
+              "our_configuration": our_configuration(args, case)}
     tag = case.label.replace(" ", ".")
     workdir = case.directory
 
@@ -474,8 +449,11 @@ def lammps_configuration(args, case):
     return f"{args.lmp_version}, {processes}, newton {case.newton}, skin {case.lammps_skin:g}{best}"
 
 
-def our_configuration(args):
-    return f"dem_lammps_run, {args.threads} OpenMP threads, {args.frame}-frame rebuild test, skin {args.our_skin:g}"
+def our_configuration(args, case=None):
+    """Ours on `case`, or on every case when its skin is common to all (--our-skin)."""
+    skin = f"skin {case.our_skin:g}" + (" (the fastest of this invocation's sweep)" if args.our_sweep else "") \
+        if case else ("each case's fastest skin of this invocation's sweep" if args.our_sweep else f"skin {args.our_skin:g}")
+    return f"dem_lammps_run, {args.threads} OpenMP threads, {args.frame}-frame rebuild test, {skin}"
 
 
 def lammps_version(args):
@@ -513,12 +491,13 @@ def round_ratios(r):
     return [tl / to for (tl, _), (to, _) in zip(r["lammps_all"], r["ours_all"])]
 
 
-def lammps_configurations(results):
-    """LAMMPS's configuration, once if every case ran the same, else per case."""
-    distinct = list(dict.fromkeys(r["lammps_configuration"] for r in results))
+def configurations(results, key):
+    """One program's configuration (key: "lammps_configuration" or "our_configuration"), once if
+    every case ran the same, else per case."""
+    distinct = list(dict.fromkeys(r[key] for r in results))
     if len(distinct) == 1:
         return distinct[0]
-    return "; ".join(f"{r['label']}: {r['lammps_configuration']}" for r in results)
+    return "; ".join(f"{r['label']}: {r[key]}" for r in results)
 
 
 def results_json(args, results):
@@ -532,9 +511,10 @@ def results_json(args, results):
                              "lammps_runs": r["lammps_all"], "ours_runs": r["ours_all"],
                              "ratio": (work / r["ours_seconds"]) / (work / r["lammps_seconds"]),
                              "round_ratio_range": [min(ratios), max(ratios)],
-                             "lammps_configuration": r["lammps_configuration"]}
-    return {"lammps_version": args.lmp_version, "configuration": {"lammps": lammps_configurations(results),
-                                                                  "ours": our_configuration(args)},
+                             "lammps_configuration": r["lammps_configuration"],
+                             "our_configuration": r["our_configuration"]}
+    return {"lammps_version": args.lmp_version, "configuration": {"lammps": configurations(results, "lammps_configuration"),
+                                                                  "ours": configurations(results, "our_configuration")},
             "host": host_context(), "laws": cases}
 
 
@@ -569,6 +549,33 @@ def lammps_sweep(args, cases):
     print("  * the fastest of each scene and law")
     runs = {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)] for c in configs for label in labels}
     return best, runs
+
+
+def our_sweep(args, cases):
+    """Ours alone at each skin of --sweep-skins, rounds in rotating order, as lammps_sweep times
+    LAMMPS: the skin is a parameter of both neighbour lists, so each program runs at its own
+    best. Prints the median loop seconds; returns the fastest skin of each case's label."""
+    skins = list(args.sweep_skins)
+    seconds = {(skin, case.label): [] for skin in skins for case in cases}
+    for k in range(args.repeat):
+        for skin in skins[k % len(skins):] + skins[:k % len(skins)]:
+            for case in cases:
+                case.our_skin = skin
+                tag = case.label.replace(" ", ".")
+                log = os.path.join(case.directory, f"log.sweep.ours.{tag}.{k}")
+                out, _foreign = run(ours_cmd(args, case, args.steps), case.directory,
+                                    {"OMP_NUM_THREADS": str(args.threads)}, log)
+                _thermo, (loop, _steps, _atoms) = parse_ours(out, log)
+                seconds[(skin, case.label)].append(loop)
+    labels = [case.label for case in cases]
+    best = {label: min(skins, key=lambda skin: statistics.median(seconds[(skin, label)])) for label in labels}
+    print(f"\nours, {args.threads} OpenMP threads, {args.steps} steps, median of {args.repeat} rounds (seconds)")
+    for skin in skins:
+        cells = [f"{label} {statistics.median(seconds[(skin, label)]):7.3f}{' *' if best[label] == skin else ''}"
+                 for label in labels]
+        print(f"  skin {skin:<5g} " + "   ".join(cells))
+    print("  * the fastest of each scene and law")
+    return best, {f"skin {skin:g} {label}": seconds[(skin, label)] for skin in skins for label in labels}
 
 
 def report(args, results):
@@ -607,7 +614,7 @@ def report(args, results):
                     for s in r["lammps_thermo"] if s in r["our_thermo"])
         print(f"  {label:{w}s} KE series       max rel difference over the thermo steps {worst:.2e}")
 
-    print(f"\nthroughput ({args.steps} steps; LAMMPS: {lammps_configurations(results)}; ours: {our_configuration(args)}; "
+    print(f"\nthroughput ({args.steps} steps; LAMMPS: {configurations(results, 'lammps_configuration')}; ours: {configurations(results, 'our_configuration')}; "
           f"median of up to {args.repeat} clean runs, clean = other processes held <= {args.foreign_max:g} cores; "
           f"range: the ratio of each round, LAMMPS and ours back to back)")
     print(f"  {'case':{w}s} {'atoms':>6s} {'LAMMPS s':>9s} {'ours s':>9s} {'LAMMPS atom-steps/s':>20s} "
@@ -634,10 +641,8 @@ def main():
                         help="the chute scene's data file")
     parser.add_argument("--paper3d-state", help="a run directory (checkpoint.bin[.xz], config.toml) to start paper3d from "
                                                 "(default study/runs/3d-22)")
-    parser.add_argument("--paper2d-state", help="a run directory to start paper2d from (default bench/paper2d if "
-                                                "present, else one built into the work directory)")
-    parser.add_argument("--paper2d-steps", type=int, default=1000000,
-                        help="steps of the chute run that builds the 2D flowing state when none is given")
+    parser.add_argument("--paper2d-state", help="a run directory (checkpoint.bin[.xz], config.toml) to start paper2d from "
+                                                "(default study/runs/2d-22)")
     parser.add_argument("--chute", default=os.path.join(REPO, "build", "tools", "chute", "chute"),
                         help="the chute driver (exports the paper's scenes)")
     parser.add_argument("--steps", type=int, default=1000)
@@ -663,12 +668,14 @@ def main():
     parser.add_argument("--skin", type=float, help="neighbour skin of both programs")
     parser.add_argument("--lammps-skin", type=float,
                         help="LAMMPS's neighbour skin of every scene (default: LAMMPS_BEST, each scene's and law's best; in.hooke: 0.1)")
-    parser.add_argument("--our-skin", type=float, help=f"our neighbour skin (default {IN_HOOKE_SKIN:g}, in.hooke's)")
+    parser.add_argument("--our-skin", type=float, help=f"our neighbour skin (default {IN_HOOKE_SKIN:g}, in.hooke's; "
+                                                       "under --sweep-first, the fastest of the sweep unless given)")
     parser.add_argument("--lammps-sweep", action="store_true",
                         help="time LAMMPS alone at newton on/off x --sweep-skins and print the table")
     parser.add_argument("--sweep-first", action="store_true",
-                        help="run the --lammps-sweep first, then compare against LAMMPS at each scene's and law's "
-                             "fastest configuration of that sweep (this host's best, measured in this invocation)")
+                        help="run the --lammps-sweep first, and ours at each skin of --sweep-skins, then compare "
+                             "each program at each scene's and law's fastest configuration of that sweep (this "
+                             "host's best, measured in this invocation)")
     parser.add_argument("--sweep-skins", default="0.1,0.2,0.3")
     parser.add_argument("--json", help="also write the results as JSON to this file")
     parser.add_argument("--frame", choices=["flow", "lab"], default="flow",
@@ -681,6 +688,7 @@ def main():
     args.keep, args.paper3d_state, args.paper2d_state = (os.path.abspath(p) if p else p
                                                          for p in (args.keep, args.paper3d_state, args.paper2d_state))
     args.lammps_skin = args.lammps_skin or args.skin
+    args.our_sweep = args.sweep_first and not (args.our_skin or args.skin)
     args.our_skin = args.our_skin or args.skin or IN_HOOKE_SKIN
     try:
         args.sweep_skins = [float(x) for x in args.sweep_skins.split(",") if x]
@@ -699,8 +707,6 @@ def main():
     if any(x != "chute" for x in scenes) and not os.access(args.chute, os.X_OK):
         parser.error(f"{args.chute} is not built (the paper's scenes are exported by it): "
                      f"cmake --build {REPO}/build --target chute, or pass --chute")
-    if args.paper2d_steps < 1:
-        parser.error("--paper2d-steps must be >= 1")
     if not ((args.lammps_skin is None or args.lammps_skin > 0.0) and args.our_skin > 0.0
             and all(x > 0.0 for x in args.sweep_skins)):
         parser.error(f"skins must be positive (got LAMMPS {args.lammps_skin}, ours {args.our_skin}, sweep {args.sweep_skins})")
@@ -729,7 +735,9 @@ def main():
                                        "host": host_context(), "seconds": sweep_seconds})
             return 0
         best, sweep_seconds = lammps_sweep(args, cases) if args.sweep_first else ({}, {})
+        our_best, our_sweep_seconds = our_sweep(args, cases) if args.our_sweep else ({}, {})
         for case in cases:
+            case.our_skin = our_best.get(case.label, args.our_skin)
             if case.label in best:
                 case.newton, case.lammps_skin = best[case.label]
             if args.newton:
@@ -737,13 +745,15 @@ def main():
             if args.lammps_skin:
                 case.lammps_skin = args.lammps_skin
             print(f"LAMMPS, {case.label}: {lammps_configuration(args, case)}")
-        print(f"ours: {our_configuration(args)}")
+            print(f"ours, {case.label}: {our_configuration(args, case)}")
         results = [side_by_side(args, case) for case in cases]
         ok = report(args, results)
         if args.json:
             out = results_json(args, results)
             if args.sweep_first:
                 out["lammps_sweep_seconds"] = sweep_seconds
+            if args.our_sweep:
+                out["our_sweep_seconds"] = our_sweep_seconds
             write_json(args.json, out)
     except Failure as e:
         print(f"side_by_side: {e}", file=sys.stderr)
