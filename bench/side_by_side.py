@@ -88,7 +88,7 @@ PAIR_STYLE = {"hooke": "gran/hooke/history", "hertz": "gran/hertz/history"}
 # on any host).
 LAMMPS_BEST = {("chute", "hooke"): ("on", 0.1), ("chute", "hertz"): ("on", 0.1),
                ("paper3d", "hooke"): ("on", 0.2), ("paper3d", "hertz"): ("on", 0.2),
-               ("paper2d", "hooke"): ("off", 0.3)}
+               ("paper2d", "hooke"): ("on", 0.3)}
 IN_HOOKE_SKIN = 0.1
 
 LAMMPS_INPUT = """\
