@@ -699,15 +699,27 @@ def status(args) -> int:
                                                          f"{', ' + s.flow_state if s.flow_state else ''}")
         done = "; ".join(f"{t:g}: " + ", ".join(v) for t, v in sorted(tilts.items())) or "nothing started"
         print(f"{scene.upper()} by tilt: {done}")
-        # The brackets from the main series' final verdicts (plan runs without extra sets, finished).
-        verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
-                    if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.unit.source is None
-                    and s.status == "finished"]
-        if verdicts:
-            repose, largest, _ = ca.bracket_angles(verdicts)
-            print(f"{scene.upper()} from the finished runs' verdicts: theta_r in {repose.text()}, theta_max in "
-                  f"{largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
+        print_brackets(plan, states, scene)
     return 0
+
+
+def print_brackets(plan: Plan, states: dict, scene: str) -> None:
+    """theta_r and theta_max from the finished loose starts' final verdicts (plan runs without
+    extra sets or a source), and theta_r by lowering from each chain's finished lowering steps."""
+    verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
+                if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.unit.source is None
+                and s.status == "finished"]
+    if verdicts:
+        repose, largest, _ = ca.bracket_angles(verdicts)
+        print(f"{scene.upper()} from the finished loose starts' verdicts: theta_r in {repose.text()}, theta_max in "
+              f"{largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
+    for chain in (c for c in plan.order if isinstance(c, Chain) and c.scene == scene):
+        steps = [(u.tilt, states[u.name].flow_state) for u in chain_units(chain)
+                 if u.role == "lower" and states[u.name].status == "finished"]
+        if steps:
+            bracket, _ = ca.bracket_lowering(steps)
+            print(f"{scene.upper()} theta_r by lowering {chain.source} ({chain.name}, the paper's definition): "
+                  f"{bracket.text()}")
 
 
 # --- the derived record of a run (study.json, base_layer.csv)

@@ -828,7 +828,8 @@ def test_save_and_restore_carry_a_run():
 
 def test_status_brackets_from_verdicts():
     # The status table's brackets: a finished run the driver judged lifted_off is above theta_max,
-    # as an accelerating one is; a robustness run (extra sets) decides nothing.
+    # as an accelerating one is; a robustness run (extra sets) decides nothing; a chain lowered
+    # from "a" that flows at 22 and stops at 21 puts theta_r by lowering in (21, 22].
     import argparse
     import contextlib
     import io
@@ -838,9 +839,12 @@ def test_status_brackets_from_verdicts():
         plan_path.write_text('[study]\nslots = 1\n\n'
                              '[[run]]\nname = "a"\nscene = "3d"\ntilt = 24\n\n'
                              '[[run]]\nname = "b"\nscene = "3d"\ntilt = 26\n\n'
-                             '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n')
+                             '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n\n'
+                             '[[chain]]\nname = "down"\nscene = "3d"\nfrom = "a"\ntilts = [22, 21, 20]\n'
+                             'until = "stopped"\n')
         live = root / "live"
-        for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off")):
+        for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off"),
+                                  ("down-01-t22.0", 22, "steady"), ("down-02-t21.0", 21, "stopped")):
             (live / name).mkdir(parents=True)
             meta = {"status": "finished", "dimension": 3, "summary": {"flow_state": state, "steps": 1000},
                     "config": f"[scene]\ndimension = 3\n[run]\ntilt = {tilt}\n"}
@@ -849,8 +853,9 @@ def test_status_brackets_from_verdicts():
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             assert study_state.status(args) == 0
-        assert "3D from the finished runs' verdicts: theta_r in (?, 24], theta_max in (24, 26]" in out.getvalue(), \
-            out.getvalue()
+        assert "3D from the finished loose starts' verdicts: theta_r in (?, 24], theta_max in (24, 26]" in \
+            out.getvalue(), out.getvalue()
+        assert "3D theta_r by lowering a (down, the paper's definition): (21, 22]" in out.getvalue(), out.getvalue()
 
 
 # ---------------------------------------------------------------------------------------------
