@@ -242,27 +242,34 @@ def address_space_limit(work):
 
 
 def bound_threads_keep_their_places(work):
-    """OMP_PROC_BIND=true gives each of two threads a CPU of its own. (The programs re-execute
-    themselves to bound libgomp's spinning; libgomp has by then bound the first thread to one
-    CPU, which a re-executed program would inherit as its whole mask.)"""
+    """Bound threads (OMP_PROC_BIND, or OMP_PLACES alone) get a CPU each, and the spin bound still
+    applies. (The programs re-execute themselves to bound libgomp's spinning; libgomp has by then
+    bound the first thread to one CPU, which a re-executed program would inherit as its whole
+    mask.)"""
     if len(os.sched_getaffinity(0)) < 2:
         print("skip bound threads: this process may use one CPU")
         return
-    env = dict(os.environ, OMP_PROC_BIND="true", OMP_NUM_THREADS="2", OMP_DISPLAY_AFFINITY="true",
-               OMP_AFFINITY_FORMAT="bound-thread %n on %A", DEM_FIXED_THREADS="1")
-    env.pop("GOMP_SPINCOUNT", None)
-    env.pop("OMP_WAIT_POLICY", None)
-    env.pop("OMP_PLACES", None)
     lattice = work / "lattice.data"
     atoms = [f"{k + 1} 1 1 1 {0.6 + 1.2 * (k % 10)} {0.6 + 1.2 * (k // 10 % 10)} {0.6 + 1.2 * (k // 100)}" for k in range(2000)]
     lattice.write_text("LAMMPS data\n\n2000 atoms\n2 atom types\n0 12 xlo xhi\n0 12 ylo yhi\n0 30 zlo zhi\n\n"
                        "Atoms # sphere\n\n" + "\n".join(atoms) + "\n")
-    for name, args in (("chute", [CHUTE, "run", *SMALL_3D, "--set", "run.threads=2", "--set", f"output.directory={work}/bound"]),
-                       ("dem_lammps_run", [LAMMPS_RUN, "--data", str(lattice), "--steps", "10", "--frozen-type", "0"])):
-        r = subprocess.run(args, capture_output=True, text=True, timeout=60, env=env)
-        cpus = {line.split(" on ")[1].strip() for line in (r.stdout + r.stderr).splitlines() if line.startswith("bound-thread ")}
-        check(f"{name} under OMP_PROC_BIND=true runs its two threads on two CPUs",
-              r.returncode == 0 and len(cpus) == 2, f"exit {r.returncode}, CPUs {sorted(cpus)}: {r.stderr.strip()[-300:]}")
+    programs = (("chute", [CHUTE, "run", *SMALL_3D, "--set", "run.threads=2", "--set", f"output.directory={work}/bound"]),
+                ("dem_lammps_run", [LAMMPS_RUN, "--data", str(lattice), "--steps", "10", "--frozen-type", "0"]))
+    for binding in ({"OMP_PROC_BIND": "true"}, {"OMP_PLACES": "cores"}):
+        env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "OMP_PLACES",
+                                                                "OMP_PROC_BIND", "GOMP_CPU_AFFINITY")}
+        env.update(binding, OMP_NUM_THREADS="2", OMP_DISPLAY_AFFINITY="true", OMP_DISPLAY_ENV="verbose",
+                   OMP_AFFINITY_FORMAT="bound-thread %n on %A", DEM_FIXED_THREADS="1")
+        for name, args in programs:
+            shutil.rmtree(work / "bound", ignore_errors=True)
+            r = subprocess.run(args, capture_output=True, text=True, timeout=60, env=env)
+            lines = (r.stdout + r.stderr).splitlines()
+            cpus = {line.split(" on ")[1].strip() for line in lines if line.startswith("bound-thread ")}
+            spins = [line.split("=")[1].strip() for line in lines if line.strip().startswith("GOMP_SPINCOUNT")]
+            setting = " ".join(f"{k}={v}" for k, v in binding.items())
+            check(f"{name} under {setting} runs its two threads on two CPUs with the spin bound",
+                  r.returncode == 0 and len(cpus) == 2 and spins[-1:] == ["'10000'"],
+                  f"exit {r.returncode}, CPUs {sorted(cpus)}, GOMP_SPINCOUNT {spins}: {r.stderr.strip()[-300:]}")
 
 
 def main():

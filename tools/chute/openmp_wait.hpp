@@ -7,37 +7,54 @@
 //
 // libgomp reads GOMP_SPINCOUNT and OMP_WAIT_POLICY once, when the library is loaded, before main:
 // so a program that wants a bound re-executes itself once with it set. A user who sets either
-// variable keeps that choice. So does one who binds threads (OMP_PROC_BIND other than false):
-// libgomp has then already bound this thread to the first place, and the re-executed program
-// would inherit that one CPU as its whole affinity mask, every thread on it.
+// variable keeps that choice. When threads are bound (OMP_PROC_BIND, or OMP_PLACES alone, which
+// turns binding on), libgomp has already bound this thread to the first place; the re-executed
+// program would inherit that one CPU as its whole affinity mask and run every thread there, so
+// the mask is widened again to the CPUs of all places before the re-execution.
 #pragma once
 
-#include <strings.h>
+#include <sched.h>
 #include <unistd.h>
+
+#if defined(_OPENMP)
+#include <omp.h>
+#endif
 
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <vector>
 
 namespace dem {
 
 inline constexpr const char* k_bounded_spin_count = "10000";
 
-// OMP_PROC_BIND set to a policy (true, spread, close, primary, master or a list of them).
-inline bool threads_are_bound() {
-  const char* bind = std::getenv("OMP_PROC_BIND");
-  if (bind == nullptr) return false;
-  while (*bind == ' ') ++bind;
-  return *bind != '\0' && strncasecmp(bind, "false", 5) != 0;
+#if defined(_OPENMP)
+// This thread's affinity mask set to the CPUs of every OpenMP place (none: nothing to widen).
+// False if the mask could not be set.
+inline bool widen_to_all_places() {
+  const int places = omp_get_num_places();
+  if (places <= 0) return true;
+  cpu_set_t cpus;
+  CPU_ZERO(&cpus);
+  for (int place = 0; place < places; ++place) {
+    std::vector<int> ids(static_cast<std::size_t>(omp_get_place_num_procs(place)));
+    omp_get_place_proc_ids(place, ids.data());
+    for (const int id : ids)
+      if (id >= 0 && id < CPU_SETSIZE) CPU_SET(id, &cpus);
+  }
+  return CPU_COUNT(&cpus) > 0 && ::sched_setaffinity(0, sizeof cpus, &cpus) == 0;
 }
+#endif
 
-// Returns only if the environment already has a wait policy (or OpenMP is not libgomp's), or if
-// the re-execution failed (then with a warning: the run goes on with libgomp's default).
+// Returns only if the environment already has a wait policy (or OpenMP is not libgomp's), if the
+// affinity mask could not be widened, or if the re-execution failed (then with a warning: the run
+// goes on with libgomp's default).
 inline void bound_openmp_spinning(char** argv) {
 #if defined(_OPENMP) && defined(__GNUC__) && !defined(__clang__)
   if (std::getenv("OMP_WAIT_POLICY") != nullptr || std::getenv("GOMP_SPINCOUNT") != nullptr) return;
-  if (threads_are_bound()) return;
+  if (!widen_to_all_places()) return;  // a re-executed program would keep the first place alone
   if (::setenv("GOMP_SPINCOUNT", k_bounded_spin_count, 1) != 0) return;
   ::execv("/proc/self/exe", argv);
   std::fprintf(stderr, "%s: warning: cannot re-execute with GOMP_SPINCOUNT=%s (%s); threads spin as libgomp's default\n",
