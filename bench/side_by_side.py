@@ -9,7 +9,7 @@ study/runs/3d-22's checkpoint, under the LAMMPS-parametrised laws of the paper's
 hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of
 2 d disks, L_x = 100 d, about 100 d deep) from a flowing state, study/runs/2d-22's checkpoint,
 under that of 2d-linear (law hooke). Both states are the study's final states at 22 degrees,
-judged steady by the driver's detector. Each paper scene is written by `chute export --lammps-law` (a config
+flows the driver's detector judged steady (both drifted a little while they averaged). Each paper scene is written by `chute export --lammps-law` (a config
 that starts from the checkpoint): the data file both programs read and the LAMMPS input, whose
 pair style, time step and gravity give dem_lammps_run its numbers, so both run one law (LAMMPS's
 gran/*/history, base held by fix freeze). It is the paper's law but for the spin lever (R, not
@@ -133,7 +133,6 @@ PAPER_SCENES = {
                 "laws": {"hooke": "2d-linear"}},
 }
 SCENES = ("chute", *PAPER_SCENES)
-
 
 
 class Failure(Exception):
@@ -346,6 +345,7 @@ def paper_case(args, scene, law, workdir):
     os.makedirs(scene_dir, exist_ok=True)
     state = getattr(args, f"{scene}_state") or spec["state"]
     checkpoint, tilt = read_checkpoint_state(state, scene, scene_dir)
+    print(f"{scene}: from the state in {state} (tilt {tilt:g})", flush=True)
     config = os.path.join(scene_dir, f"{law}.toml")
     with open(config, "w") as f:
         # json.dumps quotes a path as a TOML basic string reads it.
@@ -444,16 +444,14 @@ def lammps_configuration(args, case):
     if args.sweep_first:
         best = " (the fastest of this invocation's sweep)"
     else:
-        best = " (its best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene, case.law]) else ""
+        best = " (LAMMPS_BEST: the Zen 5 host kind's best at 2 processes)" if (args.np, case.newton, case.lammps_skin) == (2, *LAMMPS_BEST[case.scene, case.law]) else ""
     processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
     return f"{args.lmp_version}, {processes}, newton {case.newton}, skin {case.lammps_skin:g}{best}"
 
 
-def our_configuration(args, case=None):
-    """Ours on `case`, or on every case when its skin is common to all (--our-skin)."""
-    skin = f"skin {case.our_skin:g}" + (" (the fastest of this invocation's sweep)" if args.our_sweep else "") \
-        if case else ("each case's fastest skin of this invocation's sweep" if args.our_sweep else f"skin {args.our_skin:g}")
-    return f"dem_lammps_run, {args.threads} OpenMP threads, {args.frame}-frame rebuild test, {skin}"
+def our_configuration(args, case):
+    swept = " (the fastest of this invocation's sweep)" if args.our_sweep else ""
+    return f"dem_lammps_run, {args.threads} OpenMP threads, {args.frame}-frame rebuild test, skin {case.our_skin:g}{swept}"
 
 
 def lammps_version(args):
@@ -676,7 +674,8 @@ def main():
                         help="run the --lammps-sweep first, and ours at each skin of --sweep-skins, then compare "
                              "each program at each scene's and law's fastest configuration of that sweep (this "
                              "host's best, measured in this invocation)")
-    parser.add_argument("--sweep-skins", default="0.1,0.2,0.3")
+    parser.add_argument("--sweep-skins", default="0.1,0.2,0.3",
+                        help="the skins --lammps-sweep and --sweep-first time (default 0.1,0.2,0.3)")
     parser.add_argument("--json", help="also write the results as JSON to this file")
     parser.add_argument("--frame", choices=["flow", "lab"], default="flow",
                         help="our rebuild test: in the mean flow's frame (default) or LAMMPS's lab-frame test; "
@@ -687,15 +686,22 @@ def main():
     args.dem, args.chute = (os.path.abspath(p) if os.sep in p else p for p in (args.dem, args.chute))
     args.keep, args.paper3d_state, args.paper2d_state = (os.path.abspath(p) if p else p
                                                          for p in (args.keep, args.paper3d_state, args.paper2d_state))
-    args.lammps_skin = args.lammps_skin or args.skin
-    args.our_sweep = args.sweep_first and not (args.our_skin or args.skin)
-    args.our_skin = args.our_skin or args.skin or IN_HOOKE_SKIN
+    for name in ("skin", "lammps_skin", "our_skin"):
+        if getattr(args, name) is not None and not getattr(args, name) > 0.0:
+            parser.error(f"--{name.replace('_', '-')} must be positive (got {getattr(args, name)})")
+    if args.sweep_first and args.skin is not None:
+        parser.error("--sweep-first sweeps both skins: drop --skin (--our-skin fixes ours alone)")
+    lammps_skin_given = args.lammps_skin is not None
+    args.lammps_skin = args.lammps_skin if lammps_skin_given else args.skin
+    args.our_sweep = args.sweep_first and args.our_skin is None
+    args.our_skin = args.our_skin if args.our_skin is not None else args.skin if args.skin is not None else IN_HOOKE_SKIN
     try:
         args.sweep_skins = [float(x) for x in args.sweep_skins.split(",") if x]
     except ValueError:
         parser.error(f"--sweep-skins: numbers separated by commas (got {args.sweep_skins})")
-    laws = [l for l in args.laws.split(",") if l]
-    scenes = [x for x in args.scene.split(",") if x]
+    laws = list(dict.fromkeys(l for l in args.laws.split(",") if l))
+    scenes = list(dict.fromkeys(x for x in args.scene.split(",") if x))
+    args.sweep_skins = list(dict.fromkeys(args.sweep_skins))
     bad = [l for l in laws if l not in PAIR_STYLE]
     if bad or not laws or args.steps < 1 or args.repeat < 1 or args.threads < 1 or args.np < 0:
         parser.error(f"need laws among {', '.join(PAIR_STYLE)} (got {args.laws}), steps, repeat, threads >= 1")
@@ -707,10 +713,9 @@ def main():
     if any(x != "chute" for x in scenes) and not os.access(args.chute, os.X_OK):
         parser.error(f"{args.chute} is not built (the paper's scenes are exported by it): "
                      f"cmake --build {REPO}/build --target chute, or pass --chute")
-    if not ((args.lammps_skin is None or args.lammps_skin > 0.0) and args.our_skin > 0.0
-            and all(x > 0.0 for x in args.sweep_skins)):
-        parser.error(f"skins must be positive (got LAMMPS {args.lammps_skin}, ours {args.our_skin}, sweep {args.sweep_skins})")
-    if args.sweep_first and (args.newton or args.lammps_skin or args.lammps_sweep):
+    if not all(x > 0.0 for x in args.sweep_skins):
+        parser.error(f"--sweep-skins must be positive (got {', '.join(f'{x:g}' for x in args.sweep_skins)})")
+    if args.sweep_first and (args.newton or lammps_skin_given or args.lammps_sweep):
         parser.error("--sweep-first chooses LAMMPS's newton and skin itself: drop --newton, --lammps-skin, --lammps-sweep")
     if "chute" in scenes and not os.path.isfile(args.data):
         parser.error(f"data file {args.data} not found (pass --data)")
