@@ -392,7 +392,7 @@ def weighted_fit(model: Callable, x, y, y_err, p0: Sequence[float], names: Seque
     use = np.isfinite(x) & np.isfinite(y) & np.isfinite(y_err) & (y_err > 0) & np.isfinite(x_err)
     x, y, y_err, x_err = x[use], y[use], y_err[use], x_err[use]
     if len(x) < len(p0):
-        raise ValueError(f"{len(x)} usable points for {len(p0)} parameters")
+        raise ValueError(f"{len(x)} usable point{'' if len(x) == 1 else 's'} for {len(p0)} parameters")
     sigma = y_err
     p = np.asarray(p0, float)
     for _ in range(2 if np.any(x_err > 0) else 1):

@@ -330,34 +330,48 @@ SERIES_FLOWING = "loose starts and lowered flows"
 @dataclass
 class TiltFit:
     """One fit of bulk phi against tilt: the dimension, the runs it took, its form
-    (chute_analysis.PHI_TILT_FORMS), the fit (None when it could not be made) and why not."""
+    (chute_analysis.PHI_TILT_FORMS), the fit (None when it could not be made), the tilts of its
+    points (lowered flows marked "L"), and notes."""
     dimension: int
     series: str
     form: str
     fit: object
     note: str = ""
+    points: str = ""
 
 
-def tilt_fits(by_dim, theta_r: dict, series: str) -> list:
+# Below this chi^2 probability a form is called rejected by the points (with their block errors).
+REJECTED_P = 0.01
+
+
+def tilt_fits(by_dim, theta_r: dict, series: str, no_theta_r: str, lowered_ids=frozenset()) -> list:
     """phi(theta) fits of each dimension's runs: the paper's form (2D: the vertex form, Eq. 9; 3D: a
-    line at the given theta_r, Eq. 10) and, in 3D, the vertex form too, which the data may prefer
-    to the paper's approximate line."""
+    line at the theta_r given, Eq. 10; `no_theta_r` says why there is none) and, in 3D, the vertex
+    form too, which the data may prefer to the paper's approximate line. Each fit notes when its
+    chi^2 rejects the form and when a fitted theta_r lies outside the theta_r given."""
+    from scipy.stats import chi2 as chi2_distribution
     fits = []
     for dim, analyses in sorted(by_dim.items()):
-        pts = [(a.run.tilt, a.phi) for a in analyses if math.isfinite(a.phi.value)]
-        tilts = [t for t, _ in pts]
-        phi = [m.value for _, m in pts]
-        err = [m.error for _, m in pts]
+        pts = sorted((a.run.tilt, a.phi, id(a) in lowered_ids) for a in analyses if math.isfinite(a.phi.value))
+        tilts, phi, err = [t for t, _, _ in pts], [m.value for _, m, _ in pts], [m.error for _, m, _ in pts]
+        listed = ", ".join(f"{t:g}{'L' if low else ''}" for t, _, low in pts)
+        tr = theta_r.get(dim)
         for form in ("vertex",) if dim == 2 else ("line", "vertex"):
-            tr = theta_r.get(dim)
             if form == "line" and (tr is None or not math.isfinite(tr.value)):
-                fits.append(TiltFit(dim, series, form, None,
-                                    "no theta_r: give --theta-r3d or bracket it with stopped and steady runs"))
+                fits.append(TiltFit(dim, series, form, None, no_theta_r, listed))
                 continue
             try:
-                fits.append(TiltFit(dim, series, form, ca.fit_phi_tilt(tilts, phi, err, dim, tr, form)))
+                fit = ca.fit_phi_tilt(tilts, phi, err, dim, tr, form)
             except (ValueError, RuntimeError) as e:
-                fits.append(TiltFit(dim, series, form, None, f"fit failed: {e}"))
+                fits.append(TiltFit(dim, series, form, None, f"fit failed: {e}", listed))
+                continue
+            notes = []
+            if fit.dof > 0 and chi2_distribution.sf(fit.chi2, fit.dof) < REJECTED_P:
+                notes.append(f"rejected: chi2 {fit.chi2:.3g} on {fit.dof} dof, probability below {REJECTED_P:g}")
+            if form == "vertex" and tr is not None and math.isfinite(tr.value) \
+                    and abs(fit["theta_r"].value - tr.value) > max(tr.error, fit["theta_r"].error):
+                notes.append(f"its theta_r lies outside {tr.text(2)}")
+            fits.append(TiltFit(dim, series, form, fit, "; ".join(notes), listed))
     return fits
 
 
@@ -378,8 +392,8 @@ def figure_tilt_dependence(by_dim, lowered, fits, out: Path):
     import matplotlib.pyplot as plt
     dims = sorted(set(by_dim) | set(lowered))
     fig, axes = plt.subplots(3, len(dims), figsize=(4.8 * len(dims), 9), squeeze=False)
-    styles = {(SERIES_LOOSE, "line"): "--", (SERIES_LOOSE, "vertex"): "-.", (SERIES_FLOWING, "line"): ":",
-              (SERIES_FLOWING, "vertex"): "-"}
+    styles = {(SERIES_LOOSE, "line"): ("--", "C0"), (SERIES_LOOSE, "vertex"): ("-.", "C2"),
+              (SERIES_FLOWING, "line"): (":", "C1"), (SERIES_FLOWING, "vertex"): ("-", "C3")}
     for col, dim in enumerate(dims):
         loose, down = by_dim.get(dim, []), lowered.get(dim, [])
         for row, attr in enumerate(("phi", "anomaly", "yy_ratio")):
@@ -390,9 +404,10 @@ def figure_tilt_dependence(by_dim, lowered, fits, out: Path):
         ax = axes[0, col]
         tilts = [a.run.tilt for a in loose + down]
         drawn = [f for f in fits if f.dimension == dim and f.fit is not None]
-        for k, f in enumerate(drawn):
+        for f in drawn:
             grid = ca.np.linspace(min(tilts) - 1, max(tilts) + 1, 100)
-            ax.plot(grid, f.fit(grid), styles[(f.series, f.form)], color=f"C{k}", lw=1,
+            line, colour = styles[(f.series, f.form)]
+            ax.plot(grid, f.fit(grid), line, color=colour, lw=1,
                     label=f"{f.series}, {f.form}: phi_max {f.fit['phi_max'].text(3)}, "
                           f"chi2/dof {f.fit.reduced_chi2:.3g}")
         notes = [f"{f.series}, {f.form}: {f.note}" for f in fits if f.dimension == dim and f.fit is None]
@@ -564,10 +579,12 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
     md += ["## Fits of bulk phi against tilt", "",
            "vertex: phi_max - c (theta - theta_r)^2, all three fitted (Eq. 9); line: phi_max - c (theta - theta_r) "
            "at the theta_r given (Eq. 10), its error carried into phi_max.", "",
-           "| dimension | runs | form | phi_max | c | theta_r | chi2/dof | note |", "|---|---|---|---|---|---|---|---|"]
+           "| dimension | runs | tilts (L: lowered) | form | phi_max | c | theta_r | chi2/dof | note |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for f in fits:
-        md.append(f"| {f.dimension}D | {f.series} | {f.form} | {fmt(fit_value(f.fit, 'phi_max'))} | "
-                  f"{fmt(fit_value(f.fit, 'c'), 5)} | {fmt(fit_value(f.fit, 'theta_r'), 2)} | "
+        given = " (given)" if f.fit is not None and "theta_r" in f.fit.fixed else ""
+        md.append(f"| {f.dimension}D | {f.series} | {f.points} | {f.form} | {fmt(fit_value(f.fit, 'phi_max'))} | "
+                  f"{fmt(fit_value(f.fit, 'c'), 5)} | {fmt(fit_value(f.fit, 'theta_r'), 2)}{given} | "
                   f"{f.fit.reduced_chi2 if f.fit else math.nan:.3g} | {f.note} |")
     md += ["", "## Angle of repose and largest stable tilt (from the runs' flow states)", "",
            "| dimension | tilts: state | theta_r in | theta_max in |", "|---|---|---|---|"]
@@ -602,7 +619,8 @@ def main_series(runs) -> list:
     """The runs of each dimension's tilt series: from a loose start, seed 1, the paper's law of
     the dimension (Table I: Hertz in 3D, linear in 2D) at k_n = 2e5, and the most common size; the
     others (lowered or raised states, replicas, robustness runs, the other law) are tabulated but
-    kept out of the fits and brackets."""
+    kept out of the loose-start fits and brackets (lowered flows join a fit of their own:
+    lowered_flows)."""
     def size(r):
         scene = r.config.get("scene", {})
         return (r.dimension, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"))
@@ -662,8 +680,9 @@ def paper_definitions(runs, brackets, chains) -> list:
 
 
 def lowered_flows(chains, analyses):
-    """The analysed lowering steps that still flowed, by dimension, and theta_r by lowering of each
-    dimension (the first chain of it that brackets theta_r)."""
+    """The analysed lowering steps before each chain's stop, by dimension (in the analysed flow
+    states, drifting ones too, as for the loose starts), and theta_r by lowering of each dimension
+    (the first chain of it that brackets theta_r)."""
     lowered, theta_r = {}, {}
     analysed = {id(a.run): a for a in analyses}
     for _, steps in chains:
@@ -673,7 +692,9 @@ def lowered_flows(chains, analyses):
         if math.isfinite(estimate.value):
             theta_r.setdefault(steps[0].dimension, estimate)
         for r in steps:
-            if r.flow_state != "stopped" and id(r) in analysed:
+            if r.flow_state == "stopped":
+                break
+            if id(r) in analysed:
                 lowered.setdefault(r.dimension, []).append(analysed[id(r)])
     return lowered, theta_r
 
@@ -823,8 +844,12 @@ def figures(args) -> int:
                      "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in apart))
     if given is not None:
         theta_r_lowered[3] = given
-    flowing = {dim: by_dim.get(dim, []) + lowered.get(dim, []) for dim in set(by_dim) | set(lowered)}
-    fits = tilt_fits(by_dim, theta_r, SERIES_LOOSE) + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING)
+        notes.append(f"--theta-r3d {given.text(2)}: the 3D lines of both series take it")
+    flowing = {dim: by_dim.get(dim, []) + lowered[dim] for dim in lowered}
+    fits = (tilt_fits(by_dim, theta_r, SERIES_LOOSE, "no theta_r: give --theta-r3d, or bracket it with stopped "
+                      "and flowing loose starts")
+            + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING, "no theta_r by lowering: no chain has stopped",
+                        lowered_ids))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figure_profiles(by_dim, out)
@@ -859,7 +884,8 @@ def main(argv=None) -> int:
     f.add_argument("--out", required=True, help="directory for the PNGs and tables")
     f.add_argument("--base-margin", type=float, default=4.0, help="bulk starts this far above the base top (d)")
     f.add_argument("--surface-margin", type=float, default=6.0, help="bulk ends this far below the surface (d)")
-    f.add_argument("--theta-r3d", help="3D angle of repose DEG[,ERR] for the phi fit (default: bracketed)")
+    f.add_argument("--theta-r3d", help="3D angle of repose DEG[,ERR] for the phi fits' lines (default: the loose "
+                                       "starts' bracket, and theta_r by lowering for the fit with lowered flows)")
     f.add_argument("--plan", help="a study plan (study/plan.toml): its chains give theta_r by lowering")
     f.add_argument("--states", default="steady,drifting_up,drifting_down,developing",
                    help="flow states whose profiles are analysed (developing: fixed-length runs)")

@@ -581,12 +581,16 @@ def test_lowered_flows_join_the_tilt_fit_at_theta_r_by_lowering():
     assert [a.run.tilt for a in lowered[3]] == [21.0, 20.0], lowered
     assert theta_r == {3: ca.Measured(19.5, 0.5)}, theta_r
     flowing = {3: [analyses[r.directory.name] for r in loose] + lowered[3]}
-    fits = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING)}
+    lowered_ids = {id(a) for a in lowered[3]}
+    fits = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", lowered_ids)}
     line = fits["line"].fit
     assert close(line["phi_max"].value, 0.600, 1e-9) and close(line["phi_max"].error, 0.005 * 0.5, 1e-5), line
     assert close(line["c"].value, 0.005, 1e-9) and line.chi2 < 1e-12, line
-    loose_only = study.tilt_fits({3: flowing[3][:2]}, {}, study.SERIES_LOOSE)
-    assert all(f.fit is None for f in loose_only), loose_only  # no theta_r from loose starts; 2 points
+    assert fits["line"].points == "20L, 21L, 22, 24" and fits["line"].note == "", fits["line"]
+    # One point 10 block errors off the line: chi^2 about 60 on 2 dof, the line rejected.
+    analyses["3d-24"].phi = ca.Measured(phi(24.0) + 1e-3, 1e-4)
+    off = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", lowered_ids)}
+    assert off["line"].note.startswith("rejected"), off["line"]
 
 
 def test_the_scheduler_session_yields_the_cores():
