@@ -385,7 +385,8 @@ def side_by_side(args, case):
     our_env = {"OMP_NUM_THREADS": str(args.threads)}
     result = {"label": case.label, "scene": case.scene, "law": case.law,
               "lammps_configuration": lammps_configuration(args, case),
-              "our_configuration": our_configuration(args, case)}
+              "our_configuration": our_configuration(args, case),
+              "lammps_newton": case.newton, "lammps_skin": case.lammps_skin, "our_skin": case.our_skin}
     tag = case.label.replace(" ", ".")
     workdir = case.directory
 
@@ -510,9 +511,14 @@ def results_json(args, results):
                              "ratio": (work / r["ours_seconds"]) / (work / r["lammps_seconds"]),
                              "round_ratio_range": [min(ratios), max(ratios)],
                              "lammps_configuration": r["lammps_configuration"],
-                             "our_configuration": r["our_configuration"]}
-    return {"lammps_version": args.lmp_version, "configuration": {"lammps": configurations(results, "lammps_configuration"),
-                                                                  "ours": configurations(results, "our_configuration")},
+                             "our_configuration": r["our_configuration"],
+                             "lammps_newton": r["lammps_newton"], "lammps_skin": r["lammps_skin"],
+                             "our_skin": r["our_skin"],
+                             "checks": {k: r[k]["global"] for k in ("force0", "force1", "torque1")}}
+    # "laws" holds every case, keyed by its label ("hooke" for data.chute, "paper3d hertz", ...).
+    return {"lammps_version": args.lmp_version, "np": args.np, "threads": args.threads, "frame": args.frame,
+            "configuration": {"lammps": configurations(results, "lammps_configuration"),
+                              "ours": configurations(results, "our_configuration")},
             "host": host_context(), "laws": cases}
 
 
