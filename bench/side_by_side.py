@@ -6,16 +6,16 @@ hertz: gran/hertz/history, both with in.hooke's numbers: kn 2e5, kt 2/7 kn, gamm
 0, mu 0.5, dt 1e-4, chute 26 degrees, type 2 frozen). --scene paper3d runs the paper's 3D scene
 (8000 Hertz spheres on a rough base, 18.6 d x 9.3 d, about 40 d deep) from a flowing state,
 study/runs/3d-22's checkpoint, under the LAMMPS-parametrised laws of the paper's 3d-hertz (law
-hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of
-2 d disks, L_x = 100 d, about 100 d deep) from a flowing state, study/runs/2d-22's checkpoint,
-under that of 2d-linear (law hooke). Both states are the study's final states at 22 degrees,
-flows the driver's detector judged steady (both drifted a little while they averaged). Each paper scene is written by `chute export --lammps-law` (a config
-that starts from the checkpoint): the data file both programs read and the LAMMPS input, whose
-pair style, time step and gravity give dem_lammps_run its numbers, so both run one law (LAMMPS's
-gran/*/history, base held by fix freeze). It is the paper's law but for the spin lever (R, not
-|r12|/2) and m_eff at base contacts (docs/lammps_export.md). A data file carries no contact
-history: both programs start every contact afresh. --scene takes a list (chute,paper3d,paper2d:
-all in one invocation).
+hertz) and 3d-linear (law hooke); --scene paper2d the paper's 2D scene (10 000 disks on a row of 2 d
+disks, L_x = 100 d, about 100 d deep) from a flowing state, study/runs/2d-22's checkpoint, under
+that of 2d-linear (law hooke). Both states are the study's final states at 22 degrees, flows the
+driver's detector judged steady (both drifted a little while they averaged). Each paper scene is
+written by `chute export --lammps-law` (a config that starts from the checkpoint): the data file
+both programs read and the LAMMPS input, whose pair style, time step and gravity give dem_lammps_run
+its numbers, so both run one law (LAMMPS's gran/*/history, base held by fix freeze). It is the
+paper's law but for the spin lever (R, not |r12|/2) and m_eff at base contacts
+(docs/lammps_export.md). A data file carries no contact history: both programs start every contact
+afresh. --scene takes a list (chute,paper3d,paper2d: all in one invocation).
 
 For each scene and law it runs, in a temporary directory (or --keep):
 
@@ -43,13 +43,13 @@ with the same skin it keeps the same contacts at every step as LAMMPS's lab-fram
 rebuilds about 6 times less often on data.chute; --frame lab gives the lab-frame test.
 
 LAMMPS runs at its best configuration on each scene by default, as a ratio quoted against a peer
-must be (--sweep-first measures it in the invocation, and times ours at each skin too, so that
-each program runs at its own best skin): LAMMPS_BEST[scene, law], the fastest of newton on/off x skin 0.1/0.2/0.3 at 2 MPI processes by
---lammps-sweep (bench/README.md gives the measurement); in.hooke itself has newton off and skin
-0.1. --newton and --lammps-skin set every scene's. The skin is a parameter of the neighbour list, not of the physics:
---lammps-skin sets LAMMPS's, --our-skin ours (in.hooke's 0.1 by default), --skin both. Every
-contact is found at any skin, so the checks apply unchanged. The throughput table names each
-side's configuration.
+must be (--sweep-first measures it in the invocation, and times ours at each skin too, so that each
+program runs at its own best skin): LAMMPS_BEST[scene, law], the fastest of newton on/off x skin
+0.1/0.2/0.3 at 2 MPI processes by --lammps-sweep (bench/README.md gives the measurement); in.hooke
+itself has newton off and skin 0.1. --newton and --lammps-skin set every scene's. The skin is a
+parameter of the neighbour list, not of the physics: --lammps-skin sets LAMMPS's, --our-skin ours
+(in.hooke's 0.1 by default), --skin both. Every contact is found at any skin, so the checks apply
+unchanged. The throughput table names each side's configuration.
 
 --lammps-sweep times LAMMPS alone in each of newton on/off x the skins of --sweep-skins, in
 --repeat rounds whose order rotates, and prints the median loop time of each (no checks).
