@@ -321,17 +321,17 @@ def figure_profiles(by_dim, out: Path):
 
 
 # The runs a phi(theta) fit takes: the tilt series from loose starts, and with it the flows
-# lowered from a flowing state until they stop (a steady flow's phi should not depend on how it
-# was reached above theta_r; the paper finds no hysteresis in 3D).
+# lowered from a flowing state until they stop and those raised from one (a steady flow's phi
+# should not depend on how it was reached above theta_r; the paper finds no hysteresis in 3D).
 SERIES_LOOSE = "loose starts"
-SERIES_FLOWING = "loose starts and lowered flows"
+SERIES_FLOWING = "loose starts, lowered and raised flows"
 
 
 @dataclass
 class TiltFit:
     """One fit of bulk phi against tilt: the dimension, the runs it took, its form
     (chute_analysis.PHI_TILT_FORMS), the fit (None when it could not be made), the tilts of its
-    points (lowered flows marked "L"), and notes."""
+    points (lowered flows marked "L", raised ones "R"), and notes."""
     dimension: int
     series: str
     form: str
@@ -344,17 +344,18 @@ class TiltFit:
 REJECTED_P = 0.01
 
 
-def tilt_fits(by_dim, theta_r: dict, series: str, no_theta_r: str, lowered_ids=frozenset()) -> list:
+def tilt_fits(by_dim, theta_r: dict, series: str, no_theta_r: str, marks=None) -> list:
     """phi(theta) fits of each dimension's runs: the paper's form (2D: the vertex form, Eq. 9; 3D: a
     line at the theta_r given, Eq. 10; `no_theta_r` says why there is none) and, in 3D, the vertex
     form too, which the data may prefer to the paper's approximate line. Each fit notes when its
-    chi^2 rejects the form and when a fitted theta_r lies outside the theta_r given."""
+    chi^2 rejects the form and when a fitted theta_r lies outside the theta_r given. `marks`: id
+    of an analysis -> the letter its tilt is listed with."""
     from scipy.stats import chi2 as chi2_distribution
     fits = []
     for dim, analyses in sorted(by_dim.items()):
-        pts = sorted((a.run.tilt, a.phi, id(a) in lowered_ids) for a in analyses if math.isfinite(a.phi.value))
+        pts = sorted((a.run.tilt, a.phi, (marks or {}).get(id(a), "")) for a in analyses if math.isfinite(a.phi.value))
         tilts, phi, err = [t for t, _, _ in pts], [m.value for _, m, _ in pts], [m.error for _, m, _ in pts]
-        listed = ", ".join(f"{t:g}{'L' if low else ''}" for t, _, low in pts)
+        listed = ", ".join(f"{t:g}{mark}" for t, _, mark in pts)
         tr = theta_r.get(dim)
         for form in ("vertex",) if dim == 2 else ("line", "vertex"):
             if form == "line" and (tr is None or not math.isfinite(tr.value)):
@@ -386,23 +387,24 @@ def points(ax, analyses, attr, marker="o-", face="k", label=None):
                 capsize=2, label=label)
 
 
-def figure_tilt_dependence(by_dim, lowered, fits, out: Path):
+def figure_tilt_dependence(by_dim, lowered, raised, fits, out: Path):
     """Bulk phi, the anomaly and sigma_yy/sigma_zz against tilt: the loose starts filled, the
-    lowered flows open; every phi(theta) fit that could be made."""
+    lowered flows open circles, the raised flows open squares; every phi(theta) fit made."""
     import matplotlib.pyplot as plt
-    dims = sorted(set(by_dim) | set(lowered))
+    dims = sorted(set(by_dim) | set(lowered) | set(raised))
     fig, axes = plt.subplots(3, len(dims), figsize=(4.8 * len(dims), 9), squeeze=False)
     styles = {(SERIES_LOOSE, "line"): ("--", "C0"), (SERIES_LOOSE, "vertex"): ("-.", "C2"),
               (SERIES_FLOWING, "line"): (":", "C1"), (SERIES_FLOWING, "vertex"): ("-", "C3")}
     for col, dim in enumerate(dims):
-        loose, down = by_dim.get(dim, []), lowered.get(dim, [])
+        loose, down, up = by_dim.get(dim, []), lowered.get(dim, []), raised.get(dim, [])
         for row, attr in enumerate(("phi", "anomaly", "yy_ratio")):
             if attr == "yy_ratio" and dim == 2:
                 continue
             points(axes[row, col], loose, attr, "o", "k", SERIES_LOOSE)
             points(axes[row, col], down, attr, "o", "none", "lowered flows")
+            points(axes[row, col], up, attr, "s", "none", "raised flows")
         ax = axes[0, col]
-        tilts = [a.run.tilt for a in loose + down]
+        tilts = [a.run.tilt for a in loose + down + up]
         drawn = [f for f in fits if f.dimension == dim and f.fit is not None]
         for f in drawn:
             grid = ca.np.linspace(min(tilts) - 1, max(tilts) + 1, 100)
@@ -679,6 +681,21 @@ def paper_definitions(runs, brackets, chains) -> list:
     return rows
 
 
+def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
+    """Per dimension: (its tilts and flow states, theta_r bracketed by the loose starts, theta_max
+    by the loose starts and the raised flows), and theta_r's estimate from that bracket."""
+    brackets, theta_r = {}, {}
+    for dim in sorted({r.dimension for r in runs}):
+        pairs = [(r.tilt, r.flow_state) for r in main if r.dimension == dim]
+        up = [(r.tilt, r.flow_state) for r in raised if r.dimension == dim]
+        repose, _, bracket_notes = ca.bracket_angles(pairs)
+        largest = ca.bracket_angles(pairs + up)[1]
+        brackets[dim] = (pairs + [(t, f"{state} (raised)") for t, state in up], repose, largest)
+        theta_r[dim] = repose.estimate()
+        notes += [f"{dim}D: {n}" for n in bracket_notes]
+    return brackets, theta_r
+
+
 def lowered_flows(chains, analyses):
     """The analysed lowering steps before each chain's stop, by dimension (in the analysed flow
     states, drifting ones too, as for the loose starts), and theta_r by lowering of each dimension
@@ -802,14 +819,10 @@ def figures(args) -> int:
     notes = []
     runs_all = load_runs(roots, notes)
     runs = [r for r in runs_all if r.status == "finished"]
-    brackets, theta_r = {}, {}
     main = main_series(runs)
-    for dim in sorted({r.dimension for r in runs}):
-        pairs = [(r.tilt, r.flow_state) for r in main if r.dimension == dim]
-        repose, largest, bracket_notes = ca.bracket_angles(pairs)
-        brackets[dim] = (pairs, repose, largest)
-        theta_r[dim] = repose.estimate()
-        notes += [f"{dim}D: {n}" for n in bracket_notes]
+    raised_names = {u.name for u in study_state.raised_runs(read_plan(Path(args.plan)))} if args.plan else set()
+    raised_runs = [r for r in runs if r.directory.name in raised_names]
+    brackets, theta_r = tilt_brackets(runs, main, raised_runs, notes)
     given = parse_measured(args.theta_r3d)
     if given is not None:
         theta_r[3] = given
@@ -834,26 +847,31 @@ def figures(args) -> int:
     others = [a for a in analyses if id(a.run) not in main_ids]
     chains = lowering_chains(args.plan, runs_all)
     lowered, theta_r_lowered = lowered_flows(chains, others)
-    lowered_ids = {id(a) for flows in lowered.values() for a in flows}
-    if lowered_ids:
-        notes.append("lowered flows in the tilt figure (open) and the fits of loose starts and lowered flows: "
-                     + ", ".join(a.run.directory.name for flows in lowered.values() for a in flows))
-    apart = [a for a in others if id(a) not in lowered_ids]
+    raised = {}
+    for a in others:
+        if a.run.directory.name in raised_names:
+            raised.setdefault(a.run.dimension, []).append(a)
+    marks = {id(a): "L" for flows in lowered.values() for a in flows}
+    marks.update({id(a): "R" for flows in raised.values() for a in flows})
+    if marks:
+        notes.append(f"in the tilt figure (open) and the fits of {SERIES_FLOWING}: "
+                     + ", ".join(a.run.directory.name for a in others if id(a) in marks))
+    apart = [a for a in others if id(a) not in marks]
     if apart:
         notes.append("not in the figures, the tilt fits or the loose-start brackets (other start, seed, contact "
                      "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in apart))
     if given is not None:
         theta_r_lowered[3] = given
         notes.append(f"--theta-r3d {given.text(2)}: the 3D lines of both series take it")
-    flowing = {dim: by_dim.get(dim, []) + lowered[dim] for dim in lowered}
+    flowing = {dim: by_dim.get(dim, []) + lowered.get(dim, []) + raised.get(dim, []) for dim in set(lowered) | set(raised)}
     fits = (tilt_fits(by_dim, theta_r, SERIES_LOOSE, "no theta_r: give --theta-r3d, or bracket it with stopped "
                       "and flowing loose starts")
             + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING, "no theta_r by lowering: no chain has stopped",
-                        lowered_ids))
+                        marks))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figure_profiles(by_dim, out)
-    figure_tilt_dependence(by_dim, lowered, fits, out)
+    figure_tilt_dependence(by_dim, lowered, raised, fits, out)
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
     definitions = paper_definitions(runs_all, brackets, chains)

@@ -120,6 +120,15 @@ class Plan:
         return out
 
 
+def raised_runs(plan: Plan) -> list:
+    """The plan runs that start from another run's final flowing state at a higher tilt with no
+    sets of their own: flows raised from a flow. They belong to the tilt series above theta_r (the
+    phi(theta) fits, the theta_max bracket), not to the loose-start theta_r bracket."""
+    units = {u.name: u for u in plan.units()}
+    return [u for u in units.values() if u.role == "run" and u.source in units and not u.sets
+            and u.tilt > units[u.source].tilt]
+
+
 def chain_units(c: Chain) -> list:
     out = [Unit(f"{c.name}-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "lower", k)
            for k, t in enumerate(c.lower)]
@@ -704,15 +713,20 @@ def status(args) -> int:
 
 
 def print_brackets(plan: Plan, states: dict, scene: str) -> None:
-    """theta_r and theta_max from the finished loose starts' final verdicts (plan runs without
-    extra sets or a source), and theta_r by lowering from each chain's finished lowering steps."""
+    """theta_r from the finished loose starts' final verdicts (plan runs without extra sets or a
+    source), theta_max from theirs and the raised flows' (raised_runs), and theta_r by lowering
+    from each chain's finished lowering steps."""
     verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
                 if s.unit.scene == scene and s.unit.role == "run" and not s.unit.sets and s.unit.source is None
                 and s.status == "finished"]
-    if verdicts:
-        repose, largest, _ = ca.bracket_angles(verdicts)
-        print(f"{scene.upper()} from the finished loose starts' verdicts: theta_r in {repose.text()}, theta_max in "
-              f"{largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
+    raised = {u.name for u in raised_runs(plan)}
+    raised_verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
+                       if s.unit.scene == scene and s.unit.name in raised and s.status == "finished"]
+    if verdicts or raised_verdicts:
+        repose = ca.bracket_angles(verdicts)[0]
+        largest = ca.bracket_angles(verdicts + raised_verdicts)[1]
+        print(f"{scene.upper()} from the finished loose starts' verdicts: theta_r in {repose.text()}; with the "
+              f"raised flows', theta_max in {largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
     for chain in (c for c in plan.order if isinstance(c, Chain) and c.scene == scene):
         steps = [(u.tilt, states[u.name].flow_state) for u in chain_units(chain)
                  if u.role == "lower" and states[u.name].status == "finished"]

@@ -581,16 +581,33 @@ def test_lowered_flows_join_the_tilt_fit_at_theta_r_by_lowering():
     assert [a.run.tilt for a in lowered[3]] == [21.0, 20.0], lowered
     assert theta_r == {3: ca.Measured(19.5, 0.5)}, theta_r
     flowing = {3: [analyses[r.directory.name] for r in loose] + lowered[3]}
-    lowered_ids = {id(a) for a in lowered[3]}
-    fits = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", lowered_ids)}
+    marks = {id(a): "L" for a in lowered[3]}
+    fits = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", marks)}
     line = fits["line"].fit
     assert close(line["phi_max"].value, 0.600, 1e-9) and close(line["phi_max"].error, 0.005 * 0.5, 1e-5), line
     assert close(line["c"].value, 0.005, 1e-9) and line.chi2 < 1e-12, line
     assert fits["line"].points == "20L, 21L, 22, 24" and fits["line"].note == "", fits["line"]
     # One point 10 block errors off the line: chi^2 about 60 on 2 dof, the line rejected.
     analyses["3d-24"].phi = ca.Measured(phi(24.0) + 1e-3, 1e-4)
-    off = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", lowered_ids)}
+    off = {f.form: f for f in study.tilt_fits(flowing, theta_r, study.SERIES_FLOWING, "none", marks)}
     assert off["line"].note.startswith("rejected"), off["line"]
+
+
+def test_raised_flows_bound_theta_max_not_theta_r():
+    # Loose starts flow steadily at 22 and 24; a flow raised to 26 accelerates and one raised to
+    # 25 is steady: theta_max in (25, 26]. theta_r from the loose starts alone: (?, 22] (the
+    # raised flows, above it anyway, are no loose starts).
+    def run(name, tilt, state):
+        return ca.Run(Path(name), "finished", 3, tilt, {}, {"flow_state": state}, None)
+    main = [run("3d-22", 22.0, "steady"), run("3d-24", 24.0, "steady")]
+    raised = [run("3d-26", 26.0, "accelerating"), run("3d-25", 25.0, "steady")]
+    notes = []
+    brackets, theta_r = study.tilt_brackets(main + raised, main, raised, notes)
+    states, repose, largest = brackets[3]
+    assert (repose.text(), largest.text()) == ("(?, 22]", "(25, 26]"), (repose, largest)
+    assert (26.0, "accelerating (raised)") in states and not math.isfinite(theta_r[3].value), (states, theta_r)
+    without = study.tilt_brackets(main, main, [], [])[0][3][2]
+    assert without.text() == "(24, ?]", without
 
 
 def test_the_scheduler_session_yields_the_cores():
@@ -832,8 +849,10 @@ def test_save_and_restore_carry_a_run():
 
 def test_status_brackets_from_verdicts():
     # The status table's brackets: a finished run the driver judged lifted_off is above theta_max,
-    # as an accelerating one is; a robustness run (extra sets) decides nothing; a chain lowered
-    # from "a" that flows at 22 and stops at 21 puts theta_r by lowering in (21, 22].
+    # as an accelerating one is; a robustness run (extra sets) decides nothing; a flow raised from
+    # "a" to 25 that accelerates brings theta_max down to (24, 25], one lowered to 23 that stops
+    # decides nothing (it is no loose start); a chain lowered from "a" that flows at 22 and stops at
+    # 21 puts theta_r by lowering in (21, 22].
     import argparse
     import contextlib
     import io
@@ -844,10 +863,13 @@ def test_status_brackets_from_verdicts():
                              '[[run]]\nname = "a"\nscene = "3d"\ntilt = 24\n\n'
                              '[[run]]\nname = "b"\nscene = "3d"\ntilt = 26\n\n'
                              '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n\n'
+                             '[[run]]\nname = "d"\nscene = "3d"\ntilt = 25\nfrom = "a"\n\n'
+                             '[[run]]\nname = "e"\nscene = "3d"\ntilt = 23\nfrom = "a"\n\n'
                              '[[chain]]\nname = "down"\nscene = "3d"\nfrom = "a"\ntilts = [22, 21, 20]\n'
                              'until = "stopped"\n')
         live = root / "live"
         for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off"),
+                                  ("d", 25, "accelerating"), ("e", 23, "stopped"),
                                   ("down-01-t22.0", 22, "steady"), ("down-02-t21.0", 21, "stopped")):
             (live / name).mkdir(parents=True)
             meta = {"status": "finished", "dimension": 3, "summary": {"flow_state": state, "steps": 1000},
@@ -857,8 +879,8 @@ def test_status_brackets_from_verdicts():
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             assert study_state.status(args) == 0
-        assert "3D from the finished loose starts' verdicts: theta_r in (?, 24], theta_max in (24, 26]" in \
-            out.getvalue(), out.getvalue()
+        assert ("3D from the finished loose starts' verdicts: theta_r in (?, 24]; with the raised flows', "
+                "theta_max in (24, 25]") in out.getvalue(), out.getvalue()
         assert "3D theta_r by lowering a (down, the paper's definition): (21, 22]" in out.getvalue(), out.getvalue()
 
 
