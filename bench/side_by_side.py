@@ -48,8 +48,8 @@ program runs at its own best skin): LAMMPS_BEST[scene, law], the fastest of newt
 0.1/0.2/0.3 at 2 MPI processes by --lammps-sweep (bench/README.md gives the measurement); in.hooke
 itself has newton off and skin 0.1. --newton and --lammps-skin set every scene's. The skin is a
 parameter of the neighbour list, not of the physics: --lammps-skin sets LAMMPS's, --our-skin ours
-(in.hooke's 0.1 by default), --skin both. Every contact is found at any skin, so the checks apply
-unchanged. The throughput table names each side's configuration.
+(in.hooke's 0.1 by default), --skin both (refused under --sweep-first). Every contact is found at
+any skin, so the checks apply unchanged. The throughput table names each side's configuration.
 
 --lammps-sweep times LAMMPS alone in each of newton on/off x the skins of --sweep-skins, in
 --repeat rounds whose order rotates, and prints the median loop time of each (no checks).
@@ -499,6 +499,14 @@ def configurations(results, key):
     return "; ".join(f"{r['label']}: {r[key]}" for r in results)
 
 
+def ke_relative(r, steps):
+    """|KE_ours - KE_LAMMPS| / KE_LAMMPS after `steps` steps (nan without both thermo rows)."""
+    if steps not in r["lammps_thermo"] or steps not in r["our_thermo"]:
+        return float("nan")
+    ke_l, ke_o = r["lammps_thermo"][steps][0], r["our_thermo"][steps][0]
+    return abs(ke_o - ke_l) / abs(ke_l)
+
+
 def results_json(args, results):
     cases = {}
     for r in results:
@@ -514,7 +522,8 @@ def results_json(args, results):
                              "our_configuration": r["our_configuration"],
                              "lammps_newton": r["lammps_newton"], "lammps_skin": r["lammps_skin"],
                              "our_skin": r["our_skin"],
-                             "checks": {k: r[k]["global"] for k in ("force0", "force1", "torque1")}}
+                             "checks": {**{k: r[k]["global"] for k in ("force0", "force1", "torque1")},
+                                        "ke_rel": ke_relative(r, args.steps)}}
     # "laws" holds every case, keyed by its label ("hooke" for data.chute, "paper3d hertz", ...).
     return {"lammps_version": args.lmp_version, "np": args.np, "threads": args.threads, "frame": args.frame,
             "configuration": {"lammps": configurations(results, "lammps_configuration"),
@@ -604,7 +613,7 @@ def report(args, results):
             ok = False
             continue
         (ke_l, rot_l), (ke_o, rot_o) = r["lammps_thermo"][steps], r["our_thermo"][steps]
-        ke_rel = abs(ke_o - ke_l) / abs(ke_l)
+        ke_rel = ke_relative(r, steps)
         rot_rel = abs(rot_o - rot_l) / abs(rot_l) if rot_l else float("nan")
         passed = ke_rel <= args.ke_tol
         ok &= passed
@@ -719,8 +728,8 @@ def main():
     if any(x != "chute" for x in scenes) and not os.access(args.chute, os.X_OK):
         parser.error(f"{args.chute} is not built (the paper's scenes are exported by it): "
                      f"cmake --build {REPO}/build --target chute, or pass --chute")
-    if not all(x > 0.0 for x in args.sweep_skins):
-        parser.error(f"--sweep-skins must be positive (got {', '.join(f'{x:g}' for x in args.sweep_skins)})")
+    if not args.sweep_skins or not all(x > 0.0 for x in args.sweep_skins):
+        parser.error(f"--sweep-skins: one or more positive skins (got {args.sweep_skins or 'none'})")
     if args.sweep_first and (args.newton or lammps_skin_given or args.lammps_sweep):
         parser.error("--sweep-first chooses LAMMPS's newton and skin itself: drop --newton, --lammps-skin, --lammps-sweep")
     if "chute" in scenes and not os.path.isfile(args.data):

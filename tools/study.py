@@ -353,7 +353,8 @@ def tilt_fits(by_dim, theta_r: dict, series: str, no_theta_r: str, marks=None) -
     from scipy.stats import chi2 as chi2_distribution
     fits = []
     for dim, analyses in sorted(by_dim.items()):
-        pts = sorted((a.run.tilt, a.phi, (marks or {}).get(id(a), "")) for a in analyses if math.isfinite(a.phi.value))
+        pts = sorted(((a.run.tilt, a.phi, (marks or {}).get(id(a), "")) for a in analyses
+                      if math.isfinite(a.phi.value)), key=lambda p: (p[0], p[2]))
         tilts, phi, err = [t for t, _, _ in pts], [m.value for _, m, _ in pts], [m.error for _, m, _ in pts]
         listed = ", ".join(f"{t:g}{mark}" for t, _, mark in pts)
         tr = theta_r.get(dim)
@@ -581,7 +582,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
     md += ["## Fits of bulk phi against tilt", "",
            "vertex: phi_max - c (theta - theta_r)^2, all three fitted (Eq. 9); line: phi_max - c (theta - theta_r) "
            "at the theta_r given (Eq. 10), its error carried into phi_max.", "",
-           "| dimension | runs | tilts (L: lowered) | form | phi_max | c | theta_r | chi2/dof | note |",
+           "| dimension | runs | tilts (L: lowered, R: raised) | form | phi_max | c | theta_r | chi2/dof | note |",
            "|---|---|---|---|---|---|---|---|---|"]
     for f in fits:
         given = " (given)" if f.fit is not None and "theta_r" in f.fit.fixed else ""
@@ -662,7 +663,7 @@ def paper_definitions(runs, brackets, chains) -> list:
     rows = []
     for dim, (states, repose, largest) in sorted(brackets.items()):
         rows.append((f"{dim}D", "theta_r, loose start: (highest stopped, lowest not stopping]",
-                     ", ".join(f"{t:g}" for t, _ in states), repose.text()))
+                     ", ".join(f"{t:g}" for t, state in states if not state.endswith("(raised)")), repose.text()))
     by_name = {r.directory.name: r for r in runs}
     for chain, steps in chains:
         bracket, chain_notes = ca.bracket_lowering([(r.tilt, r.flow_state) for r in steps])
@@ -689,10 +690,11 @@ def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
         pairs = [(r.tilt, r.flow_state) for r in main if r.dimension == dim]
         up = [(r.tilt, r.flow_state) for r in raised if r.dimension == dim]
         repose, _, bracket_notes = ca.bracket_angles(pairs)
-        largest = ca.bracket_angles(pairs + up)[1]
+        _, largest, with_raised = ca.bracket_angles(pairs + up)
         brackets[dim] = (pairs + [(t, f"{state} (raised)") for t, state in up], repose, largest)
         theta_r[dim] = repose.estimate()
         notes += [f"{dim}D: {n}" for n in bracket_notes]
+        notes += [f"{dim}D, with the raised flows: {n}" for n in with_raised if n not in bracket_notes]
     return brackets, theta_r
 
 
@@ -821,7 +823,12 @@ def figures(args) -> int:
     runs = [r for r in runs_all if r.status == "finished"]
     main = main_series(runs)
     raised_names = {u.name for u in study_state.raised_runs(read_plan(Path(args.plan)))} if args.plan else set()
-    raised_runs = [r for r in runs if r.directory.name in raised_names]
+    main_names = {r.directory.name for r in main}
+    raised_runs = [r for r in runs if r.directory.name in raised_names - main_names
+                   and r.config.get("scene", {}).get("start") == "checkpoint"]
+    notes += [f"{n}: planned as raised from a flow, run from a loose start: a loose start here"
+              for n in sorted(raised_names & main_names)]
+    raised_names = {r.directory.name for r in raised_runs}
     brackets, theta_r = tilt_brackets(runs, main, raised_runs, notes)
     given = parse_measured(args.theta_r3d)
     if given is not None:
@@ -866,8 +873,8 @@ def figures(args) -> int:
     flowing = {dim: by_dim.get(dim, []) + lowered.get(dim, []) + raised.get(dim, []) for dim in set(lowered) | set(raised)}
     fits = (tilt_fits(by_dim, theta_r, SERIES_LOOSE, "no theta_r: give --theta-r3d, or bracket it with stopped "
                       "and flowing loose starts")
-            + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING, "no theta_r by lowering: no chain has stopped",
-                        marks))
+            + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING, "no theta_r by lowering: no chain of this "
+                        "dimension has flowed and then stopped", marks))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figure_profiles(by_dim, out)

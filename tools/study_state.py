@@ -126,7 +126,7 @@ def raised_runs(plan: Plan) -> list:
     phi(theta) fits, the theta_max bracket), not to the loose-start theta_r bracket."""
     units = {u.name: u for u in plan.units()}
     return [u for u in units.values() if u.role == "run" and u.source in units and not u.sets
-            and u.tilt > units[u.source].tilt]
+            and not units[u.source].sets and u.tilt > units[u.source].tilt]
 
 
 def chain_units(c: Chain) -> list:
@@ -723,7 +723,7 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
     raised_verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
                        if s.unit.scene == scene and s.unit.name in raised and s.status == "finished"]
     if verdicts or raised_verdicts:
-        repose = ca.bracket_angles(verdicts)[0]
+        repose = ca.bracket_angles(verdicts)[0]  # raised flows are no loose starts
         largest = ca.bracket_angles(verdicts + raised_verdicts)[1]
         print(f"{scene.upper()} from the finished loose starts' verdicts: theta_r in {repose.text()}; with the "
               f"raised flows', theta_max in {largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")

@@ -594,20 +594,26 @@ def test_lowered_flows_join_the_tilt_fit_at_theta_r_by_lowering():
 
 
 def test_raised_flows_bound_theta_max_not_theta_r():
-    # Loose starts flow steadily at 22 and 24; a flow raised to 26 accelerates and one raised to
-    # 25 is steady: theta_max in (25, 26]. theta_r from the loose starts alone: (?, 22] (the
-    # raised flows, above it anyway, are no loose starts).
+    # Loose starts stop at 18 and flow steadily at 24; flows raised from a flow are steady at 20
+    # and accelerate at 26: theta_max in (24, 26], theta_r from the loose starts alone (18, 24]
+    # (counting the raised flow at 20 would make it (18, 20]).
     def run(name, tilt, state):
         return ca.Run(Path(name), "finished", 3, tilt, {}, {"flow_state": state}, None)
-    main = [run("3d-22", 22.0, "steady"), run("3d-24", 24.0, "steady")]
-    raised = [run("3d-26", 26.0, "accelerating"), run("3d-25", 25.0, "steady")]
-    notes = []
-    brackets, theta_r = study.tilt_brackets(main + raised, main, raised, notes)
+    main = [run("3d-18", 18.0, "stopped"), run("3d-24", 24.0, "steady")]
+    raised = [run("3d-26", 26.0, "accelerating"), run("3d-20r", 20.0, "steady")]
+    brackets, theta_r = study.tilt_brackets(main + raised, main, raised, [])
     states, repose, largest = brackets[3]
-    assert (repose.text(), largest.text()) == ("(?, 22]", "(25, 26]"), (repose, largest)
-    assert (26.0, "accelerating (raised)") in states and not math.isfinite(theta_r[3].value), (states, theta_r)
+    assert (repose.text(), largest.text()) == ("(18, 24]", "(24, 26]"), (repose, largest)
+    assert (26.0, "accelerating (raised)") in states and theta_r[3] == ca.Measured(21.0, 3.0), (states, theta_r)
     without = study.tilt_brackets(main, main, [], [])[0][3][2]
     assert without.text() == "(24, ?]", without
+    # Two points at one tilt (a loose start and a lowered flow at 20) sort by their marks.
+    from types import SimpleNamespace
+    twins = [SimpleNamespace(run=run(f"r{k}", 20.0 + (k > 1), "steady"), phi=ca.Measured(0.59 - 0.001 * k, 1e-4))
+             for k in range(4)]
+    fits = study.tilt_fits({3: twins}, {3: ca.Measured(18.0, 0.5)}, study.SERIES_FLOWING, "none",
+                           {id(twins[1]): "L"})
+    assert fits[0].points == "20, 20L, 21, 21", fits[0]
 
 
 def test_the_scheduler_session_yields_the_cores():
@@ -851,7 +857,8 @@ def test_status_brackets_from_verdicts():
     # The status table's brackets: a finished run the driver judged lifted_off is above theta_max,
     # as an accelerating one is; a robustness run (extra sets) decides nothing; a flow raised from
     # "a" to 25 that accelerates brings theta_max down to (24, 25], one lowered to 23 that stops
-    # decides nothing (it is no loose start); a chain lowered from "a" that flows at 22 and stops at
+    # decides nothing (it is no loose start), nor does a flow raised from "f" (stopped at 18) to 20
+    # for theta_r: (18, 24], not (18, 20]; a chain lowered from "a" that flows at 22 and stops at
     # 21 puts theta_r by lowering in (21, 22].
     import argparse
     import contextlib
@@ -865,11 +872,14 @@ def test_status_brackets_from_verdicts():
                              '[[run]]\nname = "c"\nscene = "3d"\ntilt = 25\nsets = ["scene.seed=2"]\n\n'
                              '[[run]]\nname = "d"\nscene = "3d"\ntilt = 25\nfrom = "a"\n\n'
                              '[[run]]\nname = "e"\nscene = "3d"\ntilt = 23\nfrom = "a"\n\n'
+                             '[[run]]\nname = "f"\nscene = "3d"\ntilt = 18\n\n'
+                             '[[run]]\nname = "g"\nscene = "3d"\ntilt = 20\nfrom = "f"\n\n'
                              '[[chain]]\nname = "down"\nscene = "3d"\nfrom = "a"\ntilts = [22, 21, 20]\n'
                              'until = "stopped"\n')
         live = root / "live"
         for name, tilt, state in (("a", 24, "steady"), ("b", 26, "lifted_off"), ("c", 25, "lifted_off"),
-                                  ("d", 25, "accelerating"), ("e", 23, "stopped"),
+                                  ("d", 25, "accelerating"), ("e", 23, "stopped"), ("f", 18, "stopped"),
+                                  ("g", 20, "steady"),
                                   ("down-01-t22.0", 22, "steady"), ("down-02-t21.0", 21, "stopped")):
             (live / name).mkdir(parents=True)
             meta = {"status": "finished", "dimension": 3, "summary": {"flow_state": state, "steps": 1000},
@@ -879,7 +889,7 @@ def test_status_brackets_from_verdicts():
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             assert study_state.status(args) == 0
-        assert ("3D from the finished loose starts' verdicts: theta_r in (?, 24]; with the raised flows', "
+        assert ("3D from the finished loose starts' verdicts: theta_r in (18, 24]; with the raised flows', "
                 "theta_max in (24, 25]") in out.getvalue(), out.getvalue()
         assert "3D theta_r by lowering a (down, the paper's definition): (21, 22]" in out.getvalue(), out.getvalue()
 

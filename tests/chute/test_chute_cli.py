@@ -255,7 +255,7 @@ def bound_threads_keep_their_places(work):
                        "Atoms # sphere\n\n" + "\n".join(atoms) + "\n")
     programs = (("chute", [CHUTE, "run", *SMALL_3D, "--set", "run.threads=2", "--set", f"output.directory={work}/bound"]),
                 ("dem_lammps_run", [LAMMPS_RUN, "--data", str(lattice), "--steps", "10", "--frozen-type", "0"]))
-    for binding in ({"OMP_PROC_BIND": "true"}, {"OMP_PLACES": "cores"}):
+    for binding in ({"OMP_PROC_BIND": "true"}, {"OMP_PLACES": "threads"}):
         env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY", "OMP_PLACES",
                                                                 "OMP_PROC_BIND", "GOMP_CPU_AFFINITY")}
         env.update(binding, OMP_NUM_THREADS="2", OMP_DISPLAY_AFFINITY="true", OMP_DISPLAY_ENV="verbose",

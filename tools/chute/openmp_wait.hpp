@@ -54,9 +54,16 @@ inline bool widen_to_all_places() {
 inline void bound_openmp_spinning(char** argv) {
 #if defined(_OPENMP) && defined(__GNUC__) && !defined(__clang__)
   if (std::getenv("OMP_WAIT_POLICY") != nullptr || std::getenv("GOMP_SPINCOUNT") != nullptr) return;
-  if (!widen_to_all_places()) return;  // a re-executed program would keep the first place alone
-  if (::setenv("GOMP_SPINCOUNT", k_bounded_spin_count, 1) != 0) return;
-  ::execv("/proc/self/exe", argv);
+  cpu_set_t bound;
+  const bool have_bound = ::sched_getaffinity(0, sizeof bound, &bound) == 0;
+  if (!have_bound || !widen_to_all_places()) {  // a re-executed program would keep the first place alone
+    std::fprintf(stderr, "%s: warning: cannot widen the affinity mask to every OpenMP place; threads spin as "
+                 "libgomp's default\n", argv[0]);
+    return;
+  }
+  if (::setenv("GOMP_SPINCOUNT", k_bounded_spin_count, 1) == 0) ::execv("/proc/self/exe", argv);
+  ::sched_setaffinity(0, sizeof bound, &bound);  // this thread's place again, as libgomp bound it
+  ::unsetenv("GOMP_SPINCOUNT");
   std::fprintf(stderr, "%s: warning: cannot re-execute with GOMP_SPINCOUNT=%s (%s); threads spin as libgomp's default\n",
                argv[0], k_bounded_spin_count, std::strerror(errno));
 #else
