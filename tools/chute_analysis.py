@@ -1024,6 +1024,16 @@ def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
     return read_timeseries(path)
 
 
+def bracket_tilt_series(loose: Sequence[tuple[float, str]],
+                        raised: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracket, list[str]]:
+    """theta_r and theta_max (bracket_angles) from the loose starts' (tilt, flow state) and the
+    flows raised from a flow: those bound theta_max but not theta_r (a flow kept going from above
+    says nothing of where one from rest stops). The notes of both, each once."""
+    repose, _, notes = bracket_angles(loose)
+    _, largest, with_raised = bracket_angles(list(loose) + list(raised))
+    return repose, largest, notes + [n for n in with_raised if n not in notes]
+
+
 def bracket_lowering(steps: Sequence[tuple[float, str]]) -> tuple[Bracket, list[str]]:
     """theta_r by the paper's definition: the tilt of a flowing state lowered step by step until it
     stops. `steps` are (tilt, flow state) in the order run. theta_r is in (the tilt where the flow

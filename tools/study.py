@@ -645,11 +645,11 @@ def main_series(runs) -> list:
     return [r for r in candidates if size(r) == best[r.dimension][0]]
 
 
-def lowering_chains(plan_path, runs) -> list:
-    """Each chain of the plan with its finished lowering steps in the order run: (chain, [Run])."""
-    if not plan_path:
+def lowering_chains(plan, runs) -> list:
+    """Each chain of the plan (None: no plan) with its finished lowering steps in the order run:
+    (chain, [Run])."""
+    if plan is None:
         return []
-    plan = read_plan(Path(plan_path))
     by_name = {r.directory.name: r for r in runs}
     return [(item, [by_name[u.name] for u in chain_units(item) if u.role == "lower" and u.name in by_name
                     and by_name[u.name].status == "finished"])
@@ -682,6 +682,17 @@ def paper_definitions(runs, brackets, chains) -> list:
     return rows
 
 
+def raised_flow_runs(plan, runs, main, notes) -> list:
+    """The finished runs the plan (None: no plan) raises from a flow (study_state.raised_runs) that
+    did start from a checkpoint; one run from a loose start instead stays a loose start, noted."""
+    planned = {u.name for u in study_state.raised_runs(plan)} if plan is not None else set()
+    loose = {r.directory.name for r in main}
+    notes += [f"{n}: planned as raised from a flow, run from a loose start: a loose start here"
+              for n in sorted(planned & loose)]
+    return [r for r in runs if r.directory.name in planned - loose
+            and r.config.get("scene", {}).get("start") == "checkpoint"]
+
+
 def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
     """Per dimension: (its tilts and flow states, theta_r bracketed by the loose starts, theta_max
     by the loose starts and the raised flows), and theta_r's estimate from that bracket."""
@@ -689,12 +700,10 @@ def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
     for dim in sorted({r.dimension for r in runs}):
         pairs = [(r.tilt, r.flow_state) for r in main if r.dimension == dim]
         up = [(r.tilt, r.flow_state) for r in raised if r.dimension == dim]
-        repose, _, bracket_notes = ca.bracket_angles(pairs)
-        _, largest, with_raised = ca.bracket_angles(pairs + up)
+        repose, largest, bracket_notes = ca.bracket_tilt_series(pairs, up)
         brackets[dim] = (pairs + [(t, f"{state} (raised)") for t, state in up], repose, largest)
         theta_r[dim] = repose.estimate()
         notes += [f"{dim}D: {n}" for n in bracket_notes]
-        notes += [f"{dim}D, with the raised flows: {n}" for n in with_raised if n not in bracket_notes]
     return brackets, theta_r
 
 
@@ -822,13 +831,8 @@ def figures(args) -> int:
     runs_all = load_runs(roots, notes)
     runs = [r for r in runs_all if r.status == "finished"]
     main = main_series(runs)
-    raised_names = {u.name for u in study_state.raised_runs(read_plan(Path(args.plan)))} if args.plan else set()
-    main_names = {r.directory.name for r in main}
-    raised_runs = [r for r in runs if r.directory.name in raised_names - main_names
-                   and r.config.get("scene", {}).get("start") == "checkpoint"]
-    notes += [f"{n}: planned as raised from a flow, run from a loose start: a loose start here"
-              for n in sorted(raised_names & main_names)]
-    raised_names = {r.directory.name for r in raised_runs}
+    plan = read_plan(Path(args.plan)) if args.plan else None
+    raised_runs = raised_flow_runs(plan, runs, main, notes)
     brackets, theta_r = tilt_brackets(runs, main, raised_runs, notes)
     given = parse_measured(args.theta_r3d)
     if given is not None:
@@ -852,11 +856,12 @@ def figures(args) -> int:
         if id(a.run) in main_ids:
             by_dim.setdefault(a.run.dimension, []).append(a)
     others = [a for a in analyses if id(a.run) not in main_ids]
-    chains = lowering_chains(args.plan, runs_all)
+    chains = lowering_chains(plan, runs_all)
     lowered, theta_r_lowered = lowered_flows(chains, others)
+    raised_ids = {id(r) for r in raised_runs}
     raised = {}
     for a in others:
-        if a.run.directory.name in raised_names:
+        if id(a.run) in raised_ids:
             raised.setdefault(a.run.dimension, []).append(a)
     marks = {id(a): "L" for flows in lowered.values() for a in flows}
     marks.update({id(a): "R" for flows in raised.values() for a in flows})

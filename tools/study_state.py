@@ -723,8 +723,7 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
     raised_verdicts = [(s.unit.tilt, s.flow_state) for s in states.values()
                        if s.unit.scene == scene and s.unit.name in raised and s.status == "finished"]
     if verdicts or raised_verdicts:
-        repose = ca.bracket_angles(verdicts)[0]  # raised flows are no loose starts
-        largest = ca.bracket_angles(verdicts + raised_verdicts)[1]
+        repose, largest, _ = ca.bracket_tilt_series(verdicts, raised_verdicts)
         print(f"{scene.upper()} from the finished loose starts' verdicts: theta_r in {repose.text()}; with the "
               f"raised flows', theta_max in {largest.text()} (above it: {' or '.join(ca.ABOVE_THETA_MAX)})")
     for chain in (c for c in plan.order if isinstance(c, Chain) and c.scene == scene):
