@@ -532,25 +532,18 @@ def results_json(args, results):
             "host": host_context(), "laws": cases}
 
 
-def lammps_sweep(args, cases):
-    """LAMMPS alone, newton on/off x each skin, rounds in rotating order; prints the median loop
-    seconds and returns the fastest (newton, skin) of each case's label and every run's seconds."""
-    configs = [(newton, skin) for newton in ("on", "off") for skin in args.sweep_skins]
+def sweep(args, cases, configs, time_one, name, title):
+    """Each case at each of `configs`, --repeat rounds whose order rotates; `time_one(case, config,
+    k)` runs one and returns its loop seconds, `name(config)` labels a config. Prints the median
+    seconds under `title` (every run in brackets, the fastest of each case starred); returns the
+    fastest config of each case's label and every run's seconds keyed "name label"."""
     seconds = {(c, case.label): [] for c in configs for case in cases}
     for k in range(args.repeat):
         for c in configs[k % len(configs):] + configs[:k % len(configs)]:
             for case in cases:
-                case.newton, case.lammps_skin = c
-                tag = case.label.replace(" ", ".")
-                name = case.write_input(f"in.sweep.{tag}")
-                log = os.path.join(case.directory, f"log.sweep.{tag}.{k}")
-                out, _foreign = run(lammps_cmd(args, case, name, args.steps), case.directory, {"OMP_NUM_THREADS": "1"}, log)
-                _thermo, (loop, _steps, _atoms) = parse_lammps(out, log)
-                seconds[(c, case.label)].append(loop)
+                seconds[(c, case.label)].append(time_one(case, c, k))
         print(f"round {k + 1}/{args.repeat} done (load average {os.getloadavg()[0]:.2f})", flush=True)
-    processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
-    print(f"\n{args.lmp_version}, {processes}, {args.steps} steps, median of {args.repeat} rounds "
-          f"(seconds; every run in brackets)")
+    print(f"\n{title}, {args.steps} steps, median of {args.repeat} rounds (seconds; every run in brackets)")
     labels = [case.label for case in cases]
     best = {label: min(configs, key=lambda c: statistics.median(seconds[(c, label)])) for label in labels}
     for c in configs:
@@ -559,37 +552,39 @@ def lammps_sweep(args, cases):
             ts = seconds[(c, label)]
             mark = " *" if best[label] == c else ""
             cells.append(f"{label} {statistics.median(ts):7.3f}{mark} [{', '.join(f'{t:.2f}' for t in ts)}]")
-        print(f"  newton {c[0]:3s} skin {c[1]:<5g} " + "   ".join(cells))
+        print(f"  {name(c)} " + "   ".join(cells))
     print("  * the fastest of each scene and law")
-    runs = {f"newton {c[0]} skin {c[1]:g} {label}": seconds[(c, label)] for c in configs for label in labels}
-    return best, runs
+    return best, {f"{' '.join(name(c).split())} {label}": seconds[(c, label)] for c in configs for label in labels}
+
+
+def lammps_sweep(args, cases):
+    """LAMMPS alone, newton on/off x each skin of --sweep-skins: the fastest (newton, skin) of each
+    case's label and every run's seconds (sweep)."""
+    def time_one(case, config, k):
+        case.newton, case.lammps_skin = config
+        tag = case.label.replace(" ", ".")
+        name = case.write_input(f"in.sweep.{tag}")
+        log = os.path.join(case.directory, f"log.sweep.{tag}.{k}")
+        out, _foreign = run(lammps_cmd(args, case, name, args.steps), case.directory, {"OMP_NUM_THREADS": "1"}, log)
+        return parse_lammps(out, log)[1][0]
+    processes = f"{args.np} MPI processes" if args.np > 0 else "1 process (no mpirun)"
+    configs = [(newton, skin) for newton in ("on", "off") for skin in args.sweep_skins]
+    return sweep(args, cases, configs, time_one, lambda c: f"newton {c[0]:3s} skin {c[1]:<5g}",
+                 f"{args.lmp_version}, {processes}")
 
 
 def our_sweep(args, cases):
-    """Ours alone at each skin of --sweep-skins, rounds in rotating order, as lammps_sweep times
-    LAMMPS: the skin is a parameter of both neighbour lists, so each program runs at its own
-    best. Prints the median loop seconds; returns the fastest skin of each case's label."""
-    skins = list(args.sweep_skins)
-    seconds = {(skin, case.label): [] for skin in skins for case in cases}
-    for k in range(args.repeat):
-        for skin in skins[k % len(skins):] + skins[:k % len(skins)]:
-            for case in cases:
-                case.our_skin = skin
-                tag = case.label.replace(" ", ".")
-                log = os.path.join(case.directory, f"log.sweep.ours.{tag}.{k}")
-                out, _foreign = run(ours_cmd(args, case, args.steps), case.directory,
-                                    {"OMP_NUM_THREADS": str(args.threads)}, log)
-                _thermo, (loop, _steps, _atoms) = parse_ours(out, log)
-                seconds[(skin, case.label)].append(loop)
-    labels = [case.label for case in cases]
-    best = {label: min(skins, key=lambda skin: statistics.median(seconds[(skin, label)])) for label in labels}
-    print(f"\nours, {args.threads} OpenMP threads, {args.steps} steps, median of {args.repeat} rounds (seconds)")
-    for skin in skins:
-        cells = [f"{label} {statistics.median(seconds[(skin, label)]):7.3f}{' *' if best[label] == skin else ''}"
-                 for label in labels]
-        print(f"  skin {skin:<5g} " + "   ".join(cells))
-    print("  * the fastest of each scene and law")
-    return best, {f"skin {skin:g} {label}": seconds[(skin, label)] for skin in skins for label in labels}
+    """Ours alone at each skin of --sweep-skins, as lammps_sweep times LAMMPS: the skin is a
+    parameter of both neighbour lists, so each program runs at its own best. The fastest skin of
+    each case's label and every run's seconds (sweep)."""
+    def time_one(case, skin, k):
+        case.our_skin = skin
+        log = os.path.join(case.directory, f"log.sweep.ours.{case.label.replace(' ', '.')}.{k}")
+        out, _foreign = run(ours_cmd(args, case, args.steps), case.directory, {"OMP_NUM_THREADS": str(args.threads)},
+                            log)
+        return parse_ours(out, log)[1][0]
+    return sweep(args, cases, list(args.sweep_skins), time_one, lambda skin: f"skin {skin:<5g}",
+                 f"ours, {args.threads} OpenMP threads")
 
 
 def report(args, results):
