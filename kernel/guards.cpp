@@ -1,5 +1,6 @@
 #include "kernel/guards.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <utility>
@@ -71,14 +72,18 @@ LargestOverlap largest_overlap(const ParticleColumns<Dim>& p, const ContactTable
       const ParticleIndex i = table.pair_i[c], j = table.pair_j[c];
       const Vec3 r = box.template separation<Dim>(p.pos_x[i], p.pos_y[i], p.pos_z[i], p.pos_x[j], p.pos_y[j], p.pos_z[j]);
       const double reach = p.radius[i] + p.radius[j];
-      const double fraction = (reach - std::sqrt(dot(r, r))) / reach;
-      if (fraction > best.fraction) best = {fraction, i, j};
+      const double depth = reach - std::sqrt(dot(r, r));
+      const double fraction = depth / reach;
+      if (fraction > best.fraction) best = {fraction, i, j, best.depth};
+      best.depth = std::max(best.depth, depth);
     }
     per_thread[t] = best;
   }
   LargestOverlap best;
-  for (const LargestOverlap& o : per_thread)
-    if (o.fraction > best.fraction) best = o;
+  for (const LargestOverlap& o : per_thread) {
+    if (o.fraction > best.fraction) best = {o.fraction, o.i, o.j, best.depth};
+    best.depth = std::max(best.depth, o.depth);
+  }
   return best;
 }
 

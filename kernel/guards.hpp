@@ -46,10 +46,12 @@ class SimulationFault : public std::runtime_error {
   FaultReport report_;
 };
 
-// Largest delta / (R_i + R_j) over the listed pairs, and the pair (by slot).
+// Largest delta / (R_i + R_j) over the listed pairs, and the pair (by slot); and the largest
+// delta itself (in length units), which in a polydisperse scene may belong to another pair.
 struct LargestOverlap {
   double fraction = 0.0;
   ParticleIndex i = 0, j = 0;
+  double depth = 0.0;
 };
 
 template <int Dim>

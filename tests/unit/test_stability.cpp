@@ -316,6 +316,23 @@ TEST_CASE("an overlap in the starting state: the report says no check had passed
   }
 }
 
+// Two overlaps whose largest relative one (the guard's measure) and largest absolute one (the
+// time series' max_overlap) are different pairs: each maximum must be taken on its own.
+TEST_CASE("the largest overlap: its fraction of the contact diameter and its depth, each the largest of its kind") {
+  ParticleColumns<3> p;
+  p.add(ParticleId{0}, 5.0, 5.0, 5.0, 2.0, 1.0);
+  p.add(ParticleId{1}, 6.9, 5.0, 5.0, 2.0, 1.0);    // depth 0.1, 0.05 of the contact diameter 2
+  p.add(ParticleId{2}, 5.0, 12.0, 5.0, 0.5, 1.0);
+  p.add(ParticleId{3}, 5.46, 12.0, 5.0, 0.5, 1.0);  // depth 0.04, 0.08 of the contact diameter 0.5
+  Simulation<3> sim(std::move(p), PeriodicBox(20.0, 20.0), settings_for(contact_preset("3d-linear"), 1e-4, k_vv));
+  const LargestOverlap o = sim.largest_overlap();
+  CHECK(o.fraction == doctest::Approx(0.08).epsilon(1e-12));
+  const auto& id = sim.particles().id;
+  CHECK(std::min(id[o.i].value, id[o.j].value) == 2);
+  CHECK(std::max(id[o.i].value, id[o.j].value) == 3);
+  CHECK(o.depth == doctest::Approx(0.1).epsilon(1e-12));
+}
+
 TEST_CASE("a NaN or Inf in the state stops the run naming the particle id and the step") {
   for (Integrator integrator : {k_vv, k_gear}) {
     for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {

@@ -443,14 +443,12 @@ template <int Dim>
 void ChuteRun<Dim>::sample(bool& end_now) {
   const auto& p = sim_->particles();
   const std::uint64_t step = sim_->steps_done();
-  max_overlap_ = 0.0;
-  visit_contact_law(config_.contact, [&](const auto& law) {
-    for_each_contact(p, sim_->box(), sim_->contacts(), law,
-                     [&](std::size_t, std::size_t, const ContactKinematics& k, const ContactResult&) {
-                       max_overlap_ = std::max(max_overlap_, k.radius_i + k.radius_j - std::sqrt(k.dist_sq));
-                     });
-    if (phase_ == RunPhase::averaging) averager_.sample(p, sim_->box(), sim_->contacts(), law);
-  });
+  // From positions alone: evaluating the law on every contact for it cost a few per cent of a
+  // 2D run.
+  max_overlap_ = sim_->largest_overlap().depth;
+  if (phase_ == RunPhase::averaging)
+    visit_contact_law(config_.contact,
+                      [&](const auto& law) { averager_.sample(p, sim_->box(), sim_->contacts(), law); });
   const KineticEnergy ke = kinetic_energy(p);
   double momentum_x = 0.0;
   for (std::size_t i = 0; i < p.size(); ++i) momentum_x += p.frozen[i] ? 0.0 : p.mass[i] * p.vel_x[i];
