@@ -798,7 +798,10 @@ def chute_command(plan: Plan, unit: Unit, source: str | None, live: Path, chute:
     # What the plan sets for every run, fresh or resumed (a resume accepts each of these).
     every_run = ["--set", f"run.threads={plan.threads}", "--set", f"run.flow_frame={str(plan.flow_frame).lower()}",
                  "--set", f"output.checkpoint_every={plan.checkpoint_every[unit.scene]}"]
-    if plan.max_speed and unit.scene in plan.max_speed:
+    # A run's own speed bound (its sets) is in its stored config after the start; the plan's
+    # would overwrite it at every resume.
+    own_speed = any(s.startswith("run.max_speed=") for s in unit.sets)
+    if plan.max_speed and unit.scene in plan.max_speed and not own_speed:
         every_run += ["--set", f"run.max_speed={plan.max_speed[unit.scene]!r}"]
     if (here / "checkpoint.bin").exists():
         return [chute, "resume", f"{rel}/checkpoint.bin"] + every_run

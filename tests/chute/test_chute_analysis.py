@@ -655,6 +655,13 @@ scene = "2d"
 tilt = 22
 sets = ["scene.seed=2"]
 
+[[run]]
+name = "deep"
+scene = "2d"
+tilt = 22
+from = "flat"
+sets = ["scene.stack=2", "run.max_speed=400"]
+
 [[chain]]
 name = "down"
 scene = "2d"
@@ -664,7 +671,7 @@ sets = ["run.max_steps=4000"]
 """)
         plan = study_state.read_plan(plan_path)
         units = plan.units()
-        assert [u.name for u in units] == ["flat", "down-01-t20.0"]
+        assert [u.name for u in units] == ["flat", "deep", "down-01-t20.0"]
         live = root / "live"
         first = study_state.chute_command(plan, units[0], None, live, "chute")
         assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
@@ -673,7 +680,7 @@ sets = ["run.max_steps=4000"]
         assert "run.flow_frame=true" in text
         # The plan's max_steps first, the run's own sets last (the driver takes the last value).
         assert text.index("run.max_steps=100000000") < text.index("scene.seed=2"), text
-        step = " ".join(study_state.chute_command(plan, units[1], "flat", live, "chute"))
+        step = " ".join(study_state.chute_command(plan, units[2], "flat", live, "chute"))
         assert 'scene.start="checkpoint"' in step and "flat/checkpoint.bin" in step, step
         assert step.index("run.max_steps=100000000") < step.index("run.max_steps=4000")
         (live / "flat").mkdir(parents=True)
@@ -682,6 +689,13 @@ sets = ["run.max_steps=4000"]
         assert resumed[1] == "resume" and "run.flow_frame=true" in resumed, resumed
         # The speed bound reaches fresh and resumed runs alike (a resume may change it).
         assert "run.max_speed=250.0" in first and "run.max_speed=250.0" in resumed
+        # A run with its own speed bound keeps it, fresh and resumed: the plan's is not added.
+        deep = study_state.chute_command(plan, units[1], "flat", live, "chute")
+        assert "run.max_speed=400" in deep and "run.max_speed=250.0" not in deep, deep
+        (live / "deep").mkdir(parents=True)
+        (live / "deep" / "checkpoint.bin").write_bytes(b"")
+        deep_resumed = study_state.chute_command(plan, units[1], None, live, "chute")
+        assert deep_resumed[1] == "resume" and "run.max_speed=250.0" not in deep_resumed, deep_resumed
         for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
                           "unique"),

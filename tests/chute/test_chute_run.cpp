@@ -4,6 +4,7 @@
 // naming the particle and the step; a lifted-off verdict reaches metadata.json.
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <fstream>
@@ -227,6 +228,75 @@ TEST_CASE("a run started from another run's checkpoint takes over its particles 
     CHECK(b.particles().pos_z[s] == z_of[b.particles().id[s].value]);
     CHECK(b.particles().vel_x[s] == vx_of[b.particles().id[s].value]);
   }
+  const RunSummary summary = second->run(no_stop);
+  CHECK(summary.steps == 50000);
+}
+
+// scene.stack = 3 from a flowing state: three copies of its mobile layer, each the one below
+// shifted up by the layer's height plus the gap and moving faster by the surface's speed, with
+// the contacts inside each copy carried over and none between the copies.
+TEST_CASE("a stacked start: copies of a flowing layer one above the other, each carrying its contacts") {
+  ScratchDirectory first_dir("first"), second_dir("second");
+  const std::atomic<bool> no_stop{false};
+  auto first = ChuteRun<2>::start(small_chute(first_dir.path(), {"run.steps=30000", "run.average_steps=0"}));
+  first->run(no_stop);
+  const std::string checkpoint = (first_dir / "checkpoint.bin").string();
+  const CheckpointContents<2> saved = read_checkpoint<2>(checkpoint);
+  auto second = ChuteRun<2>::start(small_chute(
+      second_dir.path(), {"scene.start=\"checkpoint\"", "scene.checkpoint=\"" + checkpoint + "\"", "scene.stack=3"}));
+  const ParticleColumns<2>& a = saved.particles;
+  const ParticleColumns<2>& b = second->simulation().particles();
+  std::size_t mobile = 0;
+  std::uint32_t max_id = 0;
+  double base_top = -1e300, top = -1e300;
+  std::vector<std::size_t> slot_of(a.size());
+  for (std::size_t s = 0; s < a.size(); ++s) {
+    max_id = std::max(max_id, a.id[s].value);
+    slot_of[a.id[s].value] = s;
+    if (a.frozen[s]) {
+      base_top = std::max(base_top, a.pos_z[s] + a.radius[s]);
+    } else {
+      ++mobile;
+      top = std::max(top, a.pos_z[s] + a.radius[s]);
+    }
+  }
+  REQUIRE(b.size() == a.size() + 2 * mobile);
+  const double rise = top - base_top + 0.5;
+  // The surface speed: the mean x velocity of the highest 5 % of the mobile particles.
+  std::vector<std::pair<double, double>> by_height;
+  for (std::size_t s = 0; s < a.size(); ++s)
+    if (!a.frozen[s]) by_height.push_back({a.pos_z[s], a.vel_x[s]});
+  std::sort(by_height.begin(), by_height.end(), [](auto& x, auto& y) { return x.first > y.first; });
+  const std::size_t highest = std::max<std::size_t>(1, static_cast<std::size_t>(0.05 * static_cast<double>(mobile)));
+  double u_top = 0.0;
+  for (std::size_t k = 0; k < highest; ++k) u_top += by_height[k].second;
+  u_top /= static_cast<double>(highest);
+  CHECK(u_top > 1.0);  // a flowing surface
+  std::vector<double> lowest(3, 1e300), highest_top(3, -1e300);
+  for (std::size_t s = 0; s < b.size(); ++s) {
+    const std::uint32_t copy = b.id[s].value / (max_id + 1), original = b.id[s].value % (max_id + 1);
+    REQUIRE(copy < 3);
+    const std::size_t o = slot_of[original];
+    CHECK(b.frozen[s] == a.frozen[o]);
+    if (b.frozen[s]) {
+      CHECK(copy == 0);
+      continue;
+    }
+    CHECK(b.pos_x[s] == a.pos_x[o]);
+    CHECK(b.pos_z[s] == doctest::Approx(a.pos_z[o] + copy * rise).epsilon(1e-14));
+    CHECK(b.vel_x[s] == doctest::Approx(a.vel_x[o] + copy * u_top).epsilon(1e-14));
+    CHECK(b.vel_z[s] == a.vel_z[o]);
+    CHECK(b.omega_y[s] == a.omega_y[o]);
+    lowest[copy] = std::min(lowest[copy], b.pos_z[s] - b.radius[s]);
+    highest_top[copy] = std::max(highest_top[copy], b.pos_z[s] + b.radius[s]);
+  }
+  CHECK(lowest[1] > highest_top[0]);  // no copy touches the one below
+  CHECK(lowest[2] > highest_top[1]);
+  std::size_t inside = 0;  // contacts among mobile particles: each copy keeps its own
+  for (const CarriedHistory& h : saved.resumed.history)
+    if (!a.frozen[slot_of[h.first.value]] && !a.frozen[slot_of[h.second.value]]) ++inside;
+  CHECK(inside > 0);
+  CHECK(second->simulation().contacts().touching_count() == saved.resumed.history.size() + 2 * inside);
   const RunSummary summary = second->run(no_stop);
   CHECK(summary.steps == 50000);
 }

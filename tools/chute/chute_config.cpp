@@ -267,6 +267,7 @@ const std::vector<KeyDeclaration>& declarations() {
     k.push_back(text_key("scene", "data_file", [](auto& c) -> auto& { return c.scene.data_file; }));
     k.push_back(count_key("scene", "frozen_type", [](auto& c) -> auto& { return c.scene.frozen_type; }, 1, 1000000));
     k.push_back(text_key("scene", "checkpoint", [](auto& c) -> auto& { return c.scene.checkpoint; }));
+    k.push_back(count_key("scene", "stack", [](auto& c) -> auto& { return c.scene.stack; }, 1, 64));
     // [contact]: the preset first, then any keys over it.
     KeyDeclaration preset = text_key("contact", "preset", [](auto& c) -> auto& { return c.contact_preset_name; });
     preset.read = [](TableReader& t, ChuteConfig& c) {
@@ -418,6 +419,7 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
   if (s.start != StartKind::data_file) note("data_file", "scene.start is not 'data-file'");
   if (s.start != StartKind::data_file) note("frozen_type", "scene.start is not 'data-file'");
   if (s.start != StartKind::checkpoint) note("checkpoint", "scene.start is not 'checkpoint'");
+  if (s.start != StartKind::checkpoint) note("stack", "scene.start is not 'checkpoint'");
   return unused;
 }
 

@@ -38,6 +38,7 @@ struct SceneConfig {
   std::string data_file;                   // start = data_file
   int frozen_type = 2;                     // start = data_file: the atom type that is the base
   std::string checkpoint;                  // start = checkpoint: the checkpoint file
+  int stack = 1;                           // start = checkpoint: copies of its mobile layer, stacked (stacked_layer.hpp)
 };
 
 enum class RunMode {

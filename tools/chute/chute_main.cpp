@@ -23,6 +23,7 @@
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_run.hpp"
 #include "tools/chute/chute_scenes.hpp"
+#include "tools/chute/stacked_layer.hpp"
 #include "tools/chute/lammps_export.hpp"
 #include "tools/chute/openmp_wait.hpp"
 
@@ -208,7 +209,7 @@ int main(int argc, char** argv) {
                      export_steps, export_lammps_law);
       } else if (c.scene.start == StartKind::checkpoint) {
         // A config that starts from another run's state exports that state, with the config's law.
-        const auto saved = read_checkpoint<Dim>(c.scene.checkpoint);
+        const auto saved = read_starting_state<Dim>(c.scene);
         export_state(saved.particles, saved.box, c, export_to, export_steps, export_lammps_law);
       } else {
         check_scene_memory(c.scene);

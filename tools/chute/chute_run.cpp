@@ -17,6 +17,7 @@
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
+#include "tools/chute/stacked_layer.hpp"
 #include "tools/chute/layer_packing.hpp"
 #include "tools/chute/progress_line.hpp"
 #include "tools/chute/run_outputs.hpp"
@@ -170,7 +171,7 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     // Another run's state as the start of a new one (a tilt sweep up and down, for hysteresis):
     // particles, velocities, spins and contact history carry over; the step count, the detector
     // and the averages start afresh, and the forces are recomputed for the new body force.
-    CheckpointContents<Dim> saved = read_checkpoint<Dim>(config.scene.checkpoint);
+    CheckpointContents<Dim> saved = read_starting_state<Dim>(config.scene);
     typename Simulation<Dim>::Resumed state;
     state.history = std::move(saved.resumed.history);
     RunDirectoryLock lock = claim_fresh_directory(dir);
@@ -179,7 +180,10 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
     run->lock_ = std::move(lock);
     run->scene_description_ = "the state of " + config.scene.checkpoint + " (its step " +
-                              std::to_string(saved.resumed.step) + ")";
+                              std::to_string(saved.resumed.step) + ")" +
+                              (config.scene.stack > 1 ? ", its mobile layer stacked " + std::to_string(config.scene.stack) +
+                                                            " times"
+                                                      : "");
     run->check_starting_state();
     return run;
   }

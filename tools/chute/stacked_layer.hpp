@@ -1,0 +1,104 @@
+// A deeper layer from a flowing one (scene.stack, with start = "checkpoint"): the state's mobile
+// particles placed `copies` times, each copy above the one below it. A deep layer started loose
+// spends most of its relaxation compacting and then dilating into flow (the paper's 2D cell at
+// 22 degrees: 5e7 steps); stacked copies of a steady flow start dense and moving.
+//
+// Copy k (0 = the original, on the base) is the original shifted up by k (H + gap), where H is
+// the height of the highest mobile particle's top above the base's top and gap = 0.5 d, so no
+// copy touches the one below it; it moves downslope faster by k u_top, where u_top is the mean
+// x velocity of the highest 5 % of the mobile particles: each copy's bottom starts at the speed
+// of the surface it lands on. Spins are copied. Contact history among a copy's mobile particles
+// is copied with it (u_t as it was); the copies' contacts with the base are not, and contacts
+// between copies begin afresh. Copy k's ids are the original's plus k (max id + 1).
+#pragma once
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <unordered_set>
+#include <vector>
+
+#include "kernel/contact_table.hpp"
+#include "soa/particle_columns.hpp"
+#include "tools/chute/checkpoint.hpp"
+#include "tools/chute/chute_config.hpp"
+#include "tools/chute/layer_packing.hpp"
+
+namespace dem {
+
+inline constexpr double k_stack_gap = 0.5;               // d, between a copy's lowest bottom and the top below
+inline constexpr double k_stack_surface_fraction = 0.05;  // of the mobile particles: u_top's sample
+
+// The mean x velocity of the highest k_stack_surface_fraction of the mobile particles (by centre).
+template <int Dim>
+double surface_velocity_x(const ParticleColumns<Dim>& p) {
+  std::vector<std::size_t> mobile;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (!p.frozen[i]) mobile.push_back(i);
+  if (mobile.empty()) return 0.0;
+  const std::size_t top = std::max<std::size_t>(1, static_cast<std::size_t>(k_stack_surface_fraction * static_cast<double>(mobile.size())));
+  std::nth_element(mobile.begin(), mobile.begin() + static_cast<std::ptrdiff_t>(top - 1), mobile.end(),
+                   [&](std::size_t a, std::size_t b) { return p.pos_z[a] > p.pos_z[b]; });
+  double sum = 0.0;
+  for (std::size_t k = 0; k < top; ++k) sum += p.vel_x[mobile[k]];
+  return sum / static_cast<double>(top);
+}
+
+template <int Dim>
+void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, int copies) {
+  if (copies < 1) throw std::invalid_argument("scene.stack must be at least 1, got " + std::to_string(copies));
+  if (copies == 1) return;
+  const double base_top = frozen_base_top(p);
+  if (base_top == std::numeric_limits<double>::lowest())
+    throw std::invalid_argument("scene.stack: the checkpoint has no frozen base to stack on");
+  const std::size_t n = p.size();
+  double top = base_top;
+  std::uint64_t max_id = 0;
+  std::unordered_set<std::uint64_t> mobile_ids;
+  for (std::size_t i = 0; i < n; ++i) {
+    max_id = std::max<std::uint64_t>(max_id, p.id[i].value);
+    if (p.frozen[i]) continue;
+    top = std::max(top, p.pos_z[i] + p.radius[i]);
+    mobile_ids.insert(p.id[i].value);
+  }
+  if (mobile_ids.empty()) throw std::invalid_argument("scene.stack: the checkpoint has no mobile particles");
+  const std::uint64_t id_step = max_id + 1;
+  if (static_cast<double>(id_step) * copies > static_cast<double>(std::numeric_limits<decltype(ParticleId::value)>::max()))
+    throw std::invalid_argument("scene.stack: " + std::to_string(copies) + " copies would run out of particle ids");
+  const double rise = top - base_top + k_stack_gap;
+  const double u_top = surface_velocity_x(p);
+  const std::size_t original_history = history.size();
+  for (int k = 1; k < copies; ++k) {
+    for (std::size_t i = 0; i < n; ++i) {
+      if (p.frozen[i]) continue;
+      p.for_each_column([](auto& column) { column.emplace_back(); });
+      const std::size_t c = p.size() - 1;
+      p.for_each_column([&](auto& column) { column[c] = column[i]; });
+      p.id[c].value = static_cast<decltype(ParticleId::value)>(p.id[i].value + k * id_step);
+      p.pos_z[c] += k * rise;
+      p.vel_x[c] += k * u_top;
+    }
+    for (std::size_t h = 0; h < original_history; ++h) {
+      const CarriedHistory& e = history[h];
+      if (!mobile_ids.count(e.first.value) || !mobile_ids.count(e.second.value)) continue;
+      CarriedHistory copy = e;
+      copy.first.value = static_cast<decltype(ParticleId::value)>(e.first.value + k * id_step);
+      copy.second.value = static_cast<decltype(ParticleId::value)>(e.second.value + k * id_step);
+      history.push_back(copy);
+    }
+  }
+}
+
+// The state a start = "checkpoint" run (and its export) begins from: the checkpoint's, its mobile
+// layer stacked scene.stack times.
+template <int Dim>
+CheckpointContents<Dim> read_starting_state(const SceneConfig& scene) {
+  CheckpointContents<Dim> saved = read_checkpoint<Dim>(scene.checkpoint);
+  stack_layer(saved.particles, saved.resumed.history, scene.stack);
+  return saved;
+}
+
+}  // namespace dem
