@@ -219,7 +219,7 @@ double gear_sweep_in(ParticleColumns<Dim>& p, GearColumns& q, IndexRange range, 
       const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
       max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
     }
-    if constexpr (k_reset) reset_to_body_force(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
+    if constexpr (k_reset) reset_to_body_force<Dim>(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
   }
   return max_disp_sq;
 }

@@ -122,7 +122,7 @@ double velocity_verlet_between_steps_in(ParticleColumns<Dim>& p, IndexRange rang
     }
     const double disp_sq = displacement_sq<Dim, InFlowFrame>(flow, i, x[i], y[i], z[i], rx[i], ry[i], rz[i]);
     max_disp_sq = max_disp_sq > disp_sq ? max_disp_sq : disp_sq;
-    reset_to_body_force(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
+    reset_to_body_force<Dim>(fx, fy, fz, tx, ty, tz, i, inv_m[i], mass[i], body);
   }
   return max_disp_sq;
 }

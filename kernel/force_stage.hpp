@@ -131,7 +131,7 @@ void compute_contact_forces(ParticleColumns<Dim>& p, const PeriodicBox& box, Con
     if (reset_forces) {
       const IndexRange own = accumulation.owned();
       for (std::size_t i = own.begin; i < own.end; ++i)
-        reset_to_body_force(p.force_x.data(), p.force_y.data(), p.force_z.data(), p.torque_x.data(),
+        reset_to_body_force<Dim>(p.force_x.data(), p.force_y.data(), p.force_z.data(), p.torque_x.data(),
                             p.torque_y.data(), p.torque_z.data(), i, p.inv_mass[i], p.mass[i], body);
 #pragma omp barrier
     }

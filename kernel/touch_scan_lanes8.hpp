@@ -86,7 +86,7 @@ inline void scan_touching_lanes8(const PairLoopColumns& in, const PeriodicBox& b
     const __m512d d2 = _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)), _mm512_mul_pd(dz, dz));
     __m512d reach_sq = v_uniform_reach_sq;
     if (!uniform) {
-      const __m512d reach = _mm512_add_pd(load8(i_at, in.radius), load8(j_at, in.radius));
+      const __m512d reach = _mm512_add_pd(rows.load(in.radius), load8(j_at, in.radius));
       reach_sq = _mm512_mul_pd(reach, reach);
     }
     const __mmask8 hit = _mm512_mask_cmp_pd_mask(live, d2, reach_sq, _CMP_LT_OQ);

@@ -29,18 +29,22 @@ struct BodyForce {
 // add theirs: m g on a mobile particle, nothing on a frozen one. Frozen is told by inv_mass = 0
 // (a select on a double, where a test of the frozen byte would keep the sweeps from vectorising).
 // The one place a force is reset: the force stage's first evaluation and both integrators'
-// fused sweeps call it.
+// fused sweeps call it. Disks (Dim = 2) have only x, z and the spin about y: their other columns
+// stay zero and are not written, a fifth of a 2D sweep's traffic.
+template <int Dim>
 [[gnu::always_inline]] inline void reset_to_body_force(double* __restrict fx, double* __restrict fy,
                                                        double* __restrict fz, double* __restrict tx,
                                                        double* __restrict ty, double* __restrict tz, std::size_t i,
                                                        double inv_mass, double mass, const BodyForce& body) {
   const double m = inv_mass > 0.0 ? mass : 0.0;
   fx[i] = m * body.g_x;
-  fy[i] = m * body.g_y;
   fz[i] = m * body.g_z;
-  tx[i] = 0.0;
   ty[i] = 0.0;
-  tz[i] = 0.0;
+  if constexpr (Dim == 3) {
+    fy[i] = m * body.g_y;
+    tx[i] = 0.0;
+    tz[i] = 0.0;
+  }
 }
 
 }  // namespace dem
