@@ -36,7 +36,7 @@ template <int Dim, class Law, bool UpdateHistory, class Store>
     const std::size_t c = block + hits.slot[m];
     const ParticleIndex i = in.pair_i[c], j = in.pair_j[c];
     ContactKinematics k;
-    k.r12 = {hits.r_x[m], hits.r_y[m], hits.r_z[m]};
+    k.r12 = {hits.r_x[m], Dim == 3 ? hits.r_y[m] : 0.0, hits.r_z[m]};  // disks: the scan stores no y
     k.dist_sq = hits.dist_sq[m];
     k.radius_i = radius[i];
     k.radius_j = radius[j];

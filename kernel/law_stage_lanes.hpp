@@ -62,7 +62,8 @@ template <int Dim, class Law, bool UpdateHistory, class Store, class Lanes = Con
       return Lanes::gather(partners, column);
     };
     ContactKinematicsT<Lanes> k;
-    k.r12 = {Lanes::load_first(hits.r_x + m, lanes, 0.0), Lanes::load_first(hits.r_y + m, lanes, 0.0),
+    k.r12 = {Lanes::load_first(hits.r_x + m, lanes, 0.0),
+             Dim == 3 ? Lanes::load_first(hits.r_y + m, lanes, 0.0) : Lanes(0.0),  // disks: the scan stores no y
              Lanes::load_first(hits.r_z + m, lanes, 0.0)};
     // Idle lanes repeat lane 0's distance, so they compute finite numbers that are dropped.
     k.dist_sq = Lanes::load_first(hits.dist_sq + m, lanes, hits.dist_sq[m]);
@@ -92,11 +93,20 @@ template <int Dim, class Law, bool UpdateHistory, class Store, class Lanes = Con
     const Lanes* parts[12] = {&res.force_i.x,  &res.force_i.y,  &res.force_i.z,  &res.torque_i.x,
                               &res.torque_i.y, &res.torque_i.z, &res.torque_j.x, &res.torque_j.y,
                               &res.torque_j.z, &shear.x,        &shear.y,        &shear.z};
-    for (int q = 0; q < 12; ++q) parts[q]->store(out[q]);
+    // Disks: force and u_t in x-z, torque about y; the other parts are zeros that no column takes
+    // (u_t's y is +0 exactly, as the law leaves it), so they are neither stored nor read.
+    constexpr bool k_planar[12] = {true, false, true, false, true, false, false, true, false, true, false, true};
+    for (int q = 0; q < 12; ++q)
+      if (Dim == 3 || k_planar[q]) parts[q]->store(out[q]);
     for (std::size_t l = 0; l < lanes; ++l) {
-      const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
-                            {out[6][l], out[7][l], out[8][l]}};
-      store(block + hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+      if constexpr (Dim == 3) {
+        const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
+                              {out[6][l], out[7][l], out[8][l]}};
+        store(block + hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+      } else {
+        const ContactResult r{{out[0][l], 0.0, out[2][l]}, {0.0, out[4][l], 0.0}, {0.0, out[7][l], 0.0}};
+        store(block + hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], 0.0, out[11][l]}, r);
+      }
     }
   }
 }

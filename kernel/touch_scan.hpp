@@ -40,7 +40,7 @@ inline void scan_touching_scalar(const PairLoopColumns& in, const PeriodicBox& b
     const bool hit = d2 < reach * reach;
     out.slot[count] = static_cast<std::uint32_t>(c - begin);
     out.r_x[count] = dx;
-    out.r_y[count] = dy;
+    if constexpr (Dim == 3) out.r_y[count] = dy;
     out.r_z[count] = dz;
     out.dist_sq[count] = d2;
     count += hit;

@@ -112,7 +112,7 @@ inline void scan_touching_lanes4(const PairLoopColumns& in, const PeriodicBox& b
                      _mm_add_epi32(hit_lanes, _mm_set1_epi32(static_cast<int>(c - begin))));
     const __m256i halves = _mm256_load_si256(reinterpret_cast<const __m256i*>(k_compress4.halves[hit]));
     store_compressed4(out.r_x + count, dx, halves);
-    store_compressed4(out.r_y + count, dy, halves);
+    if constexpr (Dim == 3) store_compressed4(out.r_y + count, dy, halves);
     store_compressed4(out.r_z + count, dz, halves);
     store_compressed4(out.dist_sq + count, d2, halves);
     count += static_cast<std::size_t>(__builtin_popcount(hit));

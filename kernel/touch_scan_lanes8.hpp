@@ -95,7 +95,7 @@ inline void scan_touching_lanes8(const PairLoopColumns& in, const PeriodicBox& b
     // microcoded on many x86 cores). Lanes past the hits are overwritten later or never read.
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.slot + count), _mm256_maskz_compress_epi32(hit, slot));
     _mm512_storeu_pd(out.r_x + count, _mm512_maskz_compress_pd(hit, dx));
-    _mm512_storeu_pd(out.r_y + count, _mm512_maskz_compress_pd(hit, dy));
+    if constexpr (Dim == 3) _mm512_storeu_pd(out.r_y + count, _mm512_maskz_compress_pd(hit, dy));
     _mm512_storeu_pd(out.r_z + count, _mm512_maskz_compress_pd(hit, dz));
     _mm512_storeu_pd(out.dist_sq + count, _mm512_maskz_compress_pd(hit, d2));
     count += static_cast<std::size_t>(__builtin_popcount(hit));

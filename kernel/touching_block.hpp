@@ -20,7 +20,7 @@ constexpr std::size_t k_touch_block = 2048;
 struct TouchingBlock {
   static constexpr std::size_t k_capacity = k_touch_block + 8;
   std::uint32_t slot[k_capacity];  // pair index relative to the block start
-  double r_x[k_capacity], r_y[k_capacity], r_z[k_capacity], dist_sq[k_capacity];
+  double r_x[k_capacity], r_y[k_capacity], r_z[k_capacity], dist_sq[k_capacity];  // r_y: 3D only
   std::size_t count = 0;
 };
 

@@ -91,7 +91,8 @@ void check_lanes(bool polydisperse) {
       const std::size_t n = hits_scalar.count;
       CHECK(std::memcmp(hits_lanes.slot, hits_scalar.slot, n * sizeof(std::uint32_t)) == 0);
       for (const auto column : {&TouchingBlock::r_x, &TouchingBlock::r_y, &TouchingBlock::r_z})
-        CHECK(std::memcmp(hits_lanes.*column, hits_scalar.*column, n * sizeof(double)) == 0);
+        if (Dim == 3 || column != &TouchingBlock::r_y)  // disks: no y is stored
+          CHECK(std::memcmp(hits_lanes.*column, hits_scalar.*column, n * sizeof(double)) == 0);
       // |r12|^2: the same sum in the same order, but the compiler may fuse its multiplies and adds
       // differently in vector and scalar code, so to the last bit only.
       for (std::size_t m = 0; m < n; ++m)
