@@ -13,7 +13,7 @@ string(REPLACE "\"" "\\\"" DEM_BENCH_FLAGS "${DEM_BENCH_FLAGS}")
 configure_file(support/bench_build_info.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/bench_build_info.hpp @ONLY)
 add_custom_target(bench_git_info
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/bench_git_info.hpp
-          -P ${CMAKE_CURRENT_SOURCE_DIR}/support/git_info.cmake
+          -P ${PROJECT_SOURCE_DIR}/tools/git_info.cmake
   BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/bench_git_info.hpp)
 add_library(dem_bench_main STATIC support/bench_main.cpp)
 add_dependencies(dem_bench_main bench_git_info)

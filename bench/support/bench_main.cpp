@@ -46,8 +46,8 @@ int omp_threads() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  benchmark::AddCustomContext("git_commit", DEM_BENCH_GIT_COMMIT);
-  benchmark::AddCustomContext("git_dirty", DEM_BENCH_GIT_DIRTY ? "true" : "false");
+  benchmark::AddCustomContext("git_commit", DEM_GIT_COMMIT);
+  benchmark::AddCustomContext("git_dirty", DEM_GIT_DIRTY ? "true" : "false");
   benchmark::AddCustomContext("compiler", DEM_BENCH_COMPILER);
   benchmark::AddCustomContext("cxx_flags", DEM_BENCH_CXX_FLAGS);
   benchmark::AddCustomContext("omp_threads", std::to_string(omp_threads()));

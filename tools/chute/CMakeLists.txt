@@ -10,21 +10,24 @@ add_library(dem_chute STATIC ${DEM_CHUTE_SOURCES})
 add_library(dem::chute ALIAS dem_chute)
 target_link_libraries(dem_chute PUBLIC dem::io dem::scenes tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
-# Version and commit for each run's metadata.json (the commit as of the last CMake configure).
-execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                OUTPUT_VARIABLE DEM_GIT_COMMIT OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT DEM_GIT_COMMIT)
-  set(DEM_GIT_COMMIT unknown)
-endif()
-set_source_files_properties(run_outputs.cpp PROPERTIES COMPILE_DEFINITIONS
-                            "DEM_GIT_COMMIT=\"${DEM_GIT_COMMIT}\";DEM_VERSION=\"${PROJECT_VERSION}\"")
+# The commit each run's metadata.json and `chute --version` name: the source tree's at the build
+# (chute_git_info.hpp, rewritten by every build when the commit or the tree's cleanness changed).
+add_custom_target(chute_git_info
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/chute_git_info.hpp
+          -P ${PROJECT_SOURCE_DIR}/tools/git_info.cmake
+  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/chute_git_info.hpp)
+add_dependencies(dem_chute chute_git_info)
+target_include_directories(dem_chute PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+set_source_files_properties(run_outputs.cpp PROPERTIES COMPILE_DEFINITIONS "DEM_VERSION=\"${PROJECT_VERSION}\"")
 # `chute --version`: the commit and how this binary was built.
 string(TOUPPER "${CMAKE_BUILD_TYPE}" DEM_BUILD_TYPE_UPPER)
 string(STRIP "${CMAKE_BUILD_TYPE} (${CMAKE_CXX_COMPILER_ID} ${CMAKE_CXX_COMPILER_VERSION}: ${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${DEM_BUILD_TYPE_UPPER}}), DEM_OPENMP=${DEM_OPENMP} DEM_NATIVE=${DEM_NATIVE} DEM_SANITIZE=${DEM_SANITIZE}" DEM_BUILD_FLAGS)
 set_source_files_properties(chute_main.cpp PROPERTIES COMPILE_DEFINITIONS
-                            "DEM_GIT_COMMIT=\"${DEM_GIT_COMMIT}\";DEM_VERSION=\"${PROJECT_VERSION}\";DEM_BUILD_FLAGS=\"${DEM_BUILD_FLAGS}\"")
+                            "DEM_VERSION=\"${PROJECT_VERSION}\";DEM_BUILD_FLAGS=\"${DEM_BUILD_FLAGS}\"")
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/chute_main.cpp)
   add_executable(chute chute_main.cpp)
   target_link_libraries(chute PRIVATE dem::chute CLI11::CLI11)
+  add_dependencies(chute chute_git_info)
+  target_include_directories(chute PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
 endif()

@@ -27,9 +27,7 @@
 #include "tools/chute/lammps_export.hpp"
 #include "tools/chute/openmp_wait.hpp"
 
-#ifndef DEM_GIT_COMMIT
-#define DEM_GIT_COMMIT "unknown"
-#endif
+#include "chute_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/git_info.cmake)
 #ifndef DEM_VERSION
 #define DEM_VERSION "unknown"
 #endif
@@ -143,7 +141,8 @@ int main(int argc, char** argv) {
   on_stop_signals(stop_during_setup);
   CLI::App app{"chute: gravity-driven dense granular chute flow (DEM)"};
   app.set_version_flag("--version", std::string("chute (dem_chute) ") + DEM_VERSION + ", commit " + DEM_GIT_COMMIT +
-                                        "\nbuild: " + DEM_BUILD_FLAGS);
+                                        (DEM_GIT_DIRTY ? " with changes to tracked files" : "") + "\nbuild: " +
+                                        DEM_BUILD_FLAGS);
   app.require_subcommand(1);
   std::vector<std::string> overrides;
   std::string config_path, checkpoint_path, export_source, export_to;

@@ -8,9 +8,7 @@
 
 #include "io/atomic_file.hpp"
 
-#ifndef DEM_GIT_COMMIT
-#define DEM_GIT_COMMIT "unknown"
-#endif
+#include "chute_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/git_info.cmake)
 #ifndef DEM_VERSION
 #define DEM_VERSION "unknown"
 #endif
@@ -254,6 +252,7 @@ void write_run_metadata(const std::filesystem::path& file, const RunMetadata& m,
   meta["program"] = "chute (dem_chute)";
   meta["version"] = DEM_VERSION;
   meta["commit"] = DEM_GIT_COMMIT;
+  meta["commit_modified"] = DEM_GIT_DIRTY != 0;  // built from a tree whose tracked files differed from the commit
   meta["status"] = m.status;
   meta["dimension"] = m.dimension;
   meta["tilt_degrees"] = m.tilt_degrees;
