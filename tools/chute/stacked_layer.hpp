@@ -21,6 +21,7 @@
 #include <unordered_set>
 #include <vector>
 
+#include "io/memory_budget.hpp"
 #include "kernel/contact_table.hpp"
 #include "soa/particle_columns.hpp"
 #include "tools/chute/checkpoint.hpp"
@@ -65,6 +66,9 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
     mobile_ids.insert(p.id[i].value);
   }
   if (mobile_ids.empty()) throw std::invalid_argument("scene.stack: the checkpoint has no mobile particles");
+  // Refused before any copy is made, as a loose scene the machine cannot hold is (io/memory_budget.hpp).
+  check_memory_for(static_cast<double>(n) + static_cast<double>(mobile_ids.size()) * (copies - 1),
+                   k_simulation_bytes_per_particle, "scene.stack = " + std::to_string(copies));
   const std::uint64_t id_step = max_id + 1;
   if (static_cast<double>(id_step) * copies > static_cast<double>(std::numeric_limits<decltype(ParticleId::value)>::max()))
     throw std::invalid_argument("scene.stack: " + std::to_string(copies) + " copies would run out of particle ids");
