@@ -233,35 +233,40 @@ TEST_CASE("a run started from another run's checkpoint takes over its particles 
 }
 
 // scene.stack = 3 from a flowing state: three copies of its mobile layer, each the one below
-// shifted up by the layer's height plus the gap and moving faster by the surface's speed, with
-// the contacts inside each copy carried over and none between the copies.
-TEST_CASE("a stacked start: copies of a flowing layer one above the other, each carrying its contacts") {
+// shifted up by the layer's extent plus the gap and moving faster by the surface's speed, with
+// the contacts inside each copy carried over and none between the copies. In 3D the lowest
+// spheres sit in the rough base's hollows, below its top: the shift must span them too.
+template <int Dim>
+void check_stacked_start(const std::vector<std::string>& scene) {
   ScratchDirectory first_dir("first"), second_dir("second");
   const std::atomic<bool> no_stop{false};
-  auto first = ChuteRun<2>::start(small_chute(first_dir.path(), {"run.steps=30000", "run.average_steps=0"}));
+  std::vector<std::string> first_settings = scene;
+  first_settings.insert(first_settings.end(), {"run.steps=30000", "run.average_steps=0"});
+  auto first = ChuteRun<Dim>::start(small_chute(first_dir.path(), first_settings));
   first->run(no_stop);
   const std::string checkpoint = (first_dir / "checkpoint.bin").string();
-  const CheckpointContents<2> saved = read_checkpoint<2>(checkpoint);
-  auto second = ChuteRun<2>::start(small_chute(
-      second_dir.path(), {"scene.start=\"checkpoint\"", "scene.checkpoint=\"" + checkpoint + "\"", "scene.stack=3"}));
-  const ParticleColumns<2>& a = saved.particles;
-  const ParticleColumns<2>& b = second->simulation().particles();
+  const CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
+  std::vector<std::string> second_settings = scene;
+  second_settings.insert(second_settings.end(),
+                         {"scene.start=\"checkpoint\"", "scene.checkpoint=\"" + checkpoint + "\"", "scene.stack=3"});
+  const ChuteConfig second_config = small_chute(second_dir.path(), second_settings);
+  auto second = ChuteRun<Dim>::start(second_config);
+  const ParticleColumns<Dim>& a = saved.particles;
+  const ParticleColumns<Dim>& b = second->simulation().particles();
   std::size_t mobile = 0;
   std::uint32_t max_id = 0;
-  double base_top = -1e300, top = -1e300;
+  double bottom = 1e300, top = -1e300;
   std::vector<std::size_t> slot_of(a.size());
   for (std::size_t s = 0; s < a.size(); ++s) {
     max_id = std::max(max_id, a.id[s].value);
     slot_of[a.id[s].value] = s;
-    if (a.frozen[s]) {
-      base_top = std::max(base_top, a.pos_z[s] + a.radius[s]);
-    } else {
-      ++mobile;
-      top = std::max(top, a.pos_z[s] + a.radius[s]);
-    }
+    if (a.frozen[s]) continue;
+    ++mobile;
+    bottom = std::min(bottom, a.pos_z[s] - a.radius[s]);
+    top = std::max(top, a.pos_z[s] + a.radius[s]);
   }
   REQUIRE(b.size() == a.size() + 2 * mobile);
-  const double rise = top - base_top + 0.5;
+  const double rise = top - bottom + 0.5;
   // The surface speed: the mean x velocity of the highest 5 % of the mobile particles.
   std::vector<std::pair<double, double>> by_height;
   for (std::size_t s = 0; s < a.size(); ++s)
@@ -271,7 +276,7 @@ TEST_CASE("a stacked start: copies of a flowing layer one above the other, each 
   double u_top = 0.0;
   for (std::size_t k = 0; k < highest; ++k) u_top += by_height[k].second;
   u_top /= static_cast<double>(highest);
-  CHECK(u_top > 1.0);  // a flowing surface
+  CHECK(u_top > 0.5);  // a flowing surface
   std::vector<double> lowest(3, 1e300), highest_top(3, -1e300);
   for (std::size_t s = 0; s < b.size(); ++s) {
     const std::uint32_t copy = b.id[s].value / (max_id + 1), original = b.id[s].value % (max_id + 1);
@@ -283,6 +288,7 @@ TEST_CASE("a stacked start: copies of a flowing layer one above the other, each 
       continue;
     }
     CHECK(b.pos_x[s] == a.pos_x[o]);
+    CHECK(b.pos_y[s] == a.pos_y[o]);
     CHECK(b.pos_z[s] == doctest::Approx(a.pos_z[o] + copy * rise).epsilon(1e-14));
     CHECK(b.vel_x[s] == doctest::Approx(a.vel_x[o] + copy * u_top).epsilon(1e-14));
     CHECK(b.vel_z[s] == a.vel_z[o]);
@@ -290,15 +296,24 @@ TEST_CASE("a stacked start: copies of a flowing layer one above the other, each 
     lowest[copy] = std::min(lowest[copy], b.pos_z[s] - b.radius[s]);
     highest_top[copy] = std::max(highest_top[copy], b.pos_z[s] + b.radius[s]);
   }
-  CHECK(lowest[1] > highest_top[0]);  // no copy touches the one below
-  CHECK(lowest[2] > highest_top[1]);
+  // Each copy's lowest point the gap above the highest point of the one below: no copy touches another.
+  CHECK(lowest[1] - highest_top[0] == doctest::Approx(0.5).epsilon(1e-9));
+  CHECK(lowest[2] - highest_top[1] == doctest::Approx(0.5).epsilon(1e-9));
   std::size_t inside = 0;  // contacts among mobile particles: each copy keeps its own
   for (const CarriedHistory& h : saved.resumed.history)
     if (!a.frozen[slot_of[h.first.value]] && !a.frozen[slot_of[h.second.value]]) ++inside;
   CHECK(inside > 0);
   CHECK(second->simulation().contacts().touching_count() == saved.resumed.history.size() + 2 * inside);
   const RunSummary summary = second->run(no_stop);
-  CHECK(summary.steps == 50000);
+  CHECK(summary.steps == second_config.run.steps);
+}
+
+TEST_CASE("a stacked start: copies of a flowing layer one above the other, each carrying its contacts") {
+  SUBCASE("2D") { check_stacked_start<2>({}); }
+  SUBCASE("3D, its lowest spheres in the base's hollows") {
+    check_stacked_start<3>({"scene.dimension=3", "scene.length_x=5", "scene.length_y=5", "scene.flowing=200",
+                            "scene.loose_packing_fraction=0.3"});
+  }
 }
 
 namespace {

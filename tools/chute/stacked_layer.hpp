@@ -4,8 +4,9 @@
 // 22 degrees: 5e7 steps); stacked copies of a steady flow start dense and moving.
 //
 // Copy k (0 = the original, on the base) is the original shifted up by k (H + gap), where H is
-// the height of the highest mobile particle's top above the base's top and gap = 0.5 d, so no
-// copy touches the one below it; it moves downslope faster by k u_top, where u_top is the mean
+// the mobile layer's extent, from its lowest particle's bottom (in 3D below the base's top, in
+// the rough base's hollows) to its highest one's top, and gap = 0.5 d: each copy's lowest point
+// lies exactly gap above the highest point of the one below, so no copy touches another; it moves downslope faster by k u_top, where u_top is the mean
 // x velocity of the highest 5 % of the mobile particles: each copy's bottom starts at the speed
 // of the surface it lands on. Spins are copied. Contact history among a copy's mobile particles
 // is copied with it (u_t as it was); the copies' contacts with the base are not, and contacts
@@ -56,13 +57,14 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
   if (base_top == std::numeric_limits<double>::lowest())
     throw std::invalid_argument("scene.stack: the checkpoint has no frozen base to stack on");
   const std::size_t n = p.size();
-  double top = base_top;
+  double top = std::numeric_limits<double>::lowest(), bottom = std::numeric_limits<double>::max();
   std::uint64_t max_id = 0;
   std::unordered_set<std::uint64_t> mobile_ids;
   for (std::size_t i = 0; i < n; ++i) {
     max_id = std::max<std::uint64_t>(max_id, p.id[i].value);
     if (p.frozen[i]) continue;
     top = std::max(top, p.pos_z[i] + p.radius[i]);
+    bottom = std::min(bottom, p.pos_z[i] - p.radius[i]);
     mobile_ids.insert(p.id[i].value);
   }
   if (mobile_ids.empty()) throw std::invalid_argument("scene.stack: the checkpoint has no mobile particles");
@@ -72,7 +74,7 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
   const std::uint64_t id_step = max_id + 1;
   if (static_cast<double>(id_step) * copies > static_cast<double>(std::numeric_limits<decltype(ParticleId::value)>::max()))
     throw std::invalid_argument("scene.stack: " + std::to_string(copies) + " copies would run out of particle ids");
-  const double rise = top - base_top + k_stack_gap;
+  const double rise = top - bottom + k_stack_gap;
   const double u_top = surface_velocity_x(p);
   const std::size_t original_history = history.size();
   for (int k = 1; k < copies; ++k) {
