@@ -24,6 +24,34 @@
 #ifdef DEM_CONTACT_LANES
 namespace dem {
 
+// Each lane's result and new u_t to `store`, in pair order. Disks: force and u_t in x-z, torque
+// about y; the other parts are zeros that no column takes (u_t's y is +0 exactly, as the law
+// leaves it), so they are neither stored nor read.
+template <int Dim, class Lanes, class Store>
+[[gnu::always_inline]] inline void hand_over_lanes(const ContactResultT<Lanes>& res, const Vec3T<Lanes>& shear,
+                                                   std::size_t lanes, std::size_t block, const std::uint32_t* slot,
+                                                   const std::uint32_t* rows, const std::uint32_t* partners,
+                                                   Store& store) {
+  constexpr std::size_t W = Lanes::k_width;
+  alignas(64) double out[12][W];
+  const Lanes* parts[12] = {&res.force_i.x,  &res.force_i.y,  &res.force_i.z,  &res.torque_i.x,
+                            &res.torque_i.y, &res.torque_i.z, &res.torque_j.x, &res.torque_j.y,
+                            &res.torque_j.z, &shear.x,        &shear.y,        &shear.z};
+  constexpr bool k_planar[12] = {true, false, true, false, true, false, false, true, false, true, false, true};
+  for (int q = 0; q < 12; ++q)
+    if (Dim == 3 || k_planar[q]) parts[q]->store(out[q]);
+  for (std::size_t l = 0; l < lanes; ++l) {
+    if constexpr (Dim == 3) {
+      const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
+                            {out[6][l], out[7][l], out[8][l]}};
+      store(block + slot[l], rows[l], partners[l], Vec3{out[9][l], out[10][l], out[11][l]}, r);
+    } else {
+      const ContactResult r{{out[0][l], 0.0, out[2][l]}, {0.0, out[4][l], 0.0}, {0.0, out[7][l], 0.0}};
+      store(block + slot[l], rows[l], partners[l], Vec3{out[9][l], 0.0, out[11][l]}, r);
+    }
+  }
+}
+
 template <int Dim, class Law, bool UpdateHistory, class Store, class Lanes = ContactLanes>
 [[gnu::always_inline]] inline void law_on_hits_lanes(const PairLoopColumns& in, std::size_t block,
                                                      const TouchingBlock& hits, const HistoryPool& pool,
@@ -89,25 +117,7 @@ template <int Dim, class Law, bool UpdateHistory, class Store, class Lanes = Con
       shear = {Lanes::from_rows(shear_at, 0), Lanes::from_rows(shear_at, 1), Lanes::from_rows(shear_at, 2)};
     ContactResultT<Lanes> res;
     law.template evaluate<UpdateHistory>(k, shear, dt, res);
-    alignas(64) double out[12][W];
-    const Lanes* parts[12] = {&res.force_i.x,  &res.force_i.y,  &res.force_i.z,  &res.torque_i.x,
-                              &res.torque_i.y, &res.torque_i.z, &res.torque_j.x, &res.torque_j.y,
-                              &res.torque_j.z, &shear.x,        &shear.y,        &shear.z};
-    // Disks: force and u_t in x-z, torque about y; the other parts are zeros that no column takes
-    // (u_t's y is +0 exactly, as the law leaves it), so they are neither stored nor read.
-    constexpr bool k_planar[12] = {true, false, true, false, true, false, false, true, false, true, false, true};
-    for (int q = 0; q < 12; ++q)
-      if (Dim == 3 || k_planar[q]) parts[q]->store(out[q]);
-    for (std::size_t l = 0; l < lanes; ++l) {
-      if constexpr (Dim == 3) {
-        const ContactResult r{{out[0][l], out[1][l], out[2][l]}, {out[3][l], out[4][l], out[5][l]},
-                              {out[6][l], out[7][l], out[8][l]}};
-        store(block + hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], out[10][l], out[11][l]}, r);
-      } else {
-        const ContactResult r{{out[0][l], 0.0, out[2][l]}, {0.0, out[4][l], 0.0}, {0.0, out[7][l], 0.0}};
-        store(block + hits.slot[m + l], rows[l], partners[l], Vec3{out[9][l], 0.0, out[11][l]}, r);
-      }
-    }
+    hand_over_lanes<Dim>(res, shear, lanes, block, hits.slot + m, rows, partners, store);
   }
 }
 

@@ -195,7 +195,7 @@ class Run:
             return None
         series = read_timeseries(path)
         window = int(self.config.get("run", {}).get("window_steps", 500000))
-        mobile = float(self.config.get("scene", {}).get("flowing", 1) or 1)
+        mobile = float(mobile_count(self.config))
         found = []
         for values in (series["kinetic_translational"] / mobile, series["mass_flux"]):
             ends, means, errors = window_means(series["step"], values, window, steady_at)
@@ -223,6 +223,15 @@ class Run:
         if (not math.isfinite(h) or h == 0.0) and self.profiles is not None:
             h = surface_height(self.profiles)
         return h
+
+
+def mobile_count(config: dict) -> int:
+    """The mobile particles of a chute run by its config: scene.flowing, times scene.stack for a
+    start from a checkpoint whose layer is stacked (docs/chute.md; the study's checkpoint starts
+    come from loose runs of the same scene, so their scene.flowing is the source's)."""
+    scene = config.get("scene", {})
+    stack = int(scene.get("stack", 1) or 1) if scene.get("start", "loose") == "checkpoint" else 1
+    return int(scene.get("flowing", 1) or 1) * stack
 
 
 def read_run(directory: str | Path) -> Run:

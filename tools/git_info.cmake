@@ -8,10 +8,10 @@ execute_process(COMMAND git rev-parse HEAD WORKING_DIRECTORY "${SOURCE_DIR}"
 if(NOT commit_status EQUAL 0)
   set(commit "unknown")
 endif()
-execute_process(COMMAND git status --porcelain --untracked-files=no WORKING_DIRECTORY "${SOURCE_DIR}"
+execute_process(COMMAND git --no-optional-locks status --porcelain --untracked-files=no WORKING_DIRECTORY "${SOURCE_DIR}"
                 OUTPUT_VARIABLE changes RESULT_VARIABLE status_status ERROR_QUIET)
-if(status_status EQUAL 0 AND changes STREQUAL "")
-  set(dirty 0)
+if(NOT commit_status EQUAL 0 OR (status_status EQUAL 0 AND changes STREQUAL ""))
+  set(dirty 0)  # a clean tree, or no git to tell: "unknown" says the rest
 else()
   set(dirty 1)
 endif()

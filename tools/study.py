@@ -626,7 +626,7 @@ def main_series(runs) -> list:
     lowered_flows)."""
     def size(r):
         scene = r.config.get("scene", {})
-        return (r.dimension, scene.get("flowing"), scene.get("length_x"), scene.get("length_y"))
+        return (r.dimension, ca.mobile_count(r.config), scene.get("length_x"), scene.get("length_y"))
 
     def plain(r):
         scene, contact = r.config.get("scene", {}), r.config.get("contact", {})
@@ -765,7 +765,7 @@ def replica_rows(analyses) -> list:
     for a in analyses:
         c = a.run.config
         key = (a.run.dimension, a.run.tilt, c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"),
-               c.get("scene", {}).get("flowing"), c.get("scene", {}).get("length_x"))
+               ca.mobile_count(c), c.get("scene", {}).get("length_x"))
         groups.setdefault(key, []).append(a)
     rows = []
     for key, members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):

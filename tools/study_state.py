@@ -1198,7 +1198,7 @@ def progress(args) -> int:
                     t = ca.read_timeseries(d / name)
                 except (OSError, ValueError, KeyError):
                     continue
-                flowing = float(config.get("scene", {}).get("flowing", 1) or 1)
+                flowing = float(ca.mobile_count(config))
                 series[u.name] = (u, t["step"], t["kinetic_translational"] / flowing, t["mass_flux"])
                 break
     if not series:

@@ -481,3 +481,24 @@ TEST_CASE("a checkpoint's values are checked like a config's: radius, mass, froz
   CHECK_THROWS_WITH_AS(write_checkpoint(good, bad), doctest::Contains("has frozen flag 7"), CheckpointError);
   CHECK(file_bytes(good) == bytes);
 }
+
+// Disks move in x-z and spin about y, and the 2D step never writes their other columns: a value
+// there would stay in every later checkpoint and output, so a 2D state holding one is refused.
+TEST_CASE("a 2D checkpoint with a value out of the disks' plane is refused") {
+  ScratchDirectory dir("planar");
+  Simulation<2> sim = dense_packing<2>();
+  sim.run(20);
+  const CheckpointContents<2> contents = capture_checkpoint(sim, "", "", "");
+  const fs::path file = dir / "disks.ckpt";
+  write_checkpoint(file, contents);
+  CHECK(read_checkpoint<2>(file).particles.size() == contents.particles.size());
+  std::size_t mobile = 0;
+  while (contents.particles.frozen[mobile]) ++mobile;
+  for (auto column : {&ParticleColumns<2>::pos_y, &ParticleColumns<2>::vel_y, &ParticleColumns<2>::omega_x,
+                      &ParticleColumns<2>::force_y, &ParticleColumns<2>::torque_z}) {
+    CheckpointContents<2> bad = contents;
+    (bad.particles.*column)[mobile] = 1e-3;
+    CHECK_THROWS_WITH_AS(write_checkpoint(dir / "bad.ckpt", bad), doctest::Contains("out of its plane"),
+                         CheckpointError);
+  }
+}

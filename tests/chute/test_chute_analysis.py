@@ -71,6 +71,15 @@ def brute_force_mc_angle(sxx, szz, sxz):
     return math.degrees(np.max(np.arctan2(r * np.sin(phi), c + r * np.cos(phi))))
 
 
+def test_mobile_count_of_a_stacked_start():
+    # The study's tables and its progress plot divide by it: a start from a checkpoint stacked
+    # twice holds twice the source's mobile particles; scene.stack of a loose start has no effect.
+    assert ca.mobile_count({"scene": {"flowing": 10000}}) == 10000
+    assert ca.mobile_count({"scene": {"flowing": 10000, "start": "checkpoint", "stack": 2}}) == 20000
+    assert ca.mobile_count({"scene": {"flowing": 10000, "start": "loose", "stack": 2}}) == 10000
+    assert ca.mobile_count({"scene": {"flowing": 8000, "start": "checkpoint"}}) == 8000
+
+
 def test_gap_zero_when_tangent_at_A():
     for theta in (15.0, 20.0, 24.0, 30.0):
         t = math.tan(math.radians(theta))

@@ -291,8 +291,11 @@ void check_stacked_start(const std::vector<std::string>& scene) {
     CHECK(b.pos_y[s] == a.pos_y[o]);
     CHECK(b.pos_z[s] == doctest::Approx(a.pos_z[o] + copy * rise).epsilon(1e-14));
     CHECK(b.vel_x[s] == doctest::Approx(a.vel_x[o] + copy * u_top).epsilon(1e-14));
+    CHECK(b.vel_y[s] == a.vel_y[o]);
     CHECK(b.vel_z[s] == a.vel_z[o]);
+    CHECK(b.omega_x[s] == a.omega_x[o]);
     CHECK(b.omega_y[s] == a.omega_y[o]);
+    CHECK(b.omega_z[s] == a.omega_z[o]);
     lowest[copy] = std::min(lowest[copy], b.pos_z[s] - b.radius[s]);
     highest_top[copy] = std::max(highest_top[copy], b.pos_z[s] + b.radius[s]);
   }

@@ -165,8 +165,8 @@ void take_columns(ByteReader in, Columns& columns, const std::string& kind, cons
 // Values no run can hold, refused like an out-of-range config value (a checksum only says the file
 // is as written, not that what was written makes sense): non-finite state, a radius or mass that is
 // not positive, a mobile particle whose inverse mass is not 1 / mass, a frozen particle that moves
-// or carries an inverse mass, a frozen flag other than 0 or 1, image counts beyond 2^30 (an
-// increment must not overflow).
+// or carries an inverse mass, a frozen flag other than 0 or 1, a disk with a value out of its
+// plane, image counts beyond 2^30 (an increment must not overflow).
 template <int Dim>
 void check_particle_values(const std::filesystem::path& file, const ParticleColumns<Dim>& p) {
   constexpr std::int32_t k_max_image = 1 << 30;
@@ -188,6 +188,12 @@ void check_particle_values(const std::filesystem::path& file, const ParticleColu
       refuse("is frozen but has a non-zero inverse mass or inertia");
     if (p.frozen[i] == 0 && !(std::fabs(p.inv_mass[i] * p.mass[i] - 1.0) < 1e-12 && p.inv_inertia[i] > 0.0))
       refuse("is mobile but its inverse mass is not 1 / mass, or its inverse inertia is not positive");
+    // Disks move in x-z and spin about y; their other columns stay zero, and the 2D step never
+    // writes them (a value there would stay in every output).
+    if (Dim == 2 && (p.pos_y[i] != 0.0 || p.vel_y[i] != 0.0 || p.omega_x[i] != 0.0 || p.omega_z[i] != 0.0 ||
+                     p.force_y[i] != 0.0 || p.torque_x[i] != 0.0 || p.torque_z[i] != 0.0))
+      refuse("is a disk with a value out of its plane (a y position, velocity or force, or a spin or torque "
+             "about x or z)");
     if (std::abs(p.image_x[i]) > k_max_image || std::abs(p.image_y[i]) > k_max_image)
       refuse("has image counts (" + std::to_string(p.image_x[i]) + ", " + std::to_string(p.image_y[i]) +
              ") beyond 2^30");

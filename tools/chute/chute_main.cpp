@@ -23,9 +23,9 @@
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_run.hpp"
 #include "tools/chute/chute_scenes.hpp"
-#include "tools/chute/stacked_layer.hpp"
 #include "tools/chute/lammps_export.hpp"
 #include "tools/chute/openmp_wait.hpp"
+#include "tools/chute/stacked_layer.hpp"
 
 #include "chute_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/git_info.cmake)
 #ifndef DEM_VERSION

@@ -17,10 +17,10 @@
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_scenes.hpp"
-#include "tools/chute/stacked_layer.hpp"
 #include "tools/chute/layer_packing.hpp"
 #include "tools/chute/progress_line.hpp"
 #include "tools/chute/run_outputs.hpp"
+#include "tools/chute/stacked_layer.hpp"
 #include "tools/chute/state_guard.hpp"
 #include "tools/chute/thread_governor.hpp"
 #include "tools/chute/vtu_writer.hpp"
@@ -171,16 +171,16 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
     // Another run's state as the start of a new one (a tilt sweep up and down, for hysteresis):
     // particles, velocities, spins and contact history carry over; the step count, the detector
     // and the averages start afresh, and the forces are recomputed for the new body force.
-    CheckpointContents<Dim> saved = read_starting_state<Dim>(config.scene);
+    StartingState<Dim> saved = read_starting_state<Dim>(config.scene);
     typename Simulation<Dim>::Resumed state;
-    state.history = std::move(saved.resumed.history);
+    state.history = std::move(saved.history);
     RunDirectoryLock lock = claim_fresh_directory(dir);
     auto sim = std::make_unique<Simulation<Dim>>(std::move(saved.particles), saved.box, settings_for(config), state);
     sim->refresh_forces();
     std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
     run->lock_ = std::move(lock);
     run->scene_description_ = "the state of " + config.scene.checkpoint + " (its step " +
-                              std::to_string(saved.resumed.step) + ")" +
+                              std::to_string(saved.source_step) + ")" +
                               (config.scene.stack > 1 ? ", its mobile layer stacked " + std::to_string(config.scene.stack) +
                                                             " times"
                                                       : "");

@@ -4,13 +4,14 @@
 // 22 degrees: 5e7 steps); stacked copies of a steady flow start dense and moving.
 //
 // Copy k (0 = the original, on the base) is the original shifted up by k (H + gap), where H is
-// the mobile layer's extent, from its lowest particle's bottom (in 3D below the base's top, in
-// the rough base's hollows) to its highest one's top, and gap = 0.5 d: each copy's lowest point
-// lies exactly gap above the highest point of the one below, so no copy touches another; it moves downslope faster by k u_top, where u_top is the mean
-// x velocity of the highest 5 % of the mobile particles: each copy's bottom starts at the speed
-// of the surface it lands on. Spins are copied. Contact history among a copy's mobile particles
-// is copied with it (u_t as it was); the copies' contacts with the base are not, and contacts
-// between copies begin afresh. Copy k's ids are the original's plus k (max id + 1).
+// the mobile layer's extent (from its lowest particle's bottom, in 3D below the base's top, in
+// the rough base's hollows, to its highest one's top) and gap = 0.5 d: each copy's lowest point
+// lies exactly gap above the highest point of the one below, so no copy touches another. Copy k
+// moves downslope faster by k u_top, where u_top is the mean x velocity of the highest 5 % of the
+// mobile particles: each copy's bottom starts at the speed of the surface it lands on. Spins are
+// copied. Contact history among a copy's mobile particles is copied with it (u_t as it was); the
+// copies' contacts with the base are not, and contacts between copies begin afresh. Copy k's ids
+// are the original's plus k (max id + 1).
 #pragma once
 
 #include <algorithm>
@@ -19,11 +20,13 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <unordered_set>
 #include <vector>
 
 #include "io/memory_budget.hpp"
 #include "kernel/contact_table.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "soa/particle_columns.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_config.hpp"
@@ -41,7 +44,8 @@ double surface_velocity_x(const ParticleColumns<Dim>& p) {
   for (std::size_t i = 0; i < p.size(); ++i)
     if (!p.frozen[i]) mobile.push_back(i);
   if (mobile.empty()) return 0.0;
-  const std::size_t top = std::max<std::size_t>(1, static_cast<std::size_t>(k_stack_surface_fraction * static_cast<double>(mobile.size())));
+  const double share = k_stack_surface_fraction * static_cast<double>(mobile.size());
+  const std::size_t top = std::max<std::size_t>(1, static_cast<std::size_t>(share));
   std::nth_element(mobile.begin(), mobile.begin() + static_cast<std::ptrdiff_t>(top - 1), mobile.end(),
                    [&](std::size_t a, std::size_t b) { return p.pos_z[a] > p.pos_z[b]; });
   double sum = 0.0;
@@ -72,7 +76,8 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
   check_memory_for(static_cast<double>(n) + static_cast<double>(mobile_ids.size()) * (copies - 1),
                    k_simulation_bytes_per_particle, "scene.stack = " + std::to_string(copies));
   const std::uint64_t id_step = max_id + 1;
-  if (static_cast<double>(id_step) * copies > static_cast<double>(std::numeric_limits<decltype(ParticleId::value)>::max()))
+  constexpr double k_max_id = std::numeric_limits<decltype(ParticleId::value)>::max();
+  if (static_cast<double>(id_step) * copies > k_max_id)
     throw std::invalid_argument("scene.stack: " + std::to_string(copies) + " copies would run out of particle ids");
   const double rise = top - bottom + k_stack_gap;
   const double u_top = surface_velocity_x(p);
@@ -98,13 +103,24 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
   }
 }
 
-// The state a start = "checkpoint" run (and its export) begins from: the checkpoint's, its mobile
-// layer stacked scene.stack times.
+// The state a start = "checkpoint" run (and its export) begins from: the checkpoint's particles,
+// box and contact history, its mobile layer stacked scene.stack times. The rest of the
+// checkpoint (step, Gear columns, driver state) belongs to the run it came from and is dropped.
 template <int Dim>
-CheckpointContents<Dim> read_starting_state(const SceneConfig& scene) {
+struct StartingState {
+  ParticleColumns<Dim> particles;
+  PeriodicBox box;
+  std::vector<CarriedHistory> history;
+  std::uint64_t source_step = 0;
+};
+
+template <int Dim>
+StartingState<Dim> read_starting_state(const SceneConfig& scene) {
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(scene.checkpoint);
-  stack_layer(saved.particles, saved.resumed.history, scene.stack);
-  return saved;
+  StartingState<Dim> start{std::move(saved.particles), saved.box, std::move(saved.resumed.history),
+                           saved.resumed.step};
+  stack_layer(start.particles, start.history, scene.stack);
+  return start;
 }
 
 }  // namespace dem
