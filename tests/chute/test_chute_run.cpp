@@ -163,6 +163,32 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
   CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);
 }
 
+// run.max_steps bounds the search for a steady state, not its average: a flow judged steady
+// within average_steps of max_steps is averaged for its whole window, the same profiles, bit for
+// bit, as a run given room for it (an averaging run resumed past max_steps too).
+TEST_CASE("a steady-mode run judged steady just before run.max_steps averages its whole window") {
+  ScratchDirectory roomy_dir("roomy"), tight_dir("tight"), resumed_dir("resumed");
+  const std::atomic<bool> no_stop{false};
+  const std::vector<std::string> steady = {"run.mode=\"steady\"", "run.tilt=22", "run.average_steps=20000",
+                                           "run.window_steps=10000"};
+  auto with = [&](std::vector<std::string> more) {
+    more.insert(more.begin(), steady.begin(), steady.end());
+    return more;
+  };
+  const RunSummary roomy = ChuteRun<2>::start(small_chute(roomy_dir.path(), with({"run.max_steps=600000"})))->run(no_stop);
+  REQUIRE(roomy.steady_at_step > 0);
+  const std::string max_steps = "run.max_steps=" + std::to_string(roomy.steady_at_step + 10000);
+  const RunSummary tight = ChuteRun<2>::start(small_chute(tight_dir.path(), with({max_steps})))->run(no_stop);
+  CHECK(tight.steady_at_step == roomy.steady_at_step);
+  CHECK(tight.steps == roomy.steady_at_step + 20000);
+  CHECK(read_all(tight_dir / "profiles.csv") == read_all(roomy_dir / "profiles.csv"));
+  // Stopped at max_steps while averaging (at a scheduled checkpoint, so the same bits), a resume
+  // goes on to the window's end.
+  ChuteRun<2>::start(small_chute(resumed_dir.path(), with({max_steps})))->run(no_stop, roomy.steady_at_step + 10000);
+  CHECK(ChuteRun<2>::resume(resumed_dir / "checkpoint.bin", {})->run(no_stop).steps == roomy.steady_at_step + 20000);
+  CHECK(read_all(resumed_dir / "profiles.csv") == read_all(roomy_dir / "profiles.csv"));
+}
+
 TEST_CASE("a run whose output cannot be written ends with an error and says failed, not running") {
   ScratchDirectory dir("unwritable");
   const std::atomic<bool> no_stop{false};

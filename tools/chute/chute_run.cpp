@@ -283,14 +283,10 @@ void ChuteRun<Dim>::check_resumed_length(bool finishes) const {
     return;  // extend() checks the new averaging window
   }
   if (rc.mode == RunMode::steady) {
-    if (rc.max_steps <= now)
+    // An averaging run finishes its window whatever run.max_steps says (run()).
+    if (phase_ != RunPhase::averaging && rc.max_steps <= now)
       throw std::invalid_argument("resume: " + at + "; run.max_steps = " + std::to_string(rc.max_steps) +
                                   " leaves no steps (give more)");
-    if (phase_ == RunPhase::averaging && rc.max_steps < averaging_from_ + rc.average_steps)
-      throw std::invalid_argument("resume: " + at + ", averaging since step " + std::to_string(averaging_from_) +
-                                  "; to average " + std::to_string(rc.average_steps) +
-                                  " steps run.max_steps must be at least " +
-                                  std::to_string(averaging_from_ + rc.average_steps));
     return;
   }
   const std::uint64_t needed = phase_ == RunPhase::averaging ? averaging_from_ + rc.average_steps : now + rc.average_steps;
@@ -374,7 +370,12 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
   for (const std::string& w : series.warnings()) std::fprintf(stderr, "chute: warning: %s\n", w.c_str());
   // The configuration the run goes on with (a resume's lengths and directory included).
   write_file_atomically(directory() / "config.toml", to_toml(config_));
-  const std::uint64_t last_step = rc.mode == RunMode::fixed ? rc.steps : rc.max_steps;
+  // run.max_steps bounds a steady-mode run's search for a steady state; a flow judged steady by
+  // then is averaged for its whole window, past max_steps if need be.
+  auto last_step = [&] {
+    if (rc.mode == RunMode::fixed) return rc.steps;
+    return phase_ == RunPhase::averaging ? std::max(rc.max_steps, averaging_from_ + rc.average_steps) : rc.max_steps;
+  };
   ProgressLine progress(config_.output.progress_every, sim_->steps_done());
   ThreadGovernor governor(max_threads(), "chute");
   while (phase_ != RunPhase::done) {
@@ -385,13 +386,13 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
       write_metadata(s, "interrupted");
       return s;
     }
-    if (sim_->steps_done() >= last_step) {
+    if (sim_->steps_done() >= last_step()) {
       phase_ = RunPhase::done;
       break;
     }
     governor.between_batches();
     try {
-      sim_->run(std::min(every, last_step - sim_->steps_done()));
+      sim_->run(std::min(every, last_step() - sim_->steps_done()));
     } catch (const SimulationFault& fault) {
       progress.finish();
       write_metadata(summarize(false), "failed");
@@ -416,7 +417,7 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
         phase_ != RunPhase::done && config_.output.checkpoint_every > 0 && step % config_.output.checkpoint_every == 0;
     if (scheduled) write_checkpoint_now();
     if (config_.output.snapshot_every > 0 && step % config_.output.snapshot_every == 0) write_snapshot();
-    progress.update(step, last_step, sim_->time(), row.kinetic_per_particle,
+    progress.update(step, last_step(), sim_->time(), row.kinetic_per_particle,
                     std::string(phase_ == RunPhase::averaging ? "averaging, " : "") + detector_.describe());
     if (stop_after_step > 0 && step >= stop_after_step && phase_ != RunPhase::done) {
       progress.finish();
