@@ -187,6 +187,17 @@ TEST_CASE("a steady-mode run judged steady just before run.max_steps averages it
   ChuteRun<2>::start(small_chute(resumed_dir.path(), with({max_steps})))->run(no_stop, roomy.steady_at_step + 10000);
   CHECK(ChuteRun<2>::resume(resumed_dir / "checkpoint.bin", {})->run(no_stop).steps == roomy.steady_at_step + 20000);
   CHECK(read_all(resumed_dir / "profiles.csv") == read_all(roomy_dir / "profiles.csv"));
+  // A run that max_steps ended while averaging (its checkpoint says finished, its window open)
+  // is resumed into its window, not refused as finished.
+  ScratchDirectory cut_dir("cut");
+  ChuteRun<2>::start(small_chute(cut_dir.path(), with({max_steps})))->run(no_stop, roomy.steady_at_step + 10000);
+  CheckpointContents<2> cut = read_checkpoint<2>(cut_dir / "checkpoint.bin");
+  REQUIRE(cut.driver_state.rfind("phase 1 ", 0) == 0);
+  cut.driver_state.replace(0, 8, "phase 2 ");
+  write_checkpoint(cut_dir / "checkpoint.bin", cut);
+  std::ofstream(cut_dir / "metadata.json") << "{\"status\": \"finished\"}\n";
+  CHECK(ChuteRun<2>::resume(cut_dir / "checkpoint.bin", {})->run(no_stop).steps == roomy.steady_at_step + 20000);
+  CHECK(read_all(cut_dir / "profiles.csv") == read_all(roomy_dir / "profiles.csv"));
 }
 
 TEST_CASE("a run whose output cannot be written ends with an error and says failed, not running") {

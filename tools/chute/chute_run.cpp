@@ -225,6 +225,11 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   std::unique_ptr<ChuteRun> run(new ChuteRun(config, std::move(sim)));
   run->lock_ = std::move(lock);
   run->restore_driver_state(saved.driver_state);
+  // A steady-mode run that reached run.max_steps while averaging, when max_steps still ended the
+  // window, kept its state and its window's start: it goes on averaging (run()).
+  if (run->phase_ == RunPhase::done && config.run.mode == RunMode::steady && run->steady_at_ > 0 &&
+      config.run.average_steps > 0 && !run->averager_.complete())
+    run->phase_ = RunPhase::averaging;
   run->resumed_from_ = run->sim_->steps_done();
   run->series_source_ = source_dir / "timeseries.csv";
   run->scene_description_ = "resumed from " + checkpoint.string() + " at step " + std::to_string(run->resumed_from_);
