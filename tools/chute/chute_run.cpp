@@ -379,7 +379,7 @@ RunSummary ChuteRun<Dim>::run_steps(const std::atomic<bool>& stop, std::uint64_t
   // then is averaged for its whole window, past max_steps if need be.
   auto last_step = [&] {
     if (rc.mode == RunMode::fixed) return rc.steps;
-    return phase_ == RunPhase::averaging ? std::max(rc.max_steps, averaging_from_ + rc.average_steps) : rc.max_steps;
+    return steady_at_ > 0 ? std::max(rc.max_steps, averaging_from_ + rc.average_steps) : rc.max_steps;
   };
   ProgressLine progress(config_.output.progress_every, sim_->steps_done());
   ThreadGovernor governor(max_threads(), "chute");
