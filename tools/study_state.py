@@ -666,7 +666,10 @@ def status(args) -> int:
         sps = f"{s.steps_per_second:.0f}" if math.isfinite(s.steps_per_second) and s.status == "running" else "-"
         hours = "-"
         if s.status == "running" and math.isfinite(s.steps_per_second) and s.steps_per_second > 0:
-            left = (s.steady_at + s.average_steps - s.steps) if s.phase == "averaging" else (s.max_steps - s.steps)
+            # Before the verdict: to max_steps, then a whole averaging window (the driver averages
+            # past max_steps), an upper bound.
+            left = (s.steady_at + s.average_steps - s.steps) if s.phase == "averaging" else (
+                s.max_steps + s.average_steps - s.steps)
             hours = f"{max(left, 0) / s.steps_per_second / 3600:.1f}"
         print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
               f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")

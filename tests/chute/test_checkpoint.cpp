@@ -495,10 +495,17 @@ TEST_CASE("a 2D checkpoint with a value out of the disks' plane is refused") {
   std::size_t mobile = 0;
   while (contents.particles.frozen[mobile]) ++mobile;
   for (auto column : {&ParticleColumns<2>::pos_y, &ParticleColumns<2>::vel_y, &ParticleColumns<2>::omega_x,
-                      &ParticleColumns<2>::force_y, &ParticleColumns<2>::torque_z}) {
+                      &ParticleColumns<2>::omega_z, &ParticleColumns<2>::force_y, &ParticleColumns<2>::torque_x,
+                      &ParticleColumns<2>::torque_z}) {
     CheckpointContents<2> bad = contents;
     (bad.particles.*column)[mobile] = 1e-3;
     CHECK_THROWS_WITH_AS(write_checkpoint(dir / "bad.ckpt", bad), doctest::Contains("out of its plane"),
                          CheckpointError);
   }
+  // A contact's u_t too: the law's y component is +0 in 2D.
+  REQUIRE(!contents.resumed.history.empty());
+  CheckpointContents<2> bad = contents;
+  bad.resumed.history[0].shear.y = 1e-6;
+  CHECK_THROWS_WITH_AS(write_checkpoint(dir / "bad.ckpt", bad), doctest::Contains("u_t out of their plane"),
+                       CheckpointError);
 }

@@ -198,6 +198,9 @@ TEST_CASE("a steady-mode run judged steady just before run.max_steps averages it
   std::ofstream(cut_dir / "metadata.json") << "{\"status\": \"finished\"}\n";
   CHECK(ChuteRun<2>::resume(cut_dir / "checkpoint.bin", {})->run(no_stop).steps == roomy.steady_at_step + 20000);
   CHECK(read_all(cut_dir / "profiles.csv") == read_all(roomy_dir / "profiles.csv"));
+  // A finished steady run whose window is complete is still refused.
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(tight_dir / "checkpoint.bin", {"run.max_steps=900000"}),
+                       doctest::Contains("finished in steady mode"), std::invalid_argument);
 }
 
 TEST_CASE("a run whose output cannot be written ends with an error and says failed, not running") {

@@ -427,7 +427,7 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
 std::vector<std::string> unused_run_keys(const TableReader& t, const ChuteConfig& c, const ChuteConfig& defaults) {
   std::vector<std::string> unused;
   if (c.run.mode == RunMode::steady && t.has("steps") && c.run.steps != defaults.run.steps)
-    unused.push_back("run.steps has no effect in steady mode: run.max_steps bounds the run");
+    unused.push_back("run.steps has no effect in steady mode: run.max_steps bounds its search for a steady state");
   if (c.run.mode == RunMode::fixed && t.has("max_steps") && c.run.max_steps != defaults.run.max_steps)
     unused.push_back("run.max_steps has no effect in a fixed run: run.steps is its length");
   return unused;

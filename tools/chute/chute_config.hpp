@@ -53,7 +53,7 @@ struct RunConfig {
   bool allow_unstable_dt = false;
   RunMode mode = RunMode::fixed;
   std::uint64_t steps = 200000;           // fixed: total steps
-  std::uint64_t max_steps = 20000000;     // steady: give up (and say so) after this many
+  std::uint64_t max_steps = 20000000;     // steady: give up the search for a steady state after this many
   std::uint64_t window_steps = 200000;    // steady: detector window length
   std::uint64_t average_steps = 100000;   // the averaging window after the transient (or at the end)
   double max_speed = 50.0;                // steady: rms speed (sqrt(g d)) above which rising energy means "accelerating"

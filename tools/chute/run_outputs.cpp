@@ -58,8 +58,7 @@ std::string flow_verdict(const FlowHistory& h) {
   }
   if (h.fixed_length) return "not judged steady by the detector (fixed-length run)";
   if (h.steady_at > 0 && !h.averaged)
-    return "judged steady at step " + std::to_string(h.steady_at) +
-           "; run.max_steps came before the averaging window was complete";
+    return "judged steady at step " + std::to_string(h.steady_at) + "; averaging (its window not yet complete)";
   if (h.steady_at > 0)  // steady, averaged, and then the detector saw the flow drift again
     return "judged steady at step " + std::to_string(h.steady_at) +
            ", drifting again by the end of the averaging window (the averages include the drift)";

@@ -20,8 +20,8 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
-#include <utility>
 #include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include "io/memory_budget.hpp"
