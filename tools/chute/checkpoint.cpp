@@ -227,16 +227,15 @@ void check_consistency(const std::filesystem::path& file, const ParticleColumns<
   std::sort(ids.begin(), ids.end());
   if (const auto twice = std::adjacent_find(ids.begin(), ids.end()); twice != ids.end())
     throw CheckpointError(file, "particle id " + std::to_string(twice->value) + " appears twice");
-  for (std::size_t c = 0; c < history.size(); ++c)
+  for (std::size_t c = 0; c < history.size(); ++c) {
     for (const ParticleId id : {history[c].first, history[c].second})
       if (!std::binary_search(ids.begin(), ids.end(), id))
         throw CheckpointError(file, "history contact " + std::to_string(c) + " names particle id " +
                                         std::to_string(id.value) + ", which is not a particle");
-  if constexpr (Dim == 2)  // a disk contact's u_t lies in x-z, as its force does
-    for (std::size_t c = 0; c < history.size(); ++c)
-      if (history[c].shear.y != 0.0)
-        throw CheckpointError(file, "history contact " + std::to_string(c) + " of disks has u_t out of their plane (y " +
-                                        std::to_string(history[c].shear.y) + ")");
+    if (Dim == 2 && history[c].shear.y != 0.0)  // a disk contact's u_t lies in x-z, as its force does
+      throw CheckpointError(file, "history contact " + std::to_string(c) + " of disks has u_t out of their plane (y " +
+                                      std::to_string(history[c].shear.y) + ")");
+  }
 }
 
 // Up to `at_most` bytes of the file.

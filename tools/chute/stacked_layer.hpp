@@ -30,7 +30,6 @@
 #include "soa/particle_columns.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_config.hpp"
-#include "tools/chute/layer_packing.hpp"
 
 namespace dem {
 
@@ -57,20 +56,20 @@ template <int Dim>
 void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, int copies) {
   if (copies < 1) throw std::invalid_argument("scene.stack must be at least 1, got " + std::to_string(copies));
   if (copies == 1) return;
-  const double base_top = frozen_base_top(p);
-  if (base_top == std::numeric_limits<double>::lowest())
-    throw std::invalid_argument("scene.stack: the checkpoint has no frozen base to stack on");
   const std::size_t n = p.size();
   double top = std::numeric_limits<double>::lowest(), bottom = std::numeric_limits<double>::max();
   std::uint64_t max_id = 0;
+  bool has_base = false;
   std::unordered_set<std::uint64_t> mobile_ids;
   for (std::size_t i = 0; i < n; ++i) {
     max_id = std::max<std::uint64_t>(max_id, p.id[i].value);
+    has_base = has_base || p.frozen[i];
     if (p.frozen[i]) continue;
     top = std::max(top, p.pos_z[i] + p.radius[i]);
     bottom = std::min(bottom, p.pos_z[i] - p.radius[i]);
     mobile_ids.insert(p.id[i].value);
   }
+  if (!has_base) throw std::invalid_argument("scene.stack: the checkpoint has no frozen base to stack on");
   if (mobile_ids.empty()) throw std::invalid_argument("scene.stack: the checkpoint has no mobile particles");
   // Refused before any copy is made, as a loose scene the machine cannot hold is (io/memory_budget.hpp).
   check_memory_for(static_cast<double>(n) + static_cast<double>(mobile_ids.size()) * (copies - 1),
@@ -85,9 +84,11 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
   for (int k = 1; k < copies; ++k) {
     for (std::size_t i = 0; i < n; ++i) {
       if (p.frozen[i]) continue;
-      p.for_each_column([](auto& column) { column.emplace_back(); });
+      p.for_each_column([&](auto& column) {
+        const auto value = column[i];  // a copy: the push may move the column
+        column.push_back(value);
+      });
       const std::size_t c = p.size() - 1;
-      p.for_each_column([&](auto& column) { column[c] = column[i]; });
       p.id[c].value = static_cast<decltype(ParticleId::value)>(p.id[i].value + k * id_step);
       p.pos_z[c] += k * rise;
       p.vel_x[c] += k * u_top;
