@@ -11,13 +11,9 @@ string(TOUPPER "${CMAKE_BUILD_TYPE}" build_type_upper)
 string(JOIN " " DEM_BENCH_FLAGS ${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${build_type_upper}} ${dem_option_flags})
 string(REPLACE "\"" "\\\"" DEM_BENCH_FLAGS "${DEM_BENCH_FLAGS}")
 configure_file(support/bench_build_info.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/bench_build_info.hpp @ONLY)
-add_custom_target(bench_git_info
-  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/bench_git_info.hpp
-          -P ${PROJECT_SOURCE_DIR}/tools/git_info.cmake
-  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/bench_git_info.hpp)
 add_library(dem_bench_main STATIC support/bench_main.cpp)
-add_dependencies(dem_bench_main bench_git_info)
 target_include_directories(dem_bench_main PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+target_link_libraries(dem_bench_main PRIVATE dem::git_info)
 target_compile_definitions(dem_bench_main PUBLIC DEM_BENCH_SLOWDOWN=${DEM_BENCH_SLOWDOWN})
 target_link_libraries(dem_bench_main PUBLIC benchmark::benchmark PRIVATE dem::options)
 

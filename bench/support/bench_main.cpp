@@ -12,7 +12,7 @@
 #endif
 
 #include "bench_build_info.hpp"
-#include "bench_git_info.hpp"
+#include "dem_git_info.hpp"
 
 namespace {
 

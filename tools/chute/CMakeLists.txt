@@ -10,14 +10,8 @@ add_library(dem_chute STATIC ${DEM_CHUTE_SOURCES})
 add_library(dem::chute ALIAS dem_chute)
 target_link_libraries(dem_chute PUBLIC dem::io dem::scenes tomlplusplus::tomlplusplus nlohmann_json::nlohmann_json ZLIB::ZLIB)
 
-# The commit each run's metadata.json and `chute --version` name: the source tree's at the build
-# (chute_git_info.hpp, rewritten by every build when the commit or the tree's cleanness changed).
-add_custom_target(chute_git_info
-  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DOUTPUT=${CMAKE_CURRENT_BINARY_DIR}/chute_git_info.hpp
-          -P ${PROJECT_SOURCE_DIR}/tools/git_info.cmake
-  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/chute_git_info.hpp)
-add_dependencies(dem_chute chute_git_info)
-target_include_directories(dem_chute PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+# The commit each run's metadata.json and `chute --version` name: the source tree's at the build.
+target_link_libraries(dem_chute PRIVATE dem::git_info)
 set_source_files_properties(run_outputs.cpp PROPERTIES COMPILE_DEFINITIONS "DEM_VERSION=\"${PROJECT_VERSION}\"")
 # `chute --version`: the commit and how this binary was built.
 string(TOUPPER "${CMAKE_BUILD_TYPE}" DEM_BUILD_TYPE_UPPER)
@@ -28,6 +22,5 @@ set_source_files_properties(chute_main.cpp PROPERTIES COMPILE_DEFINITIONS
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/chute_main.cpp)
   add_executable(chute chute_main.cpp)
   target_link_libraries(chute PRIVATE dem::chute CLI11::CLI11)
-  add_dependencies(chute chute_git_info)
-  target_include_directories(chute PRIVATE ${CMAKE_CURRENT_BINARY_DIR})
+  target_link_libraries(chute PRIVATE dem::git_info)
 endif()

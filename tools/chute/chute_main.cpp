@@ -27,7 +27,7 @@
 #include "tools/chute/openmp_wait.hpp"
 #include "tools/chute/stacked_layer.hpp"
 
-#include "chute_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/git_info.cmake)
+#include "dem_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/CMakeLists.txt)
 #ifndef DEM_VERSION
 #define DEM_VERSION "unknown"
 #endif

@@ -8,7 +8,7 @@
 
 #include "io/atomic_file.hpp"
 
-#include "chute_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/git_info.cmake)
+#include "dem_git_info.hpp"  // DEM_GIT_COMMIT, DEM_GIT_DIRTY: written by the build (tools/CMakeLists.txt)
 #ifndef DEM_VERSION
 #define DEM_VERSION "unknown"
 #endif
