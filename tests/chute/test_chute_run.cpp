@@ -227,7 +227,10 @@ TEST_CASE("a resume may lengthen the run but not change its physics") {
   const std::atomic<bool> no_stop{false};
   ChuteRun<2>::start(small_chute(dir.path(), {"run.steps=5000", "run.average_steps=0"}))->run(no_stop);
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.tilt=30"}),
-                       doctest::Contains("'run.tilt' cannot change in a resumed run"), std::invalid_argument);
+                       doctest::Contains("'run.tilt' cannot change in a resumed run (stored: 24, --set: 30;"),
+                       std::invalid_argument);
+  // The run's own tilt given again (a script passing its --set to the resume too) changes nothing.
+  CHECK(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=6000", "run.tilt=24.0", "scene.dimension=2"})->config().run.tilt_degrees == 24.0);
   // Where the pair table is rebuilt may change too: the contacts of every step are the same.
   auto longer = ChuteRun<2>::resume(dir / "checkpoint.bin",
                                     {"run.steps=6000", "run.flow_frame=true", "run.cell_order=\"columns\""});
@@ -388,6 +391,18 @@ TEST_CASE("a run that ends before any averaging reports its averages as unmeasur
   CHECK(meta.find("\"steady_at_step\": null") != std::string::npos);
   CHECK(meta.find("\"mass_flux\": null") != std::string::npos);
   CHECK(meta.find("\"kinetic_per_particle\": \"m g d") != std::string::npos);  // the units table
+}
+
+TEST_CASE("the summary line gives the mass flux in the unit metadata.json names, per unit width in 3D only") {
+  RunSummary s;
+  s.bulk_phi = {0.6, 0.001, 10};
+  s.flux = 12.5;
+  s.flux_error = 0.5;
+  for (int dimension : {2, 3}) {
+    const std::string unit = run_output_units(dimension)["summary"]["mass_flux"];
+    CHECK(summary_line(s, dimension, 1).find("mass flux 12.500 +- 0.500 " + unit + ",") != std::string::npos);
+  }
+  CHECK(summary_line(s, 2, 1).find("width") == std::string::npos);
 }
 
 TEST_CASE("a lifted-off verdict reaches metadata.json by its name, with the window that decided it") {

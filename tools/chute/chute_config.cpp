@@ -539,13 +539,20 @@ std::string resumable_keys() {
   return may_change;
 }
 
-void check_resume_overrides(const std::vector<std::string>& overrides) {
-  const std::string may_change = resumable_keys();
+void check_resume_overrides(const ChuteConfig& stored, const ChuteConfig& resumed,
+                            const std::vector<std::string>& overrides) {
   for (const std::string& o : overrides) {
     const std::string key = o.substr(0, o.find('='));
-    for (const KeyDeclaration& d : declarations())
-      if (d.key.dotted() == key && !d.key.resumable)
-        throw std::invalid_argument("resume: '" + key + "' cannot change in a resumed run (only " + may_change + ")");
+    for (const KeyDeclaration& d : declarations()) {
+      if (d.key.dotted() != key || d.key.resumable) continue;
+      // The stored value given again changes nothing: a script may pass its run's --set to both.
+      const bool held = d.held(stored), still_held = d.held(resumed);
+      if (held == still_held && (!held || d.write(stored) == d.write(resumed))) continue;
+      throw std::invalid_argument("resume: '" + key + "' cannot change in a resumed run (stored: " +
+                                  (held ? d.write(stored) : std::string("not set")) + ", --set: " +
+                                  (still_held ? d.write(resumed) : std::string("not set")) + "; only " +
+                                  resumable_keys() + " may)");
+    }
   }
 }
 

@@ -113,8 +113,10 @@ struct ConfigKeyName {
 std::vector<ConfigKeyName> config_keys();
 
 // Throws std::invalid_argument for an override ("table.key=value") of a declared key that a
-// resumed run may not change, naming the keys it may.
-void check_resume_overrides(const std::vector<std::string>& overrides);
+// resumed run may not change and whose value differs between the stored config and the resumed one
+// (the stored config with the overrides), naming both values and the keys it may change.
+void check_resume_overrides(const ChuteConfig& stored, const ChuteConfig& resumed,
+                            const std::vector<std::string>& overrides);
 // The keys a resume may change, as "run.steps, run.max_steps, ...": what --help and the refusal
 // above name.
 std::string resumable_keys();

@@ -92,7 +92,7 @@ ChuteConfig load_config(const std::string& path, const std::vector<std::string>&
 
 template <int Dim>
 void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
-  std::printf("%s\n%s\noutputs in %s\n", s.verdict.c_str(), summary_line(s, max_threads()).c_str(),
+  std::printf("%s\n%s\noutputs in %s\n", s.verdict.c_str(), summary_line(s, Dim, max_threads()).c_str(),
               run.config().output.directory.c_str());
 }
 

@@ -202,11 +202,10 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
 template <int Dim>
 std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint, const std::vector<std::string>& overrides,
                                                      std::uint64_t stop_after_step) {
-  check_resume_overrides(overrides);
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
-  ChuteConfig config = parse_chute_config(
-      saved.config_toml, checkpoint.string() + (overrides.empty() ? " (its stored config)" : " (its stored config) or --set"),
-      overrides);
+  const std::string stored_source = checkpoint.string() + " (its stored config)";
+  ChuteConfig config = parse_chute_config(saved.config_toml, stored_source + (overrides.empty() ? "" : " or --set"), overrides);
+  check_resume_overrides(parse_chute_config(saved.config_toml, stored_source), config, overrides);
   if (config.scene.dimension != Dim)
     throw CheckpointError(checkpoint, "its stored config says scene.dimension = " + std::to_string(config.scene.dimension) +
                                           " but its header and particles are " + std::to_string(Dim) + "D");

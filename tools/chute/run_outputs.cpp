@@ -179,8 +179,14 @@ void TimeSeriesFile::append(const TimeSeriesRow& r) {
   if (!out_) throw std::runtime_error("time series " + file_.string() + ": write failed");
 }
 
+namespace {
+// The mass flux through a plane normal to x: per unit width of the cell in 3D; the 2D cell has
+// no width.
+const char* flux_unit(int dimension) { return dimension == 3 ? "m / (d t_0) (per unit width)" : "m / t_0"; }
+}  // namespace
+
 nlohmann::ordered_json run_output_units(int dimension) {
-  const std::string per_width = dimension == 3 ? "m / (d t_0) (per unit width)" : "m / t_0";
+  const std::string per_width = flux_unit(dimension);
   nlohmann::ordered_json series;
   series["step"] = "steps";
   series["time"] = "t_0 = sqrt(d / g)";
@@ -206,14 +212,14 @@ nlohmann::ordered_json run_output_units(int dimension) {
   return units;
 }
 
-std::string summary_line(const RunSummary& s, int threads) {
+std::string summary_line(const RunSummary& s, int dimension, int threads) {
   char text[512];
   if (s.bulk_phi.slices > 0)
     std::snprintf(text, sizeof text,
                   "summary: bulk packing fraction %.4f +- %.4f, surface at z = %.1f d with v_x = %.3f +- %.3f sqrt(g d), "
-                  "mass flux %.3f +- %.3f m/(d t_0) per unit width, %.0f steps/s (%d threads)",
+                  "mass flux %.3f +- %.3f %s, %.0f steps/s (%d threads)",
                   s.bulk_phi.mean, s.bulk_phi.error, s.surface_height, s.surface_vx.mean, s.surface_vx.error, s.flux,
-                  s.flux_error, s.steps_per_second, threads);
+                  s.flux_error, flux_unit(dimension), s.steps_per_second, threads);
   else
     std::snprintf(text, sizeof text,
                   "summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)",

@@ -57,7 +57,7 @@ std::string flow_verdict(const FlowHistory& history);
 
 // The summary line the command prints after the verdict: the bulk values with their errors, or,
 // without an averaging window, the steps and the speed.
-std::string summary_line(const RunSummary& summary, int threads);
+std::string summary_line(const RunSummary& summary, int dimension, int threads);
 
 // What metadata.json says besides the summary.
 struct RunMetadata {
