@@ -99,6 +99,7 @@ class Chain:
     until: str = "stopped"
     hold_tilt: float | None = None   # a fixed-length run from the stopped state at this tilt
     hold_steps: int = 0
+    then_sets: list = field(default_factory=list)  # the raised steps' own, after the chain's sets
 
 
 @dataclass
@@ -132,8 +133,8 @@ def raised_runs(plan: Plan) -> list:
 def chain_units(c: Chain) -> list:
     out = [Unit(f"{c.name}-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "lower", k)
            for k, t in enumerate(c.lower)]
-    out += [Unit(f"{c.name}-up-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets, c.purpose, None, c.name, "raise",
-                 k) for k, t in enumerate(c.raise_)]
+    out += [Unit(f"{c.name}-up-{k + 1:02d}-t{t:04.1f}", c.scene, float(t), c.sets + c.then_sets, c.purpose, None,
+                 c.name, "raise", k) for k, t in enumerate(c.raise_)]
     if c.hold_tilt is not None:
         held = ['run.mode="fixed"', f"run.steps={c.hold_steps}", "run.average_steps=2000000"]
         out.append(Unit(f"{c.name}-hold-t{c.hold_tilt:04.1f}", c.scene, float(c.hold_tilt), c.sets + held, c.purpose,
@@ -168,18 +169,22 @@ def plan_entries(doc: dict, path: Path) -> list:
     """The plan's runs and chains, in the file's order."""
     order, names = [], set()
 
+    def set_list(entry, name, key):
+        sets = entry.get(key, [])
+        if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
+            raise UsageError(f"{path}: {name}: {key} must be a list of strings, found {sets!r}")
+        for s in sets:
+            if "=" not in s or s.startswith(SWEEP_OWNED):
+                raise UsageError(f"{path}: {name}: {key} {s!r}: expected table.key=value, not one the study sets")
+        return sets
+
     def named(entry, kind):
         name = entry.get("name")
         if not isinstance(name, str) or not name or "/" in name or name in names:
             raise UsageError(f"{path}: a {kind} needs a unique name without '/', found {name!r}")
         if entry.get("scene") not in EXAMPLES:
             raise UsageError(f"{path}: {name}: scene must be one of {sorted(EXAMPLES)}")
-        sets = entry.get("sets", [])
-        if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
-            raise UsageError(f"{path}: {name}: sets must be a list of strings, found {sets!r}")
-        for s in sets:
-            if "=" not in s or s.startswith(SWEEP_OWNED):
-                raise UsageError(f"{path}: {name}: set {s!r}: expected table.key=value, not one the study sets")
+        sets = set_list(entry, name, "sets")
         names.add(name)
         return name, sets
 
@@ -204,7 +209,9 @@ def plan_entries(doc: dict, path: Path) -> list:
             c = Chain(name, e["scene"], e["from"], [float(t) for t in e.get("tilts", [])],
                       [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"),
                       number(hold, "tilt", f"{name}: hold", path) if hold else None,
-                      int(hold.get("steps", 0)) if hold else 0)
+                      int(hold.get("steps", 0)) if hold else 0, set_list(e, name, "then_sets"))
+            if c.then_sets and not c.raise_:
+                raise UsageError(f"{path}: {name}: then_sets without then")
             if c.until != "stopped":
                 raise UsageError(f"{path}: {name}: until must be \"stopped\"")
             order.append(c)

@@ -677,10 +677,16 @@ scene = "2d"
 from = "flat"
 tilts = [20]
 sets = ["run.max_steps=4000"]
+then = [22]
+then_sets = ["run.max_steps=9000"]
 """)
         plan = study_state.read_plan(plan_path)
         units = plan.units()
-        assert [u.name for u in units] == ["flat", "deep", "down-01-t20.0"]
+        assert [u.name for u in units] == ["flat", "deep", "down-01-t20.0", "down-up-01-t22.0"]
+        # A raised step takes the chain's sets, then its own: the last value is the driver's.
+        assert units[2].sets == ["run.max_steps=4000"]
+        assert units[3].sets == ["run.max_steps=4000", "run.max_steps=9000"]
+        assert study_state.unit_max_steps(plan, units[3]) == 9000 and study_state.unit_max_steps(plan, units[2]) == 4000
         live = root / "live"
         first = study_state.chute_command(plan, units[0], None, live, "chute")
         assert first[:3] == ["chute", "run", "examples/paper-2d-linear.toml"], first
@@ -718,6 +724,10 @@ sets = ["run.max_steps=4000"]
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = "steep"\n', "tilt must be a number"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = "run.x=3"\n', "list of strings"),
                          ('[[chain]]\nname = "c"\nscene = "3d"\ntilts = [1]\n', "from must name"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nthen_sets = ["run.max_steps=5"]\n', "then_sets without then"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nthen = [2]\nthen_sets = "run.max_steps=5"\n', "then_sets must be a list"),
                          ('[study]\nslots = "two"\n', "whole number"),
                          ('[study]\ncheckpoint_every = 5000\n', "checkpoint_every must map"),
                          ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "x"\ntilts = ["a"]\n', "malformed plan"),
