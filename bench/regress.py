@@ -151,7 +151,7 @@ def print_lammps(results):
     print("\nside by side with LAMMPS on data.chute (bench/side_by_side.py; ours/LAMMPS atom-steps/s)")
     for side, result in results.items():
         config = result["configuration"]
-        ratios = ", ".join(f"{law} {r['ratio']:.2f}" for law, r in result["laws"].items())
+        ratios = ", ".join(f"{case} {r['ratio']:.2f}" for case, r in result["cases"].items())
         print(f"  {side}: {ratios}   [LAMMPS: {config['lammps']}; ours: {config['ours']}]")
 
 

@@ -525,11 +525,11 @@ def results_json(args, results):
                              "our_skin": r["our_skin"],
                              "checks": {**{k: r[k]["global"] for k in ("force0", "force1", "torque1")},
                                         "ke_rel": ke_relative(r, args.steps)}}
-    # "laws" holds every case, keyed by its label ("hooke" for data.chute, "paper3d hertz", ...).
+    # "cases" holds every scene and law, keyed by its label ("hooke" for data.chute, "paper3d hertz", ...).
     return {"lammps_version": args.lmp_version, "np": args.np, "threads": args.threads, "frame": args.frame,
             "configuration": {"lammps": configurations(results, "lammps_configuration"),
                               "ours": configurations(results, "our_configuration")},
-            "host": host_context(), "laws": cases}
+            "host": host_context(), "cases": cases}
 
 
 def sweep(args, cases, configs, time_one, name, title):
