@@ -165,8 +165,50 @@ def number(entry: dict, key: str, where: str, path: Path) -> float:
     return float(value)
 
 
+RUN_KEYS = {"name", "scene", "tilt", "sets", "from", "purpose"}
+CHAIN_KEYS = {"name", "scene", "from", "tilts", "until", "then", "then_sets", "sets", "hold", "purpose"}
+HOLD_KEYS = {"tilt", "steps"}
+STUDY_KEYS = {"slots", "threads", "nice", "flow_frame", "checkpoint_every", "max_steps", "max_speed"}
+
+
+def known_keys(entry: dict, allowed: set, where: str, path: Path) -> None:
+    """A key the plan does not know is a typo the study would otherwise ignore."""
+    unknown = sorted(set(entry) - allowed)
+    if unknown:
+        raise UsageError(f"{path}: {where}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(unknown)} "
+                         f"(known: {', '.join(sorted(allowed))})")
+
+
+def tilt_list(entry: dict, key: str, where: str, path: Path, at_least_one: bool = False) -> list:
+    value = entry.get(key, [])
+    if (not isinstance(value, list) or any(isinstance(t, bool) or not isinstance(t, (int, float)) for t in value)
+            or (at_least_one and not value)):
+        need = "a list of at least one tilt" if at_least_one else "a list of tilts"
+        raise UsageError(f"{path}: {where}: {key} must be {need} (numbers), found {value!r}")
+    return [float(t) for t in value]
+
+
+def entry_order(doc: dict, path: Path) -> list:
+    """The kinds of the plan's entries in the file's order: TOML keeps [[run]] and [[chain]] in
+    separate arrays, so the order is read from their header lines, and a plan whose headers cannot
+    all be found so (an inline array, a header inside a multi-line string) is refused."""
+    order = []
+    for line in path.read_text().splitlines():
+        text = line.strip()
+        if text.startswith("[[") and "]]" in text:
+            order.append(text[2:text.index("]]")].strip())
+    for kind in ("run", "chain"):
+        entries = doc.get(kind, [])
+        if not isinstance(entries, list) or order.count(kind) != len(entries):
+            raise UsageError(f"{path}: write each {kind} as its own [[{kind}]] table (found {order.count(kind)} "
+                             f"[[{kind}]] header lines for {len(entries) if isinstance(entries, list) else 'no'} "
+                             f"{kind} entries): the plan's order is the order of those lines")
+    return [kind for kind in order if kind in ("run", "chain")]
+
+
 def plan_entries(doc: dict, path: Path) -> list:
     """The plan's runs and chains, in the file's order."""
+    known_keys(doc, {"study", "run", "chain"}, "the plan", path)
     order, names = [], set()
 
     def set_list(entry, name, key):
@@ -174,41 +216,44 @@ def plan_entries(doc: dict, path: Path) -> list:
         if not isinstance(sets, list) or not all(isinstance(s, str) for s in sets):
             raise UsageError(f"{path}: {name}: {key} must be a list of strings, found {sets!r}")
         for s in sets:
-            if "=" not in s or s.startswith(SWEEP_OWNED):
-                raise UsageError(f"{path}: {name}: {key} {s!r}: expected table.key=value, not one the study sets")
+            if "=" not in s:
+                raise UsageError(f"{path}: {name}: {key} {s!r}: expected table.key=value")
+            if s.startswith(SWEEP_OWNED):
+                raise UsageError(f"{path}: {name}: {key} {s!r}: a key the study sets itself")
         return sets
 
-    def named(entry, kind):
+    def named(entry, kind, allowed):
         name = entry.get("name")
         if not isinstance(name, str) or not name or "/" in name or name in names:
             raise UsageError(f"{path}: a {kind} needs a unique name without '/', found {name!r}")
+        known_keys(entry, allowed, f"{kind} {name}", path)
         if entry.get("scene") not in EXAMPLES:
             raise UsageError(f"{path}: {name}: scene must be one of {sorted(EXAMPLES)}")
         sets = set_list(entry, name, "sets")
         names.add(name)
         return name, sets
 
-    # TOML keeps [[run]] and [[chain]] in separate arrays; the plan's order is the file's order.
-    text_order = [line.split("]]")[0].strip("[ ") for line in path.read_text().splitlines()
-                  if line.startswith("[[")]
     runs, chains = iter(doc.get("run", [])), iter(doc.get("chain", []))
-    for kind in text_order:
+    for kind in entry_order(doc, path):
         if kind == "run":
             e = next(runs)
-            name, sets = named(e, "run")
+            name, sets = named(e, "run", RUN_KEYS)
             order.append(Unit(name, e["scene"], number(e, "tilt", name, path), sets, e.get("purpose", ""),
                               e.get("from")))
-        elif kind == "chain":
+        else:
             e = next(chains)
-            name, sets = named(e, "chain")
+            name, sets = named(e, "chain", CHAIN_KEYS)
             if not isinstance(e.get("from"), str):
                 raise UsageError(f"{path}: chain {name}: from must name the run whose final state it lowers")
             hold = e.get("hold", {})
-            if hold and (int(hold.get("steps", 0)) <= 0 or int(hold["steps"]) % 2000000):
+            if not isinstance(hold, dict):
+                raise UsageError(f"{path}: {name}: hold must be {{ tilt, steps }}, found {hold!r}")
+            known_keys(hold, HOLD_KEYS, f"{name}: hold", path)
+            if hold and (not isinstance(hold.get("steps"), int) or hold["steps"] <= 0 or hold["steps"] % 2000000):
                 raise UsageError(f"{path}: {name}: hold needs steps, a positive multiple of 2000000")
-            c = Chain(name, e["scene"], e["from"], [float(t) for t in e.get("tilts", [])],
-                      [float(t) for t in e.get("then", [])], sets, e.get("purpose", ""), e.get("until", "stopped"),
-                      number(hold, "tilt", f"{name}: hold", path) if hold else None,
+            c = Chain(name, e["scene"], e["from"], tilt_list(e, "tilts", f"chain {name}", path, at_least_one=True),
+                      tilt_list(e, "then", f"chain {name}", path), sets, e.get("purpose", ""),
+                      e.get("until", "stopped"), number(hold, "tilt", f"{name}: hold", path) if hold else None,
                       int(hold.get("steps", 0)) if hold else 0, set_list(e, name, "then_sets"))
             if c.then_sets and not c.raise_:
                 raise UsageError(f"{path}: {name}: then_sets without then")
@@ -242,6 +287,9 @@ def check_sources(order: list, path: Path) -> None:
 
 def plan_with_header(head: dict, order: list, path: Path) -> Plan:
     """The [study] table's settings around the entries."""
+    if not isinstance(head, dict):
+        raise UsageError(f"{path}: [study] must be a table")
+    known_keys(head, STUDY_KEYS, "[study]", path)
     for key in ("slots", "threads", "nice"):
         if key in head and (isinstance(head[key], bool) or not isinstance(head[key], int)):
             raise UsageError(f"{path}: study.{key} must be a whole number, found {head[key]!r}")

@@ -730,7 +730,26 @@ then_sets = ["run.max_steps=9000"]
                           'tilts = [1]\nthen = [2]\nthen_sets = "run.max_steps=5"\n', "then_sets must be a list"),
                          ('[study]\nslots = "two"\n', "whole number"),
                          ('[study]\ncheckpoint_every = 5000\n', "checkpoint_every must map"),
-                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "x"\ntilts = ["a"]\n', "malformed plan"),
+                         ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "x"\ntilts = ["a"]\n', "tilts must be a list"),
+                         # A typo the study would otherwise ignore, anywhere in the plan.
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nset = ["scene.flowing=10"]\n', "unknown key set"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nthen = [2]\nthen_set = ["run.max_steps=5"]\n', "unknown key then_set"),
+                         ('[study]\nslot = 1\n', "unknown key slot"),
+                         ('runs = 3\n', "unknown key runs"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nhold = { tilt = 1, step = 2000000 }\n', "unknown key step"),
+                         # A chain that lowers nothing, and tilts that are not lists of numbers.
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = []\nthen = [2]\n', "at least one tilt"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nthen = 22\n', "then must be a list of tilts"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nthen = ["x"]\n', "then must be a list of tilts"),
+                         # Entries whose order cannot be read from their header lines.
+                         ('run = [ { name = "a", scene = "3d", tilt = 1 } ]\n', "as its own [[run]] table"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\npurpose = """x\n[[chain]]\n"""\n',
+                          "as its own [[chain]] table"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "2d"\ntilt = 1\n'
                           'from = "a"\n', "a 3d run")):
             plan_path.write_text(bad)
@@ -740,6 +759,14 @@ then_sets = ["run.max_steps=9000"]
                 assert why in str(e), (why, e)
             else:
                 raise AssertionError(f"a plan with a bad {why} was accepted")
+
+
+def test_plan_headers_may_be_indented():
+    with tempfile.TemporaryDirectory() as tmp:
+        plan_path = Path(tmp) / "plan.toml"
+        plan_path.write_text('  [[run]]\n  name = "a"\n  scene = "3d"\n  tilt = 22\n\n'
+                             '  [[chain]]\n  name = "c"\n  scene = "3d"\n  from = "a"\n  tilts = [20]\n')
+        assert [u.name for u in study_state.read_plan(plan_path).units()] == ["a", "c-01-t20.0"]
 
 
 def test_live_series_read_by_column_name():

@@ -64,17 +64,17 @@ TEST_CASE("bad configs are refused with the file, the key and the problem") {
   refused("[run]\ntlit = 24\n", "bad.toml:2: run.tlit is not a known key of [run]");
   refused("[runs]\ntilt = 24\n", "'runs' is not a known table");
   refused("[run]\ntilt = \"steep\"\n", "run.tilt must be a number");
-  refused("[run]\ntilt = 95\n", "run.tilt must be in [0, 90) degrees, got 95");
+  refused("[run]\ntilt = 95\n", "bad.toml:2: run.tilt must be in [0, 90) degrees, got 95");
   refused("[run]\ntilt = 90\n", "run.tilt must be in [0, 90) degrees, got 90");
   refused("[run]\ntilt = -5\n", "run.tilt must be in [0, 90) degrees, got -5");
   refused("[run]\nsteps = 1.5\n", "run.steps must be an integer");
   refused("[run]\nsteps = -3\n", "run.steps must be in [0,");
   refused("[run]\nmode = \"forever\"\n", "run.mode is 'forever', not one of: fixed, steady");
   refused("[scene]\nflowing = 0\n", "scene.flowing must be in [1,");
-  refused("[scene]\ndimension = 2\nbase = \"rcp-slice\"\n", "'rcp-slice' is a 3D base");
+  refused("[scene]\ndimension = 2\nbase = \"rcp-slice\"\n", "bad.toml:3: scene.base 'rcp-slice' is a 3D base");
   refused("[scene]\nstart = \"data-file\"\n", "scene.data_file must name a LAMMPS data file");
   refused("[contact]\npreset = \"glass\"\n", "unknown contact preset 'glass'");
-  refused("[contact]\ngamma_n = 50\n", "contact.gamma_n belongs to the LAMMPS parametrisation");
+  refused("[contact]\ngamma_n = 50\n", "bad.toml:2: contact.gamma_n belongs to the LAMMPS parametrisation");
   refused("[contact]\nmu = -1\n", "contact.mu must be in [0,");
   refused("[run]\ndt = 1e-3\n", "run.dt = 0.001 exceeds the safe limit");
   refused("[run]\ntilt = 24\n[run]\ndt = 1\n", "bad.toml:3");  // a table defined twice: a TOML error with its line

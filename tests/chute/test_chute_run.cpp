@@ -47,6 +47,10 @@ TEST_CASE("a run interrupted after a checkpoint and resumed ends bitwise equal t
   const RunSummary whole_summary = whole->run(no_stop);
   CHECK(!whole_summary.interrupted);
   REQUIRE(std::filesystem::exists(whole_dir / "profiles.csv"));
+  // Disks have no sigma_yy: unmeasured, null in metadata.json, where sigma_xz / sigma_zz is measured.
+  CHECK(std::isnan(whole_summary.yy_ratio.mean));
+  CHECK(std::isfinite(whole_summary.shear_ratio.mean));
+  CHECK(read_all(whole_dir / "metadata.json").find("\"bulk_sigma_yy_over_sigma_zz\": null") != std::string::npos);
 
   // Interrupted inside the averaging window (it starts at step 30000), right after a checkpoint.
   auto first = ChuteRun<2>::start(small_chute(split_dir.path()));
@@ -158,6 +162,10 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=45000"}),
                        doctest::Contains("averaging since step 30000; to average 20000 steps run.steps must be at least 50000"),
                        std::invalid_argument);
+  // Shorter than the window itself: the fault named is run.steps, which a resume may change, not
+  // run.average_steps, which it may not.
+  CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=15000"}),
+                       doctest::Contains("to average 20000 steps run.steps must be at least 50000"), std::invalid_argument);
   // Lengthened instead, it goes on, and its config.toml says what it goes on with.
   CHECK(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=60000"})->run(no_stop, 50000).steps == 50000);
   CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);

@@ -22,6 +22,8 @@ class TableReader {
       : table_(table), name_(std::move(name)), source_(std::move(source)) {}
 
   bool has(const std::string& key) const { return table_ && table_->contains(key); }
+  // The key's node (null when the table does not set it): what a check joining keys names the line of.
+  const toml::node* at(const std::string& key) const { return table_ ? table_->get(key) : nullptr; }
 
   void read(const std::string& key, double& out, double min, double max, bool min_open = false) {
     const toml::node* node = take(key);
@@ -235,7 +237,7 @@ KeyDeclaration damping_key(const char* name, bool paper, double ContactModel::*m
                        t.fail(name, std::string("belongs to the ") + (paper ? "paper" : "LAMMPS") +
                                         " parametrisation; preset '" + c.contact_preset_name + "' uses " +
                                         (paper ? "gamma_n, gamma_t" : "tau_n, tau_s"),
-                              nullptr);
+                              t.at(name));
                      }
                    },
                    [=](const ChuteConfig& c) { return exact_text(c.contact.*member); }};
@@ -275,7 +277,7 @@ const std::vector<KeyDeclaration>& declarations() {
       try {
         c.contact = contact_preset(c.contact_preset_name);
       } catch (const std::invalid_argument& e) {
-        t.fail("preset", e.what(), nullptr);
+        t.fail("preset", e.what(), t.at("preset"));
       }
     };
     k.push_back(preset);
@@ -292,7 +294,7 @@ const std::vector<KeyDeclaration>& declarations() {
     tilt.read = [](TableReader& t, ChuteConfig& c) {
       t.read("tilt", c.run.tilt_degrees, -std::numeric_limits<double>::max(), std::numeric_limits<double>::max());
       if (!(c.run.tilt_degrees >= 0.0 && c.run.tilt_degrees < 90.0))
-        t.fail("tilt", "must be in [0, 90) degrees, got " + exact_text(c.run.tilt_degrees), nullptr);
+        t.fail("tilt", "must be in [0, 90) degrees, got " + exact_text(c.run.tilt_degrees), t.at("tilt"));
     };
     k.push_back(tilt);
     k.push_back(real_key("run", "dt", [](auto& c) -> auto& { return c.run.dt; }, 0.0, 1.0, true));
@@ -323,7 +325,7 @@ const std::vector<KeyDeclaration>& declarations() {
     guard.read = [](TableReader& t, ChuteConfig& c) {
       t.read("overlap_guard", c.measure.overlap_guard, 0.0, 1.0, true);
       if (c.measure.overlap_guard >= 1.0)
-        t.fail("overlap_guard", "must be below 1, got " + exact_text(c.measure.overlap_guard), nullptr);
+        t.fail("overlap_guard", "must be below 1, got " + exact_text(c.measure.overlap_guard), t.at("overlap_guard"));
     };
     k.push_back(guard);
     // [output]: a resume may change every key.
@@ -331,7 +333,7 @@ const std::vector<KeyDeclaration>& declarations() {
         text_key("output", "directory", [](auto& c) -> auto& { return c.output.directory; }, Resume::may_change);
     directory.read = [](TableReader& t, ChuteConfig& c) {
       t.read("directory", c.output.directory);
-      if (c.output.directory.empty()) t.fail("directory", "must not be empty", nullptr);
+      if (c.output.directory.empty()) t.fail("directory", "must not be empty", t.at("directory"));
     };
     k.push_back(directory);
     k.push_back(count_key("output", "checkpoint_every", [](auto& c) -> auto& { return c.output.checkpoint_every; }, 0,
@@ -347,7 +349,7 @@ const std::vector<KeyDeclaration>& declarations() {
                    for (const std::string& f : formats) {
                      if (f == "vtu") c.output.snapshot_vtu = true;
                      else if (f == "dump") c.output.snapshot_dump = true;
-                     else t.fail("snapshot_formats", "has '" + f + "', not one of: vtu, dump", nullptr);
+                     else t.fail("snapshot_formats", "has '" + f + "', not one of: vtu, dump", t.at("snapshot_formats"));
                    }
                  },
                  [](const ChuteConfig& c) {
@@ -365,22 +367,22 @@ const std::vector<KeyDeclaration>& declarations() {
 constexpr const char* k_tables[] = {"scene", "contact", "run", "measure", "output"};
 
 // The checks that join keys of one table, after all of them are read.
-void check_table(const std::string& table, TableReader& t, ChuteConfig& c) {
+void check_table(const std::string& table, TableReader& t, ChuteConfig& c, ConfigUse use) {
   if (table == "scene") {
     const SceneConfig& s = c.scene;
-    if (s.dimension == 2 && s.base == BaseKind::rcp_slice) t.fail("base", "'rcp-slice' is a 3D base; 2D uses 'row'", nullptr);
-    if (s.dimension == 3 && s.base == BaseKind::row) t.fail("base", "'row' is a 2D base; 3D uses 'rcp-slice'", nullptr);
+    if (s.dimension == 2 && s.base == BaseKind::rcp_slice) t.fail("base", "'rcp-slice' is a 3D base; 2D uses 'row'", t.at("base"));
+    if (s.dimension == 3 && s.base == BaseKind::row) t.fail("base", "'row' is a 2D base; 3D uses 'rcp-slice'", t.at("base"));
     if (s.start == StartKind::data_file && s.data_file.empty())
-      t.fail("data_file", "must name a LAMMPS data file when start = 'data-file'", nullptr);
+      t.fail("data_file", "must name a LAMMPS data file when start = 'data-file'", t.at("data_file"));
     if (s.start == StartKind::checkpoint && s.checkpoint.empty())
-      t.fail("checkpoint", "must name a checkpoint file when start = 'checkpoint'", nullptr);
+      t.fail("checkpoint", "must name a checkpoint file when start = 'checkpoint'", t.at("checkpoint"));
   } else if (table == "contact") {
     try {
       c.contact.validate();
     } catch (const std::invalid_argument& e) {
-      t.fail("preset", std::string("gives an invalid model: ") + e.what(), nullptr);
+      t.fail("preset", std::string("gives an invalid model: ") + e.what(), t.at("preset"));
     }
-  } else if (table == "run") {
+  } else if (table == "run" && use == ConfigUse::start) {
     // The averaging starts at a sample after step run.steps - average_steps, and no sample is
     // taken at step 0: a fixed run must develop for at least one step before it averages.
     const RunConfig& r = c.run;
@@ -388,7 +390,7 @@ void check_table(const std::string& table, TableReader& t, ChuteConfig& c) {
       t.fail("average_steps",
              "(" + std::to_string(r.average_steps) + ") must be below run.steps (" + std::to_string(r.steps) +
                  ") in a fixed run: averaging begins at a sample after the first step",
-             nullptr);
+             t.at("average_steps"));
   }
 }
 
@@ -481,7 +483,7 @@ ChuteConfig defaults_for(int dimension) {
 }  // namespace
 
 ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& source_name,
-                               const std::vector<std::string>& overrides) {
+                               const std::vector<std::string>& overrides, ConfigUse use) {
   toml::table root;
   try {
     root = toml::parse(toml_text, source_name);
@@ -503,7 +505,7 @@ ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& 
     TableReader reader(subtable(root, table, source_name), table, source_name);
     for (const KeyDeclaration& d : declarations())
       if (d.key.table == table) d.read(reader, c);
-    check_table(table, reader, c);
+    check_table(table, reader, c, use);
     reader.finish();
     if (table == "scene") c.warnings = unused_scene_keys(reader, c, defaults_for(dimension));
     if (table == "run")

@@ -90,10 +90,15 @@ struct ChuteConfig {
   std::vector<std::string> warnings;
 };
 
+// What a config is read for. A resume leaves the fixed run's averaging window to the resumed run,
+// which checks it against the step it is at and names run.steps (a resume cannot change
+// run.average_steps).
+enum class ConfigUse { start, resume };
+
 // Reads TOML text (then `overrides`, each "table.key=value" in TOML syntax) into a validated config.
 // Throws std::invalid_argument naming the file, the key and what is wrong.
 ChuteConfig parse_chute_config(const std::string& toml_text, const std::string& source_name,
-                               const std::vector<std::string>& overrides = {});
+                               const std::vector<std::string>& overrides = {}, ConfigUse use = ConfigUse::start);
 
 // The config as TOML, every key written: stored in checkpoints and run metadata, and read back by
 // parse_chute_config to the same values.

@@ -204,7 +204,8 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
                                                      std::uint64_t stop_after_step) {
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
   const std::string stored_source = checkpoint.string() + " (its stored config)";
-  ChuteConfig config = parse_chute_config(saved.config_toml, stored_source + (overrides.empty() ? "" : " or --set"), overrides);
+  ChuteConfig config = parse_chute_config(saved.config_toml, stored_source + (overrides.empty() ? "" : " or --set"),
+                                          overrides, ConfigUse::resume);
   check_resume_overrides(parse_chute_config(saved.config_toml, stored_source), config, overrides);
   if (config.scene.dimension != Dim)
     throw CheckpointError(checkpoint, "its stored config says scene.dimension = " + std::to_string(config.scene.dimension) +
@@ -560,7 +561,7 @@ RunSummary ChuteRun<Dim>::summarize(bool interrupted) const {
     s.averaged_from_step = averaging_from_;
     s.shear_ratio = profiles.bulk_ratio("sigma_xz", "sigma_zz", lo, hi);
     s.xx_ratio = profiles.bulk_ratio("sigma_xx", "sigma_zz", lo, hi);
-    s.yy_ratio = profiles.bulk_ratio("sigma_yy", "sigma_zz", lo, hi);
+    if constexpr (Dim == 3) s.yy_ratio = profiles.bulk_ratio("sigma_yy", "sigma_zz", lo, hi);  // 2D: unmeasured
     s.surface_vx = profiles.bulk("v_x", s.surface_height - 1.0, s.surface_height);
     const MeanAndError flux = block_mean(averaged_flux_, config_.measure.blocks);
     s.flux = flux.mean;

@@ -134,8 +134,9 @@ TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t 
     std::ostringstream kept;
     kept << k_series_preamble << k_series_header << '\n';
     if (!in) {
-      warnings_.push_back("time series " + from.string() + " cannot be read: " + file.string() +
-                          " starts again at step " + std::to_string(keep_until_step));
+      const std::string what = std::filesystem::exists(from) ? " cannot be read: " : " does not exist: ";
+      warnings_.push_back("time series " + from.string() + what + file.string() + " starts again at step " +
+                          std::to_string(keep_until_step));
     }
     std::string line;
     std::size_t dropped = 0, line_number = 0;
@@ -217,9 +218,9 @@ std::string summary_line(const RunSummary& s, int dimension, int threads) {
   if (s.bulk_phi.slices > 0)
     std::snprintf(text, sizeof text,
                   "summary: bulk packing fraction %.4f +- %.4f, surface at z = %.1f d with v_x = %.3f +- %.3f sqrt(g d), "
-                  "mass flux %.3f +- %.3f %s, %.0f steps/s (%d threads)",
+                  "mass flux %.3f +- %.3f %s, %.0f steps/s (%d thread%s)",
                   s.bulk_phi.mean, s.bulk_phi.error, s.surface_height, s.surface_vx.mean, s.surface_vx.error, s.flux,
-                  s.flux_error, flux_unit(dimension), s.steps_per_second, threads);
+                  s.flux_error, flux_unit(dimension), s.steps_per_second, threads, threads == 1 ? "" : "s");
   else
     std::snprintf(text, sizeof text,
                   "summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)",
