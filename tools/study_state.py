@@ -162,6 +162,8 @@ def number(entry: dict, key: str, where: str, path: Path) -> float:
     value = entry.get(key)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise UsageError(f"{path}: {where}: {key} must be a number, found {value!r}")
+    if key == "tilt" and not is_tilt(value):
+        raise UsageError(f"{path}: {where}: tilt must be in [0, 90) degrees, found {value!r}")
     return float(value)
 
 
@@ -179,31 +181,47 @@ def known_keys(entry: dict, allowed: set, where: str, path: Path) -> None:
                          f"(known: {', '.join(sorted(allowed))})")
 
 
+def is_tilt(value) -> bool:
+    """A tilt the driver accepts: a number in [0, 90) degrees."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and 0 <= value < 90
+
+
 def tilt_list(entry: dict, key: str, where: str, path: Path, at_least_one: bool = False) -> list:
     value = entry.get(key, [])
-    if (not isinstance(value, list) or any(isinstance(t, bool) or not isinstance(t, (int, float)) for t in value)
-            or (at_least_one and not value)):
+    if not isinstance(value, list) or not all(is_tilt(t) for t in value) or (at_least_one and not value):
         need = "a list of at least one tilt" if at_least_one else "a list of tilts"
-        raise UsageError(f"{path}: {where}: {key} must be {need} (numbers), found {value!r}")
+        raise UsageError(f"{path}: {where}: {key} must be {need} (numbers in [0, 90) degrees), found {value!r}")
     return [float(t) for t in value]
 
 
 def entry_order(doc: dict, path: Path) -> list:
     """The kinds of the plan's entries in the file's order: TOML keeps [[run]] and [[chain]] in
-    separate arrays, so the order is read from their header lines, and a plan whose headers cannot
-    all be found so (an inline array, a header inside a multi-line string) is refused."""
+    separate arrays, so the order is read from their header lines. A line counts as a header when
+    the text before it is whole TOML holding as many entries of its kind as headers came before (so
+    not inside a multi-line string or array); a plan whose entries cannot all be found so (an inline
+    array) is refused."""
+    lines = path.read_text().splitlines()
     order = []
-    for line in path.read_text().splitlines():
+    for i, line in enumerate(lines):
         text = line.strip()
-        if text.startswith("[[") and "]]" in text:
-            order.append(text[2:text.index("]]")].strip())
+        if not (text.startswith("[[") and "]]" in text):
+            continue
+        kind = text[2:text.index("]]")].strip().strip("\"'")
+        if kind not in ("run", "chain"):
+            continue
+        try:
+            before = tomllib.loads("\n".join(lines[:i]))
+        except tomllib.TOMLDecodeError:
+            continue  # inside a multi-line value
+        if len(before.get(kind, [])) == order.count(kind):
+            order.append(kind)
     for kind in ("run", "chain"):
         entries = doc.get(kind, [])
         if not isinstance(entries, list) or order.count(kind) != len(entries):
-            raise UsageError(f"{path}: write each {kind} as its own [[{kind}]] table (found {order.count(kind)} "
-                             f"[[{kind}]] header lines for {len(entries) if isinstance(entries, list) else 'no'} "
-                             f"{kind} entries): the plan's order is the order of those lines")
-    return [kind for kind in order if kind in ("run", "chain")]
+            raise UsageError(f"{path}: write each {kind} as its own [[{kind}]] table: the plan's order is the order "
+                             f"of those header lines (found {order.count(kind)} for "
+                             f"{len(entries) if isinstance(entries, list) else 'no list of'} {kind} entries)")
+    return order
 
 
 def plan_entries(doc: dict, path: Path) -> list:
@@ -245,12 +263,14 @@ def plan_entries(doc: dict, path: Path) -> list:
             name, sets = named(e, "chain", CHAIN_KEYS)
             if not isinstance(e.get("from"), str):
                 raise UsageError(f"{path}: chain {name}: from must name the run whose final state it lowers")
-            hold = e.get("hold", {})
-            if not isinstance(hold, dict):
+            hold = e.get("hold")
+            if hold is not None and (not isinstance(hold, dict) or not hold):
                 raise UsageError(f"{path}: {name}: hold must be {{ tilt, steps }}, found {hold!r}")
+            hold = hold or {}
             known_keys(hold, HOLD_KEYS, f"{name}: hold", path)
-            if hold and (not isinstance(hold.get("steps"), int) or hold["steps"] <= 0 or hold["steps"] % 2000000):
-                raise UsageError(f"{path}: {name}: hold needs steps, a positive multiple of 2000000")
+            # The hold averages its last 2e6 steps, which the driver wants below its run.steps.
+            if hold and (not isinstance(hold.get("steps"), int) or hold["steps"] <= 2000000 or hold["steps"] % 2000000):
+                raise UsageError(f"{path}: {name}: hold needs steps, a multiple of 2000000 above it")
             c = Chain(name, e["scene"], e["from"], tilt_list(e, "tilts", f"chain {name}", path, at_least_one=True),
                       tilt_list(e, "then", f"chain {name}", path), sets, e.get("purpose", ""),
                       e.get("until", "stopped"), number(hold, "tilt", f"{name}: hold", path) if hold else None,

@@ -714,7 +714,14 @@ then_sets = ["run.max_steps=9000"]
         for bad, why in (('[[run]]\nname = "a"\nscene = "4d"\ntilt = 1\n', "scene"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "a"\nscene = "3d"\ntilt = 2\n',
                           "unique"),
-                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "set"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nsets = ["run.tilt=3"]\n', "a key the study sets itself"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 95\n', "tilt must be in [0, 90)"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [nan]\n', "tilts must be a list"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nhold = {}\n', "hold must be"),
+                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[chain]]\nname = "c"\nscene = "3d"\nfrom = "a"\n'
+                          'tilts = [1]\nhold = { tilt = 1, steps = 2000000 }\n', "hold needs steps"),
                          ('[[chain]]\nname = "c"\nscene = "3d"\nfrom = "nobody"\ntilts = [1]\n', "nobody"),
                          ('[study]\nmax_speed = { 4d = 10 }\n', "max_speed"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\nfrom = "a"\n', "another [[run]]"),
@@ -748,8 +755,9 @@ then_sets = ["run.max_steps=9000"]
                           'tilts = [1]\nthen = ["x"]\n', "then must be a list of tilts"),
                          # Entries whose order cannot be read from their header lines.
                          ('run = [ { name = "a", scene = "3d", tilt = 1 } ]\n', "as its own [[run]] table"),
-                         ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\npurpose = """x\n[[chain]]\n"""\n',
-                          "as its own [[chain]] table"),
+                         # An inline chain array balanced by a header line inside a string.
+                         ('chain = [{ name = "c", scene = "3d", from = "a", tilts = [1] }]\n[[run]]\nname = "a"\n'
+                          'scene = "3d"\ntilt = 1\npurpose = """x\n[[chain]]\n"""\n', "as its own [[chain]] table"),
                          ('[[run]]\nname = "a"\nscene = "3d"\ntilt = 1\n[[run]]\nname = "b"\nscene = "2d"\ntilt = 1\n'
                           'from = "a"\n', "a 3d run")):
             plan_path.write_text(bad)
@@ -767,6 +775,10 @@ def test_plan_headers_may_be_indented():
         plan_path.write_text('  [[run]]\n  name = "a"\n  scene = "3d"\n  tilt = 22\n\n'
                              '  [[chain]]\n  name = "c"\n  scene = "3d"\n  from = "a"\n  tilts = [20]\n')
         assert [u.name for u in study_state.read_plan(plan_path).units()] == ["a", "c-01-t20.0"]
+        # Quoted header names, and a header line inside a string that is not a header.
+        plan_path.write_text('[["run"]]\nname = "a"\nscene = "3d"\ntilt = 22\npurpose = """\n[[run]]\n"""\n\n'
+                             '[["run"]]\nname = "b"\nscene = "3d"\ntilt = 24\nfrom = "a"\n')
+        assert [u.name for u in study_state.read_plan(plan_path).units()] == ["a", "b"]
 
 
 def test_live_series_read_by_column_name():

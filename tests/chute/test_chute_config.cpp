@@ -205,24 +205,28 @@ TEST_CASE("docs/chute.md documents exactly the declared keys, table by table, an
 }
 
 TEST_CASE("a resume may change how long it runs, its speed bound, how it rebuilds its pair table, where it writes, and nothing else") {
-  const std::string stored_text = to_toml(parse_chute_config("", "defaults"));
-  const ChuteConfig stored = parse_chute_config(stored_text, "stored");
-  auto resume_with = [&](const std::vector<std::string>& overrides) {
-    check_resume_overrides(stored, parse_chute_config(stored_text, "stored or --set", overrides), overrides);
-  };
-  CHECK_NOTHROW(resume_with({"run.steps=300000", "run.max_steps=100", "run.max_speed=200", "run.threads=1", "run.flow_frame=true",
-                             "run.cell_order=\"columns\"", "output.directory=\"x\"",
+  const ChuteConfig stored = parse_chute_config("", "defaults");
+  auto resume_with = [&](const std::vector<std::string>& overrides) { check_resume_overrides(stored, overrides); };
+  CHECK_NOTHROW(resume_with({"run.steps=30000", "run.max_steps=100", "run.max_speed=200", "run.threads=1", "run.flow_frame=true",
+                             "run.cell_order=\"columns\"", "output.directory=x",
                              "output.snapshot_every=100", "output.snapshot_formats=[\"vtu\"]"}));
-  // A fixed key given its stored value again is no change.
-  CHECK_NOTHROW(resume_with({"run.tilt=" + exact_text(stored.run.tilt_degrees), "contact.mu=" + exact_text(stored.contact.mu),
-                             "scene.flowing=" + std::to_string(stored.scene.flowing)}));
-  for (const char* physics : {"run.tilt=30", "run.dt=1e-5", "contact.mu=0.3", "scene.flowing=10", "measure.blocks=5"})
-    CHECK_THROWS_WITH_AS(resume_with({physics}),
-                         doctest::Contains("; only run.steps, run.max_steps, run.max_speed, run.threads, run.flow_frame, "
-                                           "run.cell_order, "
-                                           "output.directory, output.checkpoint_every, output.snapshot_every, "
-                                           "output.snapshot_formats, output.progress_every may)"),
-                         std::invalid_argument);
-  const std::string mu_change = "'contact.mu' cannot change in a resumed run (stored: " + exact_text(stored.contact.mu) + ", --set: 0.25;";
-  CHECK_THROWS_WITH_AS(resume_with({"contact.mu=0.25"}), doctest::Contains(mu_change.c_str()), std::invalid_argument);
+  CHECK_NOTHROW(resume_with({"output.no_such_key=1"}));  // unknown: the config reader names it
+  // A fixed key given its stored value again is no change; numbers compare by value.
+  CHECK_NOTHROW(resume_with({"run.tilt=24.0", "run.tilt=24", "contact.mu=" + exact_text(stored.contact.mu),
+                             "scene.flowing=" + std::to_string(stored.scene.flowing), "scene.base=\"rcp-slice\"",
+                             "scene.base=rcp-slice", "contact.preset=\"3d-hertz\""}));
+  const std::string only = "; only run.steps, run.max_steps, run.max_speed, run.threads, run.flow_frame, run.cell_order, "
+                           "output.directory, output.checkpoint_every, output.snapshot_every, output.snapshot_formats, "
+                           "output.progress_every may)";
+  for (const auto& [set, stored_text] : std::vector<std::pair<std::string, std::string>>{
+           {"run.tilt=30", "24"}, {"run.dt=1e-5", "0.0001"}, {"contact.mu=0.25", "0.5"}, {"scene.flowing=10", "8000"},
+           {"measure.blocks=5", "10"}, {"scene.dimension=2", "3"}, {"contact.preset=\"lammps-chute-hooke\"", "'3d-hertz'"}}) {
+    const std::string key = set.substr(0, set.find('=')), value = set.substr(set.find('=') + 1);
+    const std::string message = "resume: '" + key + "' cannot change in a resumed run (stored: " + stored_text +
+                                ", --set: " + value + only;
+    CHECK_THROWS_WITH_AS(resume_with({set}), message.c_str(), std::invalid_argument);
+  }
+  // A key of the other damping parametrisation, which the stored config does not hold.
+  CHECK_THROWS_WITH_AS(resume_with({"contact.gamma_n=50"}), doctest::Contains("(stored: not set, --set: 50;"),
+                       std::invalid_argument);
 }

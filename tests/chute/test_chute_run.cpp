@@ -166,6 +166,14 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
   // run.average_steps, which it may not.
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=15000"}),
                        doctest::Contains("to average 20000 steps run.steps must be at least 50000"), std::invalid_argument);
+  // Stopped at 10000 before averaging and given run.steps = 10000 + average_steps: the window
+  // begins at the checkpoint's step, whose sample was taken before it, and is averaged whole.
+  ScratchDirectory early_dir("window-at-checkpoint");
+  ChuteRun<2>::start(small_chute(early_dir.path()))->run(no_stop, 10000);
+  const RunSummary early = ChuteRun<2>::resume(early_dir / "checkpoint.bin", {"run.steps=30000"})->run(no_stop);
+  CHECK(early.averaged_from_step == 10000);
+  CHECK(std::filesystem::exists(early_dir / "profiles.csv"));
+  CHECK(std::isfinite(early.bulk_phi.mean));
   // Lengthened instead, it goes on, and its config.toml says what it goes on with.
   CHECK(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=60000"})->run(no_stop, 50000).steps == 50000);
   CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);
@@ -237,6 +245,10 @@ TEST_CASE("a resume may lengthen the run but not change its physics") {
   CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.tilt=30"}),
                        doctest::Contains("'run.tilt' cannot change in a resumed run (stored: 24, --set: 30;"),
                        std::invalid_argument);
+  // A changed fixed key is named as a change, not by the config check it would break first.
+  for (const char* change : {"scene.dimension=3", "measure.blocks=7", "run.dt=1e-3", "contact.preset=\"lammps-chute-hooke\""})
+    CHECK_THROWS_WITH_AS(ChuteRun<2>::resume(dir / "checkpoint.bin", {change}),
+                         doctest::Contains("cannot change in a resumed run (stored: "), std::invalid_argument);
   // The run's own tilt given again (a script passing its --set to the resume too) changes nothing.
   CHECK(ChuteRun<2>::resume(dir / "checkpoint.bin", {"run.steps=6000", "run.tilt=24.0", "scene.dimension=2"})->config().run.tilt_degrees == 24.0);
   // Where the pair table is rebuilt may change too: the contacts of every step are the same.
@@ -411,6 +423,8 @@ TEST_CASE("the summary line gives the mass flux in the unit metadata.json names,
     CHECK(summary_line(s, dimension, 1).find("mass flux 12.500 +- 0.500 " + unit + ",") != std::string::npos);
   }
   CHECK(summary_line(s, 2, 1).find("width") == std::string::npos);
+  CHECK(summary_line(s, 3, 1).find("(1 thread)") != std::string::npos);
+  CHECK(summary_line(s, 3, 2).find("(2 threads)") != std::string::npos);
 }
 
 TEST_CASE("a lifted-off verdict reaches metadata.json by its name, with the window that decided it") {

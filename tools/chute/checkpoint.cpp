@@ -43,8 +43,9 @@ void store(std::string& bytes, std::size_t at, const T& value) {
   std::memcpy(bytes.data() + at, &value, sizeof(T));
 }
 
-// The CRC covers the header before the checksum field and the whole payload, so that a flipped
-// dimension or length is caught like a flipped particle position.
+// The CRC covers the header before the checksum field and the whole payload, so that a dimension
+// flipped between 2 and 3 is caught like a flipped particle position (any other dimension, and a
+// length that does not match the file's size, are refused before the sum).
 std::uint32_t file_checksum(std::string_view file_bytes) {
   return crc32(file_bytes.substr(k_header_bytes), crc32(file_bytes.substr(0, k_at_checksum)));
 }

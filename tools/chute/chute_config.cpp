@@ -125,23 +125,41 @@ const toml::table* subtable(const toml::table& root, const std::string& name, co
 }
 
 // "table.key=value": the value is TOML (numbers bare, strings quoted; a bare word is taken as a string).
+// An override's value as TOML, in a table under "v" (a bare word is read as a string).
+toml::table override_value(const std::string& assignment, const std::string& value) {
+  try {
+    return toml::parse("v = " + value);
+  } catch (const toml::parse_error&) {
+    try {
+      return toml::parse("v = \"" + value + "\"");
+    } catch (const toml::parse_error& e) {
+      throw std::invalid_argument("override '" + assignment + "': cannot read the value: " + std::string(e.description()));
+    }
+  }
+}
+
+// Whether two TOML values say the same: numbers by value (24 and 24.0 alike), arrays item by item.
+bool same_value(const toml::node& a, const toml::node& b) {
+  if (a.is_number() && b.is_number()) return a.value<double>() == b.value<double>();
+  if (a.is_array() && b.is_array()) {
+    const toml::array &x = *a.as_array(), &y = *b.as_array();
+    if (x.size() != y.size()) return false;
+    for (std::size_t i = 0; i < x.size(); ++i)
+      if (!same_value(x[i], y[i])) return false;
+    return true;
+  }
+  if (a.is_string() && b.is_string()) return a.value<std::string>() == b.value<std::string>();
+  if (a.is_boolean() && b.is_boolean()) return a.value<bool>() == b.value<bool>();
+  return false;
+}
+
 void apply_override(toml::table& root, const std::string& assignment) {
   const auto eq = assignment.find('=');
   const auto dot = assignment.find('.');
   if (eq == std::string::npos || dot == std::string::npos || dot > eq)
     throw std::invalid_argument("override '" + assignment + "' must read table.key=value (e.g. run.tilt=26)");
   const std::string table = assignment.substr(0, dot), key = assignment.substr(dot + 1, eq - dot - 1);
-  std::string value = assignment.substr(eq + 1);
-  toml::table parsed;
-  try {
-    parsed = toml::parse("v = " + value);
-  } catch (const toml::parse_error&) {
-    try {
-      parsed = toml::parse("v = \"" + value + "\"");
-    } catch (const toml::parse_error& e) {
-      throw std::invalid_argument("override '" + assignment + "': cannot read the value: " + std::string(e.description()));
-    }
-  }
+  const toml::table parsed = override_value(assignment, assignment.substr(eq + 1));
   toml::node* existing = root.get(table);
   if (existing && !existing->is_table())
     throw std::invalid_argument("override '" + assignment + "': '" + table + "' is not a table");
@@ -541,19 +559,19 @@ std::string resumable_keys() {
   return may_change;
 }
 
-void check_resume_overrides(const ChuteConfig& stored, const ChuteConfig& resumed,
-                            const std::vector<std::string>& overrides) {
+void check_resume_overrides(const ChuteConfig& stored, const std::vector<std::string>& overrides) {
   for (const std::string& o : overrides) {
-    const std::string key = o.substr(0, o.find('='));
+    const auto eq = o.find('=');
+    const std::string key = o.substr(0, eq);
     for (const KeyDeclaration& d : declarations()) {
-      if (d.key.dotted() != key || d.key.resumable) continue;
+      if (d.key.dotted() != key || d.key.resumable || eq == std::string::npos) continue;
       // The stored value given again changes nothing: a script may pass its run's --set to both.
-      const bool held = d.held(stored), still_held = d.held(resumed);
-      if (held == still_held && (!held || d.write(stored) == d.write(resumed))) continue;
+      const std::string given = o.substr(eq + 1);
+      if (d.held(stored) && same_value(*override_value(o, given).get("v"), *override_value(o, d.write(stored)).get("v")))
+        continue;
       throw std::invalid_argument("resume: '" + key + "' cannot change in a resumed run (stored: " +
-                                  (held ? d.write(stored) : std::string("not set")) + ", --set: " +
-                                  (still_held ? d.write(resumed) : std::string("not set")) + "; only " +
-                                  resumable_keys() + " may)");
+                                  (d.held(stored) ? d.write(stored) : std::string("not set")) + ", --set: " + given +
+                                  "; only " + resumable_keys() + " may)");
     }
   }
 }

@@ -118,10 +118,10 @@ struct ConfigKeyName {
 std::vector<ConfigKeyName> config_keys();
 
 // Throws std::invalid_argument for an override ("table.key=value") of a declared key that a
-// resumed run may not change and whose value differs between the stored config and the resumed one
-// (the stored config with the overrides), naming both values and the keys it may change.
-void check_resume_overrides(const ChuteConfig& stored, const ChuteConfig& resumed,
-                            const std::vector<std::string>& overrides);
+// resumed run may not change, given a value other than the stored config's (numbers compared by
+// value), naming both values and the keys it may change. Checked before the overrides are read
+// into the config, so that a change is named as such rather than by what it breaks.
+void check_resume_overrides(const ChuteConfig& stored, const std::vector<std::string>& overrides);
 // The keys a resume may change, as "run.steps, run.max_steps, ...": what --help and the refusal
 // above name.
 std::string resumable_keys();

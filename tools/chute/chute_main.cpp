@@ -98,9 +98,9 @@ void print_summary(const ChuteRun<Dim>& run, const RunSummary& s) {
 
 template <int Dim>
 int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
-  std::printf("chute: %s; %s; tilt %g deg, dt %g, %d threads\n", run->scene_description().c_str(),
+  std::printf("chute: %s; %s; tilt %g deg, dt %g, %d thread%s\n", run->scene_description().c_str(),
               run->config().contact.describe().c_str(), run->config().run.tilt_degrees, run->config().run.dt,
-              max_threads());
+              max_threads(), max_threads() == 1 ? "" : "s");
   on_stop_signals(request_stop);
   const RunSummary s = run->run(g_stop, stop_after);
   if (s.interrupted) {
@@ -157,7 +157,8 @@ int main(int argc, char** argv) {
 
   CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its checkpoint");
   resume_cmd->add_option("checkpoint", checkpoint_path, "the run's checkpoint.bin")->required()->check(CLI::ExistingFile);
-  resume_cmd->add_option("--set", overrides, "override one of " + resumable_keys() + " (repeatable)");
+  resume_cmd->add_option("--set", overrides,
+                         "override one of " + resumable_keys() + "; any other key only with its stored value (repeatable)");
   resume_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
       ->check(k_positive_steps);
 

@@ -204,9 +204,9 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
                                                      std::uint64_t stop_after_step) {
   CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
   const std::string stored_source = checkpoint.string() + " (its stored config)";
+  check_resume_overrides(parse_chute_config(saved.config_toml, stored_source, {}, ConfigUse::resume), overrides);
   ChuteConfig config = parse_chute_config(saved.config_toml, stored_source + (overrides.empty() ? "" : " or --set"),
                                           overrides, ConfigUse::resume);
-  check_resume_overrides(parse_chute_config(saved.config_toml, stored_source), config, overrides);
   if (config.scene.dimension != Dim)
     throw CheckpointError(checkpoint, "its stored config says scene.dimension = " + std::to_string(config.scene.dimension) +
                                           " but its header and particles are " + std::to_string(Dim) + "D");
@@ -244,6 +244,12 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
                                 std::to_string(run->resumed_from_));
   if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->resumed_from_ < config.run.steps)
     run->extend();  // a finished fixed-length run given more steps
+  // The sample at the checkpoint's step was taken before it was written: a fixed run whose window
+  // begins at that step begins averaging now, as a run of this length would have.
+  const RunConfig& rc = config.run;
+  if (run->phase_ == RunPhase::developing && rc.mode == RunMode::fixed && rc.average_steps > 0 &&
+      rc.steps - rc.average_steps == run->resumed_from_)
+    run->begin_averaging();
   return run;
 }
 
@@ -462,7 +468,8 @@ void ChuteRun<Dim>::sample(bool& end_now) {
   const KineticEnergy ke = kinetic_energy(p);
   double momentum_x = 0.0;
   for (std::size_t i = 0; i < p.size(); ++i) momentum_x += p.frozen[i] ? 0.0 : p.mass[i] * p.vel_x[i];
-  // Mass flux per unit width: the integral of rho v_x over z, i.e. total x momentum per base area.
+  // Mass flux: the integral of rho v_x over z, i.e. total x momentum per base area (per unit width
+  // in 3D; the 2D cell has no width).
   const double flux = momentum_x / base_area();
   last_row_ = {step,          sim_->time(), ke.translational, ke.rotational, ke.translational / mobile_, flux,
                sim_->contacts().touching_count(), max_overlap_, 0.0};
