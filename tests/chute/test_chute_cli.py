@@ -51,6 +51,9 @@ def cli_exit_codes(work):
           and not (work / "many-steps").exists(), f"exit {r.returncode}: {r.stderr.strip()}")
     r = run(CHUTE)
     check("no subcommand exits 1", r.returncode == 1, f"exit {r.returncode}")
+    r = run(CHUTE, "rnu", "x.toml")
+    check("a misspelt command is named with the commands there are",
+          r.returncode == 1 and "'rnu' is not a command" in r.stderr and "resume" in r.stderr, r.stderr)
     r = run(CHUTE, "--version")
     check("--version names the commit and the build", r.returncode == 0 and "commit" in r.stdout and "build:" in r.stdout,
           r.stdout + r.stderr)

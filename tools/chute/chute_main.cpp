@@ -175,6 +175,19 @@ int main(int argc, char** argv) {
   config_cmd->add_option("config", config_path, "TOML config")->check(CLI::ExistingFile);
   config_cmd->add_option("--set", overrides, "override a config key: table.key=value (repeatable)");
 
+  // A first word that is no command is named (CLI11 would only say that a command is required).
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands([](const CLI::App*) { return true; })) {
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+      known = known || sub->get_name() == argv[1];
+    }
+    if (!known) {
+      std::fprintf(stderr, "chute: '%s' is not a command (%s; chute --help says more)\n", argv[1], names.c_str());
+      return 1;
+    }
+  }
   // A command line CLI11 refuses is bad input: exit 1, as documented (CLI11's own codes are 100+).
   try {
     app.parse(argc, argv);
