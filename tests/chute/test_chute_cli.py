@@ -199,6 +199,17 @@ def two_runs_one_directory(work):
           f"exit {r.returncode}: {r.stderr.strip()[-300:]}")
 
 
+def progress_after_resume(work):
+    """A resumed run's plain progress lines fall on multiples of output.progress_every, as a fresh
+    run's do, not on the resume's step plus multiples."""
+    out = work / "progress"
+    run(CHUTE, "run", *SMALL_3D, "--set", "run.steps=2000", "--set", f"output.directory={out}", "--stop-after", "700")
+    r = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--set", "output.progress_every=500")
+    steps = [int(line.split()[1].split("/")[0]) for line in r.stdout.splitlines() if line.startswith("step ")]
+    check("a resumed run's progress lines fall on multiples of progress_every",
+          r.returncode == 0 and steps == [1000, 1500, 2000], f"exit {r.returncode}: {steps}")
+
+
 def cut_time_series(work):
     """A resume whose time series ends before its checkpoint says so, rather than leaving a gap
     unnamed; one whose series is whole says nothing."""
@@ -285,6 +296,7 @@ def main():
         two_runs_one_directory(work)
         address_space_limit(work)
         cut_time_series(work)
+        progress_after_resume(work)
         bound_threads_keep_their_places(work)
         signal_during_setup(work)
     finally:

@@ -21,7 +21,7 @@ ProgressLine::ProgressLine(std::uint64_t plain_every, std::uint64_t start_step)
     : terminal_(isatty(STDOUT_FILENO) == 1),
       plain_every_(plain_every),
       start_step_(start_step),
-      last_plain_(start_step),
+      last_plain_(start_step - start_step % plain_every),  // lines at multiples of the interval, resumed too
       start_(std::chrono::steady_clock::now()),
       last_draw_(start_),
       last_step_seen_(start_step) {}
@@ -44,7 +44,7 @@ void ProgressLine::update(std::uint64_t step, std::uint64_t last_step, double ti
               clock_text(eta).c_str(), energy_per_particle, state.c_str(), terminal_ ? "" : "\n");
   std::fflush(stdout);
   last_draw_ = now;
-  last_plain_ = step;
+  last_plain_ = step - step % plain_every_;
   drawn_ = true;
 }
 
