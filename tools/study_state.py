@@ -715,7 +715,7 @@ def status(args) -> int:
     ready = resolve(plan, states)
     scheduler = read_pid(live / "scheduler.pid")
     alive = scheduler is not None and process_alive(scheduler, "study.py")
-    print(f"study plan {plan.path.name}: {len(states)} runs; scheduler "
+    print(f"study plan {plan.path}: {len(states)} run{'' if len(states) == 1 else 's'}; scheduler "
           f"{'running (pid %d)' % scheduler if alive else 'not running'}; live runs in {live}, saved state in {study}")
     header = f"{'run':<22} {'tilt':>4} {'status':<19} {'flow':<12} {'steps':>11} {'steady at':>11} {'KE/N':>8} " \
              f"{'steps/s':>7} {'hours':>6}  remaining steps / note"
@@ -769,7 +769,7 @@ def status(args) -> int:
         left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + averaged
     if left:
         print("steps left, at most (each run to its max_steps, then averaged; chain steps after a stop not counted): "
-              + "; ".join(f"{k.upper()} {v:.3g} = {v / REFERENCE_RATE[k] / 3600:.0f} run-hours at "
+              + "; ".join(f"{k.upper()} {v:.3g} = {v / REFERENCE_RATE[k] / 3600:.2g} run-hours at "
                           f"{REFERENCE_RATE[k]} steps/s" for k, v in sorted(left.items(), reverse=True)))
     if hours:
         listed = ", ".join(f"{n} {h:.2f}" for n, h in hours.items() if h > 0)
