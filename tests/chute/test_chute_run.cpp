@@ -172,8 +172,12 @@ TEST_CASE("a resume that leaves no steps, or cuts into its averaging window, is 
   ChuteRun<2>::start(small_chute(early_dir.path()))->run(no_stop, 10000);
   const RunSummary early = ChuteRun<2>::resume(early_dir / "checkpoint.bin", {"run.steps=30000"})->run(no_stop);
   CHECK(early.averaged_from_step == 10000);
-  CHECK(std::filesystem::exists(early_dir / "profiles.csv"));
+  REQUIRE(std::filesystem::exists(early_dir / "profiles.csv"));
   CHECK(std::isfinite(early.bulk_phi.mean));
+  // ... bit for bit as a run of 30000 steps from the start (10000 is one of its checkpoints' steps).
+  ScratchDirectory thirty_dir("thirty-steps");
+  ChuteRun<2>::start(small_chute(thirty_dir.path(), {"run.steps=30000"}))->run(no_stop);
+  CHECK(read_all(early_dir / "profiles.csv") == read_all(thirty_dir / "profiles.csv"));
   // Lengthened instead, it goes on, and its config.toml says what it goes on with.
   CHECK(ChuteRun<2>::resume(mid_dir / "checkpoint.bin", {"run.steps=60000"})->run(no_stop, 50000).steps == 50000);
   CHECK(read_all(mid_dir / "config.toml").find("steps = 60000") != std::string::npos);
