@@ -1291,7 +1291,7 @@ def progress(args) -> int:
             axes[row, 0].plot(step / 1e6, ke, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
             axes[row, 1].plot(step / 1e6, flux, lw=0.8, label=f"{name} ({u.tilt:g} deg)")
         axes[row, 0].set_ylabel("KE / N (m g d)")
-        axes[row, 1].set_ylabel("mass flux per unit width")
+        axes[row, 1].set_ylabel("mass flux (m / (d t_0), per unit width)" if scene == "3d" else "mass flux (m / t_0)")
         for ax in axes[row]:
             ax.set_xlabel("steps (millions)")
             ax.set_title(f"{scene.upper()} at the paper's size")
