@@ -245,7 +245,8 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::resume(const fs::path& checkpoint,
   if (run->phase_ == RunPhase::done && config.run.mode == RunMode::fixed && run->resumed_from_ < config.run.steps)
     run->extend();  // a finished fixed-length run given more steps
   // The sample at the checkpoint's step was taken before it was written: a fixed run whose window
-  // begins at that step begins averaging now, as a run of this length would have.
+  // begins at that step (a developing run, or a finished one extended) begins averaging now, as a
+  // run of this length would have.
   const RunConfig& rc = config.run;
   if (run->phase_ == RunPhase::developing && rc.mode == RunMode::fixed && rc.average_steps > 0 &&
       rc.steps - rc.average_steps == run->resumed_from_)
@@ -270,9 +271,7 @@ void ChuteRun<Dim>::extend() {
   const fs::path old_profiles = fs::path(series_source_).parent_path() / "profiles.csv";
   if (fs::exists(old_profiles) && fs::equivalent(old_profiles.parent_path(), directory()))
     fs::rename(old_profiles, directory() / ("profiles_to_step_" + std::to_string(now) + ".csv"));
-  // The sample at this step was taken before the run finished; averaging begins here as it would
-  // have in a run of the new length.
-  if (rc.average_steps > 0 && rc.steps - rc.average_steps == now) begin_averaging();
+  // A window that begins at this step begins in resume(), as a developing run's does.
 }
 
 // A resume must leave the run steps to take, and must not cut into an averaging window that has
