@@ -7,11 +7,9 @@ apart.
     /usr/bin/python3 tools/bond_order.py dir1/data.scene dir2/data.scene ...
 """
 import argparse
-import math
 import sys
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import chute_analysis as ca  # noqa: E402
@@ -30,24 +28,12 @@ def main(argv=None) -> int:
         except (OSError, ValueError) as e:
             print(f"bond_order: {e}", file=sys.stderr)
             return 1
-        mobile = d.kind == 1
-        x, z, diameter = d.x[mobile], d.height[mobile], d.diameter[mobile]
-        typical = float(np.median(diameter))
-        psi, count = ca.hexatic_order(x, z, d.length_x, args.cutoff * typical)
-        base_top = float(np.max(d.height[~mobile] + 0.5 * d.diameter[~mobile])) if (~mobile).any() else float(z.min())
-        # Surface: the mean height of the top row's worth of disks.
-        surface = float(np.sort(z)[-max(1, int(d.length_x / typical)):].mean())
-        region = ca.BulkRegion()
-        lo, hi = region.bounds(base_top, surface)
-        bulk = region.mask(z, base_top, surface)
-        if not bulk.any():
+        order = ca.bulk_order(d.x, d.height, d.diameter, d.kind != 1, d.length_x, args.cutoff)
+        if order is None:
             print(f"bond_order: {path}: no bulk (pile too thin)", file=sys.stderr)
             return 1
-        # Area fraction of the bulk band: disks whose centres lie in it, over its area.
-        area = float(np.sum(math.pi / 4.0 * diameter[bulk] ** 2)) / (d.length_x * (hi - lo))
-        a = np.abs(psi[bulk])
-        print(f"| {Path(path).parent.name} | {int(bulk.sum())} | {area:.3f} | {a.mean():.3f} | "
-              f"{abs(psi[bulk].mean()):.3f} | {(count[bulk] == 6).mean():.2f} | {(a > 0.8).mean():.2f} |")
+        print(f"| {Path(path).parent.name} | {order.disks} | {order.area_fraction:.3f} | {order.local:.3f} | "
+              f"{order.global_:.3f} | {order.six:.2f} | {order.high:.2f} |")
     return 0
 
 

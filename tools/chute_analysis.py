@@ -755,21 +755,64 @@ def read_lammps_disks(path: str | Path) -> Disks:
 def hexatic_order(x: np.ndarray, z: np.ndarray, length_x: float, cutoff: float) -> tuple[np.ndarray, np.ndarray]:
     """psi_6 per disk, the mean of exp(6 i theta) over its neighbours closer than `cutoff`
     (periodic in x), and the neighbour counts. |psi_6| = 1 on a triangular lattice, 0 on a square
-    one. Brute force in blocks of rows: O(N^2), fine for the paper's 10 000 disks."""
+    one. Neighbours from a k-d tree (about 50 ms for the paper's 10 000 disks)."""
+    from scipy.spatial import cKDTree
     n = len(x)
     psi = np.zeros(n, complex)
     count = np.zeros(n, int)
-    for first in range(0, n, 1000):
-        rows = slice(first, min(n, first + 1000))
-        dx = x[None, :] - x[rows, None]
-        dx -= length_x * np.round(dx / length_x)
-        dz = z[None, :] - z[rows, None]
-        near = (dx * dx + dz * dz < cutoff * cutoff)
-        near[np.arange(rows.stop - rows.start), np.arange(rows.start, rows.stop)] = False
-        bonds = np.where(near, np.exp(6j * np.arctan2(dz, dx)), 0.0)
-        count[rows] = near.sum(axis=1)
-        psi[rows] = bonds.sum(axis=1) / np.maximum(count[rows], 1)
+    if n < 2:
+        return psi, count
+    # Periodic in x only: z gets a period far beyond the pile's height.
+    zz = z - z.min()
+    tree = cKDTree(np.column_stack([np.mod(x, length_x), zz]), boxsize=[length_x, 4.0 * (zz.max() + cutoff) + 1.0])
+    pairs = tree.query_pairs(cutoff, output_type="ndarray")
+    if len(pairs) == 0:
+        return psi, count
+    a, b = pairs[:, 0], pairs[:, 1]
+    dx = x[b] - x[a]
+    dx -= length_x * np.round(dx / length_x)
+    bond = np.exp(6j * np.arctan2(z[b] - z[a], dx))  # the bond seen from b is -r: the same exp(6 i theta)
+    np.add.at(psi, a, bond)
+    np.add.at(psi, b, bond)
+    np.add.at(count, a, 1)
+    np.add.at(count, b, 1)
+    psi /= np.maximum(count, 1)
     return psi, count
+
+
+@dataclass
+class BulkOrder:
+    """Triangular order of the bulk disks of one 2D state (bond_order.py, the study's record)."""
+    disks: int             # mobile disks in the bulk band
+    area_fraction: float   # their area over the band's
+    local: float           # mean |psi_6|: order around each disk
+    global_: float         # |mean psi_6|: one orientation across the bulk (a single crystal)
+    six: float             # fraction with six neighbours
+    high: float            # fraction with |psi_6| > 0.8
+
+
+def bulk_order(x: np.ndarray, z: np.ndarray, diameter: np.ndarray, frozen: np.ndarray, length_x: float,
+               cutoff: float = 1.15) -> BulkOrder | None:
+    """psi_6 over the mobile disks whose centres lie in the driver's bulk band (BulkRegion, from
+    the frozen base's top to the surface: the mean height of the top row's worth of disks);
+    neighbours closer than `cutoff` typical (median) mobile diameters. None: no bulk."""
+    mobile = ~frozen
+    xm, zm, dm = x[mobile], z[mobile], diameter[mobile]
+    if len(zm) == 0:
+        return None
+    typical = float(np.median(dm))
+    psi, count = hexatic_order(xm, zm, length_x, cutoff * typical)
+    base_top = float(np.max(z[frozen] + 0.5 * diameter[frozen])) if frozen.any() else float(zm.min())
+    surface = float(np.sort(zm)[-max(1, int(length_x / typical)):].mean())
+    region = BulkRegion()
+    lo, hi = region.bounds(base_top, surface)
+    bulk = region.mask(zm, base_top, surface)
+    if not bulk.any():
+        return None
+    a = np.abs(psi[bulk])
+    return BulkOrder(int(bulk.sum()), float(np.sum(np.pi / 4.0 * dm[bulk] ** 2)) / (length_x * (hi - lo)),
+                     float(a.mean()), float(abs(psi[bulk].mean())), float((count[bulk] == 6).mean()),
+                     float((a > 0.8).mean()))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -745,6 +745,10 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
         return rows
     before = ca.read_base_layer(by_name[stopped.name].directory / "base_layer.csv")
     phi_stop = float(before["phi_bulk"][-1])
+
+    def order(series, k: int) -> str:  # 2D: the bulk's psi_6 beside its phi, where it was recorded
+        return f" (psi_6 {series['psi6_global'][k]:.2f})" if "psi6_global" in series else ""
+
     for u in steps:
         if u.role not in ("raise", "hold") or u.name not in by_name:
             continue
@@ -754,8 +758,9 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
         after = ca.read_base_layer(path)
         rows.append((chain.scene.upper(), f"bulk phi: stopped at {stopped.tilt:g}, then {u.role} at {u.tilt:g}",
                      f"{resumable(by_name[u.name].status)}, {by_name[u.name].flow_state}",
-                     f"{phi_stop:.4f} at the stop; {after['phi_bulk'][0]:.4f} at step {int(after['step'][0]):,}, "
-                     f"{after['phi_bulk'][-1]:.4f} at step {int(after['step'][-1]):,}"))
+                     f"{phi_stop:.4f}{order(before, -1)} at the stop; {after['phi_bulk'][0]:.4f}{order(after, 0)} at "
+                     f"step {int(after['step'][0]):,}, {after['phi_bulk'][-1]:.4f}{order(after, -1)} at step "
+                     f"{int(after['step'][-1]):,}"))
     return rows
 
 

@@ -705,7 +705,10 @@ def base_layer_text(directory: Path) -> str:
     if len(lines) < 2:
         return ""
     cells = lines[-1].split(",")
-    return f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
+    text = f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
+    if lines[0].endswith(BASE_LAYER_ORDER) and len(cells) == len(lines[0].split(",")):
+        text += f", bulk psi_6 {float(cells[5]):.2f}"
+    return text
 
 
 def status(args) -> int:
@@ -816,10 +819,17 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
 # --- the derived record of a run (study.json, base_layer.csv)
 
 
+# base_layer.csv's columns; 2D runs add the triangular order of the bulk (chute_analysis.bulk_order):
+# psi6_global = |mean psi_6| (one crystal orientation), psi6_local = mean |psi_6|.
+BASE_LAYER_HEADER = "step,base_top,phi_base_layer,phi_bulk,ke_per_particle"
+BASE_LAYER_ORDER = ",psi6_global,psi6_local"
+
+
 def record(directory: Path, window_steps: int | None = None) -> dict | None:
     """Reads the run's checkpoint and writes study.json (step, phase, detector verdict and window
     means) and appends one row to base_layer.csv (the packing fraction of the 2 d next to the base,
-    for lift-off) when the checkpoint's step is new. Returns the record, or None without a
+    for lift-off, and of the bulk; in 2D the bulk's triangular order) when the checkpoint's step
+    is new. Returns the record, or None without a
     checkpoint."""
     path = directory / "checkpoint.bin"
     if not path.exists():
@@ -846,12 +856,35 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     series = directory / "base_layer.csv"
     last = last_series_row_simple(series)
     if last is None or c.step > last:
+        row = f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}"
+        header = BASE_LAYER_HEADER
+        if c.dimension == 2:
+            header += BASE_LAYER_ORDER
+            order = ca.bulk_order(c.columns["pos_x"], c.columns["pos_z"], 2.0 * c.columns["radius"],
+                                  c.columns["frozen"].astype(bool), c.length_x)
+            row += f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
+            add_order_columns(series)
         new = not series.exists()
         with series.open("a") as f:
             if new:
-                f.write("step,base_top,phi_base_layer,phi_bulk,ke_per_particle\n")
-            f.write(f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}\n")
+                f.write(header + "\n")
+            f.write(row + "\n")
     return info
+
+
+
+def add_order_columns(series: Path) -> None:
+    """A 2D base_layer.csv begun without the order columns gets them, nan in its earlier rows
+    (the checkpoints they came from are gone); written aside and renamed, so a crash leaves the
+    old file or the new one."""
+    if not series.exists():
+        return
+    lines = series.read_text().splitlines()
+    if not lines or lines[0] != BASE_LAYER_HEADER:
+        return
+    tmp = series.with_name(series.name + f".tmp.{os.getpid()}")
+    tmp.write_text("\n".join([lines[0] + BASE_LAYER_ORDER] + [line + ",nan,nan" for line in lines[1:]]) + "\n")
+    os.replace(tmp, series)
 
 
 def last_series_row_simple(path: Path) -> int | None:

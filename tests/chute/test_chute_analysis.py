@@ -1172,6 +1172,83 @@ def test_hexatic_order_triangular_and_square():
     assert np.allclose(psi[inner], 0.0, atol=1e-12), np.abs(psi[inner]).max()
 
 
+def test_hexatic_order_equals_brute_force_across_the_wrap():
+    # Random disks in a periodic strip: the k-d tree's neighbours and psi_6 against every pair
+    # tested directly, minimum image in x.
+    rng = np.random.default_rng(7)
+    n, length = 600, 17.0
+    x, z = rng.uniform(-2.0, length + 2.0, n), rng.uniform(0.0, 12.0, n)  # some outside [0, L)
+    cutoff = 1.15
+    psi, count = ca.hexatic_order(x, z, length, cutoff)
+    ref, ref_count = np.zeros(n, complex), np.zeros(n, int)
+    for i in range(n):
+        for j in range(n):
+            dx = x[j] - x[i]
+            dx -= length * round(dx / length)
+            dz = z[j] - z[i]
+            if i != j and dx * dx + dz * dz < cutoff * cutoff:
+                ref[i] += np.exp(6j * math.atan2(dz, dx))
+                ref_count[i] += 1
+    ref /= np.maximum(ref_count, 1)
+    assert np.array_equal(count, ref_count)
+    assert ref_count.sum() > n  # pairs across the wrap and inside it
+    assert np.allclose(psi, ref, atol=1e-12)
+
+
+def test_bulk_order_of_a_crystal_on_a_base():
+    # A triangular crystal of unit disks 30 rows deep on a row of frozen 2 d disks: the bulk band
+    # (4 d above the base, 6 d below the surface) is all crystal: order 1, area fraction
+    # pi / (2 sqrt 3) = 0.9069 to within the band's edges.
+    xs, zs = [], []
+    for row in range(30):
+        for k in range(24):
+            xs.append(k + 0.5 * (row % 2))
+            zs.append(2.0 + row * math.sqrt(3.0) / 2.0)
+    base = np.arange(0.0, 24.0, 2.0)
+    x = np.concatenate([base, xs])
+    z = np.concatenate([np.zeros(len(base)), zs])
+    diameter = np.concatenate([np.full(len(base), 2.0), np.ones(len(xs))])
+    frozen = np.arange(len(x)) < len(base)
+    order = ca.bulk_order(x, z, diameter, frozen, 24.0)
+    assert order is not None and order.disks > 200
+    assert abs(order.global_ - 1.0) < 1e-12 and abs(order.local - 1.0) < 1e-12 and order.six == 1.0
+    assert abs(order.area_fraction - math.pi / (2.0 * math.sqrt(3.0))) < 0.03, order.area_fraction
+    # Shuffled into a gas: no order.
+    rng = np.random.default_rng(3)
+    gas = ca.bulk_order(np.concatenate([base, rng.uniform(0, 24, len(xs))]),
+                        np.concatenate([np.zeros(len(base)), rng.uniform(2, 28, len(xs))]), diameter, frozen, 24.0)
+    assert gas is not None and gas.global_ < 0.2 and gas.six < 0.3, gas
+
+
+def test_record_adds_the_bulk_order_to_a_2d_series():
+    # The committed 2D state lowered to 18 degrees: a dense flow, not a crystal.
+    import lzma
+    saved = Path(__file__).resolve().parents[2] / "study" / "runs" / "2d-lower-03-t18.0" / "checkpoint.bin.xz"
+    with tempfile.TemporaryDirectory() as d:
+        run = Path(d) / "new"
+        run.mkdir()
+        (run / "checkpoint.bin").write_bytes(lzma.decompress(saved.read_bytes()))
+        study_state.record(run)
+        b = ca.read_base_layer(run / "base_layer.csv")
+        c = ca.read_checkpoint(run / "checkpoint.bin")
+        order = ca.bulk_order(c.columns["pos_x"], c.columns["pos_z"], 2.0 * c.columns["radius"],
+                              c.columns["frozen"].astype(bool), c.length_x)
+        assert list(b) == study_state.BASE_LAYER_HEADER.split(",") + ["psi6_global", "psi6_local"], list(b)
+        assert abs(b["psi6_global"][0] - order.global_) < 1e-3 and abs(b["psi6_local"][0] - order.local) < 1e-3
+        assert 0.2 < order.global_ < 0.5 and 0.6 < order.local < 0.8, order  # ordered locally, no crystal
+        assert "bulk psi_6" in study_state.base_layer_text(run)
+        # A series begun before the order columns existed gets them, nan where they were not measured.
+        old = Path(d) / "old"
+        old.mkdir()
+        (old / "checkpoint.bin").write_bytes((run / "checkpoint.bin").read_bytes())
+        (old / "base_layer.csv").write_text(study_state.BASE_LAYER_HEADER + "\n1,1,0.7,0.8,200\n")
+        study_state.record(old)
+        b = ca.read_base_layer(old / "base_layer.csv")
+        assert list(b["step"]) == [1, c.step] and list(b["phi_bulk"])[0] == 0.8, b
+        assert math.isnan(b["psi6_global"][0]) and abs(b["psi6_global"][1] - order.global_) < 1e-3
+        assert not list(old.glob("*.tmp.*"))
+
+
 def test_lammps_disks_reader():
     with tempfile.TemporaryDirectory() as d:
         good = Path(d) / "data.scene"
