@@ -845,11 +845,16 @@ class Checkpoint:
 
 
 def read_checkpoint(path: str | Path, particles: bool = True) -> Checkpoint:
-    """Reads a version-1 checkpoint; a ValueError names the file when it is not one or is damaged."""
+    """Reads a version-1 checkpoint (xz-compressed where the name ends in .xz, as the study saves
+    them); a ValueError names the file when it is not one or is damaged."""
+    import lzma
     import struct
     import zlib
     path = Path(path)
-    data = path.read_bytes()
+    try:
+        data = lzma.decompress(path.read_bytes()) if path.suffix == ".xz" else path.read_bytes()
+    except lzma.LZMAError as e:
+        raise ValueError(f"{path}: not an xz file ({e})") from e
     if len(data) < 40 or data[:8] != b"DEM-CKPT":
         raise ValueError(f"{path}: not a checkpoint")
     mark, version = struct.unpack_from("<II", data, 8)

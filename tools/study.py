@@ -516,9 +516,29 @@ def fit_value(fit: ca.Fit | None, name: str) -> ca.Measured:
 
 
 RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_height", "bulk_lo", "bulk_hi",
-               "phi", "anomaly", "yy_ratio", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
+               "phi", "anomaly", "yy_ratio", "psi6", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
                "gap_chi2_dof", "gap_rho", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
                "bagnold_pinned", "directory")
+
+
+def final_order(directory: Path) -> float:
+    """2D: |mean psi_6| of the bulk in the run's last state (its checkpoint, live or saved), else
+    at its last recorded checkpoint (base_layer.csv); nan where neither holds it."""
+    for name in ("checkpoint.bin", "checkpoint.bin.xz"):
+        if (directory / name).exists():
+            try:
+                c = ca.read_checkpoint(directory / name)
+            except (OSError, ValueError):
+                break
+            order = ca.bulk_order(c.columns["pos_x"], c.columns["pos_z"], 2.0 * c.columns["radius"],
+                                  c.columns["frozen"].astype(bool), c.length_x)
+            return order.global_ if order else math.nan
+    path = directory / "base_layer.csv"
+    try:
+        b = ca.read_base_layer(path) if path.exists() else {}
+    except (OSError, ValueError):
+        return math.nan
+    return float(b["psi6_global"][-1]) if "psi6_global" in b and len(b["psi6_global"]) else math.nan
 
 
 def run_row(a: ca.RunAnalysis) -> dict:
@@ -531,7 +551,7 @@ def run_row(a: ca.RunAnalysis) -> dict:
     return {"dimension": r.dimension, "tilt": r.tilt, "flow_state": r.flow_state, "steps": r.summary.get("steps"),
             "base_top": r.base_top, "surface_height": r.surface_height, "bulk_lo": a.bulk_bounds[0],
             "bulk_hi": a.bulk_bounds[1], "phi": a.phi, "anomaly": a.anomaly, "yy_ratio": a.yy_ratio,
-            "gap_bulk_mean": a.gap_bulk_mean, "gap_bulk_fit": fit_value(a.gap_fit, "bulk"),
+            "psi6": final_order(r.directory) if r.dimension == 2 else math.nan, "gap_bulk_mean": a.gap_bulk_mean, "gap_bulk_fit": fit_value(a.gap_fit, "bulk"),
             "gap_surf_fit": fit_value(a.gap_fit, "surf"), "gap_decay": fit_value(a.gap_fit, "decay"),
             "gap_chi2_dof": a.gap_fit.reduced_chi2 if a.gap_fit else math.nan,
             "gap_rho": a.gap_fit.correlation if a.gap_fit else math.nan,
@@ -563,17 +583,20 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += [f"## {dim}D runs", "",
-               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | gap bulk (mean) | gap bulk (fit) "
-               "| gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 | Bagnold chi2/dof |",
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | bulk psi_6 | gap bulk (mean) "
+               "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
+               "| Bagnold chi2/dof |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         pinned = False
         for r in (r for r in rows if r["dimension"] == dim):
             gap = "*" if r["gap_pinned"] else ""
             bag = "*" if r["bagnold_pinned"] else ""
             pinned = pinned or bool(gap or bag)
+            psi6 = "n/a" if math.isnan(r["psi6"]) else f"{r['psi6']:.3f}"
             md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
                       f"{fmt(r['anomaly'])} | "
-                      f"{fmt(r['yy_ratio'], 3)} | {fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
+                      f"{fmt(r['yy_ratio'], 3)} | {psi6} | "
+                      f"{fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
                       f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
                       f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
                       f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} |")

@@ -1223,11 +1223,11 @@ def test_bulk_order_of_a_crystal_on_a_base():
 def test_record_adds_the_bulk_order_to_a_2d_series():
     # The committed 2D state lowered to 18 degrees: a dense flow, not a crystal.
     import lzma
-    saved = Path(__file__).resolve().parents[2] / "study" / "runs" / "2d-lower-03-t18.0" / "checkpoint.bin.xz"
+    saved = Path(__file__).resolve().parents[2] / "study" / "runs" / "2d-lower-03-t18.0"
     with tempfile.TemporaryDirectory() as d:
         run = Path(d) / "new"
         run.mkdir()
-        (run / "checkpoint.bin").write_bytes(lzma.decompress(saved.read_bytes()))
+        (run / "checkpoint.bin").write_bytes(lzma.decompress((saved / "checkpoint.bin.xz").read_bytes()))
         study_state.record(run)
         b = ca.read_base_layer(run / "base_layer.csv")
         c = ca.read_checkpoint(run / "checkpoint.bin")
@@ -1247,6 +1247,8 @@ def test_record_adds_the_bulk_order_to_a_2d_series():
         assert list(b["step"]) == [1, c.step] and list(b["phi_bulk"])[0] == 0.8, b
         assert math.isnan(b["psi6_global"][0]) and abs(b["psi6_global"][1] - order.global_) < 1e-3
         assert not list(old.glob("*.tmp.*"))
+        # derived.md's psi_6 of a run's last state: from its saved (xz) checkpoint.
+        assert abs(study.final_order(saved) - order.global_) < 1e-12
 
 
 def test_lammps_disks_reader():
