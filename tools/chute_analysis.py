@@ -762,9 +762,12 @@ def hexatic_order(x: np.ndarray, z: np.ndarray, length_x: float, cutoff: float) 
     count = np.zeros(n, int)
     if n < 2:
         return psi, count
-    # Periodic in x only: z gets a period far beyond the pile's height.
+    # Periodic in x only: z gets a period far beyond the pile's height. A position a rounding
+    # below 0 wraps to exactly length_x, which the tree refuses: it is 0.
+    wrapped = np.mod(x, length_x)
+    wrapped[wrapped >= length_x] = 0.0
     zz = z - z.min()
-    tree = cKDTree(np.column_stack([np.mod(x, length_x), zz]), boxsize=[length_x, 4.0 * (zz.max() + cutoff) + 1.0])
+    tree = cKDTree(np.column_stack([wrapped, zz]), boxsize=[length_x, 4.0 * (zz.max() + cutoff) + 1.0])
     pairs = tree.query_pairs(cutoff, output_type="ndarray")
     if len(pairs) == 0:
         return psi, count
@@ -793,8 +796,9 @@ class BulkOrder:
 
 def bulk_order(x: np.ndarray, z: np.ndarray, diameter: np.ndarray, frozen: np.ndarray, length_x: float,
                cutoff: float = 1.15) -> BulkOrder | None:
-    """psi_6 over the mobile disks whose centres lie in the driver's bulk band (BulkRegion, from
-    the frozen base's top to the surface: the mean height of the top row's worth of disks);
+    """psi_6 over the mobile disks whose centres lie in the summary's bulk band (BulkRegion, from
+    the frozen base's top to the surface: the mean height of the top row's worth of disk centres;
+    layer_packing's bulk ends 6 d below the highest disk top instead, a little higher);
     neighbours closer than `cutoff` typical (median) mobile diameters. None: no bulk."""
     mobile = ~frozen
     xm, zm, dm = x[mobile], z[mobile], diameter[mobile]
@@ -807,12 +811,18 @@ def bulk_order(x: np.ndarray, z: np.ndarray, diameter: np.ndarray, frozen: np.nd
     region = BulkRegion()
     lo, hi = region.bounds(base_top, surface)
     bulk = region.mask(zm, base_top, surface)
-    if not bulk.any():
+    if hi <= lo or not bulk.any():
         return None
     a = np.abs(psi[bulk])
     return BulkOrder(int(bulk.sum()), float(np.sum(np.pi / 4.0 * dm[bulk] ** 2)) / (length_x * (hi - lo)),
                      float(a.mean()), float(abs(psi[bulk].mean())), float((count[bulk] == 6).mean()),
                      float((a > 0.8).mean()))
+
+
+def checkpoint_order(c: "Checkpoint") -> BulkOrder | None:
+    """bulk_order of a 2D checkpoint's disks."""
+    col = c.columns
+    return bulk_order(col["pos_x"], col["pos_z"], 2.0 * col["radius"], col["frozen"].astype(bool), c.length_x)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -935,15 +945,18 @@ def layer_packing(c: Checkpoint, width: float = 2.0) -> tuple[float, float, floa
 # Drift after the steady verdict, and lift-off
 
 
-def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
-    """The driver's timeseries.csv as columns (step, time, ke_translational, ...)."""
+def read_timeseries(path: str | Path, padded_fields: int | None = None) -> dict[str, np.ndarray]:
+    """The driver's timeseries.csv as columns (step, time, ke_translational, ...). A row whose
+    field count is not the header's is dropped (a line cut short), except that rows of exactly
+    `padded_fields` fields read with nan in the columns after them."""
     import lzma
     path = Path(path)
     opener = lzma.open if path.suffix == ".xz" else open
     with opener(path, "rt") as f:
         lines = [line for line in f if line.strip() and not line.startswith("#")]  # "#": the units line
     header = lines[0].strip().split(",") if lines else []
-    rows = [line.split(",") for line in lines[1:]]
+    rows = [line.strip().split(",") for line in lines[1:]]
+    rows = [row + ["nan"] * (len(header) - len(row)) if len(row) == padded_fields else row for row in rows]
     table = np.array([[float(v) for v in row] for row in rows if len(row) == len(header)], float)
     table = table.reshape(len(table), len(header))
     return {name: table[:, k] for k, name in enumerate(header)}
@@ -1075,10 +1088,16 @@ def lift_off(step: np.ndarray, ke: np.ndarray, base_phi: np.ndarray, bulk_phi: n
     return bool(growing and dilated), why
 
 
+BASE_LAYER_COLUMNS = ("step", "base_top", "phi_base_layer", "phi_bulk", "ke_per_particle")
+BASE_LAYER_ORDER_COLUMNS = ("psi6_global", "psi6_local")  # 2D: the bulk's |mean psi_6|, mean |psi_6|
+
+
 def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
-    """base_layer.csv of the study (tools/study.py record): step, base_top, phi_base_layer,
-    phi_bulk, ke_per_particle, one row per checkpoint."""
-    return read_timeseries(path)
+    """base_layer.csv of the study (tools/study_state.py record), one row per checkpoint: step,
+    base_top, phi_base_layer, phi_bulk, ke_per_particle and, in 2D, psi6_global and psi6_local.
+    A row of the first five alone under the longer header (appended by a record of before the
+    order columns) reads with nan for them."""
+    return read_timeseries(path, padded_fields=len(BASE_LAYER_COLUMNS))
 
 
 def bracket_tilt_series(loose: Sequence[tuple[float, str]],

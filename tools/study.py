@@ -516,7 +516,7 @@ def fit_value(fit: ca.Fit | None, name: str) -> ca.Measured:
 
 
 RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_height", "bulk_lo", "bulk_hi",
-               "phi", "anomaly", "yy_ratio", "psi6", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
+               "phi", "anomaly", "yy_ratio", "psi6_global", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
                "gap_chi2_dof", "gap_rho", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
                "bagnold_pinned", "directory")
 
@@ -527,11 +527,9 @@ def final_order(directory: Path) -> float:
     for name in ("checkpoint.bin", "checkpoint.bin.xz"):
         if (directory / name).exists():
             try:
-                c = ca.read_checkpoint(directory / name)
-            except (OSError, ValueError):
+                order = ca.checkpoint_order(ca.read_checkpoint(directory / name))
+            except (OSError, ValueError, KeyError):
                 break
-            order = ca.bulk_order(c.columns["pos_x"], c.columns["pos_z"], 2.0 * c.columns["radius"],
-                                  c.columns["frozen"].astype(bool), c.length_x)
             return order.global_ if order else math.nan
     path = directory / "base_layer.csv"
     try:
@@ -551,7 +549,7 @@ def run_row(a: ca.RunAnalysis) -> dict:
     return {"dimension": r.dimension, "tilt": r.tilt, "flow_state": r.flow_state, "steps": r.summary.get("steps"),
             "base_top": r.base_top, "surface_height": r.surface_height, "bulk_lo": a.bulk_bounds[0],
             "bulk_hi": a.bulk_bounds[1], "phi": a.phi, "anomaly": a.anomaly, "yy_ratio": a.yy_ratio,
-            "psi6": final_order(r.directory) if r.dimension == 2 else math.nan, "gap_bulk_mean": a.gap_bulk_mean, "gap_bulk_fit": fit_value(a.gap_fit, "bulk"),
+            "psi6_global": final_order(r.directory) if r.dimension == 2 else math.nan, "gap_bulk_mean": a.gap_bulk_mean, "gap_bulk_fit": fit_value(a.gap_fit, "bulk"),
             "gap_surf_fit": fit_value(a.gap_fit, "surf"), "gap_decay": fit_value(a.gap_fit, "decay"),
             "gap_chi2_dof": a.gap_fit.reduced_chi2 if a.gap_fit else math.nan,
             "gap_rho": a.gap_fit.correlation if a.gap_fit else math.nan,
@@ -583,7 +581,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += [f"## {dim}D runs", "",
-               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | bulk psi_6 | gap bulk (mean) "
+               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | bulk \\|<psi_6>\\| | gap bulk (mean) "
                "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
                "| Bagnold chi2/dof |",
                "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -592,7 +590,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
             gap = "*" if r["gap_pinned"] else ""
             bag = "*" if r["bagnold_pinned"] else ""
             pinned = pinned or bool(gap or bag)
-            psi6 = "n/a" if math.isnan(r["psi6"]) else f"{r['psi6']:.3f}"
+            psi6 = "n/a" if math.isnan(r["psi6_global"]) else f"{r['psi6_global']:.3f}"
             md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
                       f"{fmt(r['anomaly'])} | "
                       f"{fmt(r['yy_ratio'], 3)} | {psi6} | "
@@ -769,8 +767,9 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
     before = ca.read_base_layer(by_name[stopped.name].directory / "base_layer.csv")
     phi_stop = float(before["phi_bulk"][-1])
 
-    def order(series, k: int) -> str:  # 2D: the bulk's psi_6 beside its phi, where it was recorded
-        return f" (psi_6 {series['psi6_global'][k]:.2f})" if "psi6_global" in series else ""
+    def order(series, k: int) -> str:  # 2D: the bulk's |<psi_6>| beside its phi, where it was recorded
+        psi = series["psi6_global"][k] if "psi6_global" in series else math.nan
+        return f" (|<psi_6>| {psi:.2f})" if math.isfinite(psi) else ""
 
     for u in steps:
         if u.role not in ("raise", "hold") or u.name not in by_name:

@@ -707,7 +707,7 @@ def base_layer_text(directory: Path) -> str:
     cells = lines[-1].split(",")
     text = f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
     if lines[0].endswith(BASE_LAYER_ORDER) and len(cells) == len(lines[0].split(",")):
-        text += f", bulk psi_6 {float(cells[5]):.2f}"
+        text += f", bulk |<psi_6>| {float(cells[5]):.2f}"
     return text
 
 
@@ -821,8 +821,8 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
 
 # base_layer.csv's columns; 2D runs add the triangular order of the bulk (chute_analysis.bulk_order):
 # psi6_global = |mean psi_6| (one crystal orientation), psi6_local = mean |psi_6|.
-BASE_LAYER_HEADER = "step,base_top,phi_base_layer,phi_bulk,ke_per_particle"
-BASE_LAYER_ORDER = ",psi6_global,psi6_local"
+BASE_LAYER_HEADER = ",".join(ca.BASE_LAYER_COLUMNS)
+BASE_LAYER_ORDER = "," + ",".join(ca.BASE_LAYER_ORDER_COLUMNS)
 
 
 def record(directory: Path, window_steps: int | None = None) -> dict | None:
@@ -854,21 +854,23 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
         pass
     write_json_atomically(directory / "study.json", info)
     series = directory / "base_layer.csv"
-    last = last_series_row_simple(series)
-    if last is None or c.step > last:
-        row = f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}"
-        header = BASE_LAYER_HEADER
-        if c.dimension == 2:
-            header += BASE_LAYER_ORDER
-            order = ca.bulk_order(c.columns["pos_x"], c.columns["pos_z"], 2.0 * c.columns["radius"],
-                                  c.columns["frozen"].astype(bool), c.length_x)
-            row += f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
-            add_order_columns(series)
-        new = not series.exists()
-        with series.open("a") as f:
-            if new:
-                f.write(header + "\n")
-            f.write(row + "\n")
+    # The scheduler and `save` may record one run at once: one of them at a time appends.
+    with (directory / "base_layer.csv.lock").open("a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        last = last_series_row_simple(series)
+        if last is None or c.step > last:
+            row = f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}"
+            header = BASE_LAYER_HEADER
+            if c.dimension == 2:
+                header += BASE_LAYER_ORDER
+                order = ca.checkpoint_order(c)
+                row += f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
+                add_order_columns(series)
+            new = not series.exists()
+            with series.open("a") as f:
+                if new:
+                    f.write(header + "\n")
+                f.write(row + "\n")
     return info
 
 
@@ -1264,6 +1266,7 @@ def save(args) -> int:
         info = record(tmp) or info
         info.update(judged)
         (tmp / "base_layer.csv").unlink(missing_ok=True)
+        (tmp / "base_layer.csv.lock").unlink(missing_ok=True)
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
         else:

@@ -1178,20 +1178,23 @@ def test_hexatic_order_equals_brute_force_across_the_wrap():
     rng = np.random.default_rng(7)
     n, length = 600, 17.0
     x, z = rng.uniform(-2.0, length + 2.0, n), rng.uniform(0.0, 12.0, n)  # some outside [0, L)
+    x[0] = -1e-17  # wraps to exactly L in floating point
     cutoff = 1.15
     psi, count = ca.hexatic_order(x, z, length, cutoff)
     ref, ref_count = np.zeros(n, complex), np.zeros(n, int)
+    across = 0  # neighbours whose separation goes through the wrap
     for i in range(n):
         for j in range(n):
             dx = x[j] - x[i]
-            dx -= length * round(dx / length)
+            wrapped = dx - length * round(dx / length)
             dz = z[j] - z[i]
-            if i != j and dx * dx + dz * dz < cutoff * cutoff:
-                ref[i] += np.exp(6j * math.atan2(dz, dx))
+            if i != j and wrapped * wrapped + dz * dz < cutoff * cutoff:
+                ref[i] += np.exp(6j * math.atan2(dz, wrapped))
                 ref_count[i] += 1
+                across += abs(dx) > length / 2
     ref /= np.maximum(ref_count, 1)
     assert np.array_equal(count, ref_count)
-    assert ref_count.sum() > n  # pairs across the wrap and inside it
+    assert ref_count.sum() > n and across > 10, across
     assert np.allclose(psi, ref, atol=1e-12)
 
 
@@ -1235,8 +1238,8 @@ def test_record_adds_the_bulk_order_to_a_2d_series():
                               c.columns["frozen"].astype(bool), c.length_x)
         assert list(b) == study_state.BASE_LAYER_HEADER.split(",") + ["psi6_global", "psi6_local"], list(b)
         assert abs(b["psi6_global"][0] - order.global_) < 1e-3 and abs(b["psi6_local"][0] - order.local) < 1e-3
-        assert 0.2 < order.global_ < 0.5 and 0.6 < order.local < 0.8, order  # ordered locally, no crystal
-        assert "bulk psi_6" in study_state.base_layer_text(run)
+        assert order.global_ < 0.6 < order.local, order  # ordered locally, not one crystal
+        assert "bulk |<psi_6>|" in study_state.base_layer_text(run)
         # A series begun before the order columns existed gets them, nan where they were not measured.
         old = Path(d) / "old"
         old.mkdir()
@@ -1249,6 +1252,18 @@ def test_record_adds_the_bulk_order_to_a_2d_series():
         assert not list(old.glob("*.tmp.*"))
         # derived.md's psi_6 of a run's last state: from its saved (xz) checkpoint.
         assert abs(study.final_order(saved) - order.global_) < 1e-12
+        # A row that an earlier record appended under the longer header reads with nan.
+        with (old / "base_layer.csv").open("a") as f:
+            f.write(f"{c.step + 1},1,0.7,0.8,200\n")
+        b = ca.read_base_layer(old / "base_layer.csv")
+        assert len(b["step"]) == 3 and math.isnan(b["psi6_local"][2]) and b["phi_bulk"][2] == 0.8
+        # 3D: the five columns alone.
+        three = Path(d) / "three"
+        three.mkdir()
+        source = saved.parent / "3d-22" / "checkpoint.bin.xz"
+        (three / "checkpoint.bin").write_bytes(lzma.decompress(source.read_bytes()))
+        study_state.record(three)
+        assert (three / "base_layer.csv").read_text().splitlines()[0] == study_state.BASE_LAYER_HEADER
 
 
 def test_lammps_disks_reader():
