@@ -722,9 +722,13 @@ class Disks:
 
 
 def read_lammps_disks(path: str | Path) -> Disks:
-    """The Atoms section (atom_style sphere: id type diameter density x y z ...) of a data file."""
+    """The Atoms section (atom_style sphere: id type diameter density x y z ...) of a 2D data file
+    (`chute export`: disks in the x-y plane, y the height, z = 0)."""
     path = Path(path)
-    lines = path.read_text().splitlines()
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a text data file") from e
     length_x = None
     start = None
     for k, line in enumerate(lines):
@@ -745,6 +749,8 @@ def read_lammps_disks(path: str | Path) -> Disks:
             continue
         if len(fields) < 7:
             raise ValueError(f"{path}:{k + 1}: an atom line needs 7 fields (id type diameter density x y z)")
+        if float(fields[6]) != 0.0:
+            raise ValueError(f"{path}:{k + 1}: an atom off the z = 0 plane: a 3D state, and psi_6 is for 2D disks")
         rows.append([float(v) for v in fields[1:6]])
     if not rows:
         raise ValueError(f"{path}: the Atoms section is empty")
@@ -819,10 +825,13 @@ def bulk_order(x: np.ndarray, z: np.ndarray, diameter: np.ndarray, frozen: np.nd
                      float((a > 0.8).mean()))
 
 
-def checkpoint_order(c: "Checkpoint") -> BulkOrder | None:
+def checkpoint_order(c: "Checkpoint", cutoff: float = 1.15) -> BulkOrder | None:
     """bulk_order of a 2D checkpoint's disks."""
+    if c.dimension != 2:
+        raise ValueError("a 3D checkpoint: psi_6 is for 2D disks")
     col = c.columns
-    return bulk_order(col["pos_x"], col["pos_z"], 2.0 * col["radius"], col["frozen"].astype(bool), c.length_x)
+    return bulk_order(col["pos_x"], col["pos_z"], 2.0 * col["radius"], col["frozen"].astype(bool), c.length_x,
+                      cutoff)
 
 
 # ---------------------------------------------------------------------------------------------

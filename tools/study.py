@@ -580,20 +580,21 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "block errors; fits: covariance, scaled by "
           "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
+        order = " bulk \\|<psi_6>\\| |" if dim == 2 else ""  # the triangular order of disks
         md += [f"## {dim}D runs", "",
-               "| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz | bulk \\|<psi_6>\\| | gap bulk (mean) "
+               f"| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz |{order} gap bulk (mean) "
                "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
                "| Bagnold chi2/dof |",
-               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+               "|---" * (15 + (dim == 2)) + "|"]
         pinned = False
         for r in (r for r in rows if r["dimension"] == dim):
             gap = "*" if r["gap_pinned"] else ""
             bag = "*" if r["bagnold_pinned"] else ""
             pinned = pinned or bool(gap or bag)
-            psi6 = "n/a" if math.isnan(r["psi6_global"]) else f"{r['psi6_global']:.3f}"
+            psi6 = "" if dim == 3 else " n/a |" if math.isnan(r["psi6_global"]) else f" {r['psi6_global']:.3f} |"
             md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
                       f"{fmt(r['anomaly'])} | "
-                      f"{fmt(r['yy_ratio'], 3)} | {psi6} | "
+                      f"{fmt(r['yy_ratio'], 3)} |{psi6} "
                       f"{fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
                       f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
                       f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "

@@ -858,14 +858,17 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     with (directory / "base_layer.csv.lock").open("a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         last = last_series_row_simple(series)
-        if last is None or c.step > last:
+        new_step = last is None or c.step > last
+        if c.dimension == 2 and (new_step or series_lacks_order(series)):
+            order = ca.checkpoint_order(c)
+            measured = f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
+            add_order_columns(series, c.step, measured)
+        if new_step:
             row = f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}"
             header = BASE_LAYER_HEADER
             if c.dimension == 2:
                 header += BASE_LAYER_ORDER
-                order = ca.checkpoint_order(c)
-                row += f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
-                add_order_columns(series)
+                row += measured
             new = not series.exists()
             with series.open("a") as f:
                 if new:
@@ -874,18 +877,23 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     return info
 
 
-
-def add_order_columns(series: Path) -> None:
-    """A 2D base_layer.csv begun without the order columns gets them, nan in its earlier rows
-    (the checkpoints they came from are gone); written aside and renamed, so a crash leaves the
-    old file or the new one."""
+def series_lacks_order(series: Path) -> bool:
     if not series.exists():
+        return False
+    with series.open() as f:
+        return f.readline().rstrip("\n") == BASE_LAYER_HEADER
+
+
+def add_order_columns(series: Path, step: int, measured: str) -> None:
+    """A 2D base_layer.csv begun without the order columns gets them: `measured` in the row of
+    `step` (the checkpoint at hand), nan in the others (the checkpoints they came from are gone).
+    Written aside and renamed, so a crash leaves the old file or the new one."""
+    if not series_lacks_order(series):
         return
     lines = series.read_text().splitlines()
-    if not lines or lines[0] != BASE_LAYER_HEADER:
-        return
+    rows = [line + (measured if line.split(",")[0] == str(step) else ",nan,nan") for line in lines[1:]]
     tmp = series.with_name(series.name + f".tmp.{os.getpid()}")
-    tmp.write_text("\n".join([lines[0] + BASE_LAYER_ORDER] + [line + ",nan,nan" for line in lines[1:]]) + "\n")
+    tmp.write_text("\n".join([lines[0] + BASE_LAYER_ORDER] + rows) + "\n")
     os.replace(tmp, series)
 
 
@@ -1252,7 +1260,10 @@ def save(args) -> int:
             if finished and not all(k in kept for k in JUDGED_KEYS):
                 kept.update(judged_keys(here, saved_step))  # saved before the verdict was cached
                 write_json_atomically(old, kept)
-            # windows.csv as it is written now (a state saved with an older one gains it)
+            # windows.csv as it is written now (a state saved with an older one gains it), and the
+            # live base_layer.csv (the same rows; a 2D one may have gained its order columns)
+            if (here / "base_layer.csv").exists():
+                shutil.copy2(here / "base_layer.csv", saved / "base_layer.csv")
             if kept.get("window_means"):
                 (saved / "windows.csv").write_text(window_table(kept["window_means"], run_config(saved)))
             continue

@@ -1257,6 +1257,16 @@ def test_record_adds_the_bulk_order_to_a_2d_series():
             f.write(f"{c.step + 1},1,0.7,0.8,200\n")
         b = ca.read_base_layer(old / "base_layer.csv")
         assert len(b["step"]) == 3 and math.isnan(b["psi6_local"][2]) and b["phi_bulk"][2] == 0.8
+        # A finished run's series, recorded before the order columns, gains them, its last row
+        # (the checkpoint's step) measured.
+        done = Path(d) / "done"
+        done.mkdir()
+        (done / "checkpoint.bin").write_bytes((run / "checkpoint.bin").read_bytes())
+        (done / "base_layer.csv").write_text(study_state.BASE_LAYER_HEADER + f"\n1,1,0.7,0.8,200\n{c.step},1,0.7,0.8,200\n")
+        study_state.record(done)
+        b = ca.read_base_layer(done / "base_layer.csv")
+        assert list(b["step"]) == [1, c.step] and math.isnan(b["psi6_global"][0]), b
+        assert abs(b["psi6_global"][1] - order.global_) < 1e-3
         # 3D: the five columns alone.
         three = Path(d) / "three"
         three.mkdir()
@@ -1277,6 +1287,12 @@ def test_lammps_disks_reader():
         bad = Path(d) / "bad.scene"
         bad.write_text("0 40 xlo xhi\nAtoms # sphere\n\n1 2 2 0.2 1\n")
         refused(lambda: ca.read_lammps_disks(bad), "a short atom line was accepted", "bad.scene:4")
+        spheres = Path(d) / "spheres.scene"
+        spheres.write_text("0 40 xlo xhi\nAtoms # sphere\n\n1 1 1 1.9 3.5 2.5 0.7 0 0 0\n")
+        refused(lambda: ca.read_lammps_disks(spheres), "a 3D state was read as disks", "spheres.scene:4")
+        binary = Path(d) / "checkpoint.bin"
+        binary.write_bytes(b"DEM-CKPT\xfd\xff\x00")
+        refused(lambda: ca.read_lammps_disks(binary), "a binary file was read as a data file", "checkpoint.bin")
 
 
 def main() -> int:
