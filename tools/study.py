@@ -36,7 +36,8 @@ fits of Eqs. 9-10, the normal stress anomaly, sigma_yy/sigma_zz; with --plan, th
 lowered, drawn open and fitted with the loose starts at theta_r by lowering), fig3_gap_angle.png (the
 Mohr-Coulomb gap angle against height with exponential fits, and its surface and bulk values against
 tilt), fig4_bagnold.png (shear rate against sigma_xz with Bagnold fits below the surface layer),
-and derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
+fig5_2d_order.png (2D: the triangular order |psi_6| and v_x of each run's last state against
+height, from its checkpoint), and derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
 the angle of repose and of the largest stable tilt). tools/chute_analysis.py holds the analysis.
 
 Units: d = m = g = 1 (velocities in sqrt(g d), stresses in m g / d^2, rates in sqrt(g / d));
@@ -292,6 +293,62 @@ def profile_band(ax, height, value, err, colour, label):
     height, value, e = height[ok], value[ok], ca.np.nan_to_num(err[ok])
     ax.plot(value, height, color=colour, label=label, lw=1.2)
     ax.fill_betweenx(height, value - e, value + e, color=colour, alpha=0.25, lw=0)
+
+
+def order_profile(directory: Path):
+    """A 2D run's last state (its checkpoint, live or saved) in 1 d slices above the base top:
+    (slice centres, mean |psi_6|, mean v_x), or None without a readable checkpoint."""
+    np = ca.np
+    for name in ("checkpoint.bin", "checkpoint.bin.xz"):
+        if (directory / name).exists():
+            try:
+                c = ca.read_checkpoint(directory / name)
+            except (OSError, ValueError):
+                return None
+            break
+    else:
+        return None
+    col = c.columns
+    frozen = col["frozen"].astype(bool)
+    mobile = ~frozen
+    x, z, vx, d = col["pos_x"][mobile], col["pos_z"][mobile], col["vel_x"][mobile], 2.0 * col["radius"][mobile]
+    psi, _ = ca.hexatic_order(x, z, c.length_x, 1.15 * float(np.median(d)))
+    base_top = float(np.max(col["pos_z"][frozen] + col["radius"][frozen])) if frozen.any() else float(z.min())
+    slot = np.floor(z - base_top).astype(int)
+    keep = slot >= 0
+    counts = np.bincount(slot[keep])
+    used = counts > 0
+    centres = np.arange(len(counts))[used] + 0.5
+    order = np.bincount(slot[keep], np.abs(psi[keep]))[used] / counts[used]
+    speed = np.bincount(slot[keep], vx[keep])[used] / counts[used]
+    return centres, order, speed
+
+
+def figure_2d_order(analyses, out: Path):
+    """fig5: 2D runs' triangular order and velocity against height in their last states."""
+    import matplotlib.pyplot as plt
+    runs = sorted((a.run for a in analyses if a.run.dimension == 2), key=lambda r: r.tilt)
+    profiles = [(r, order_profile(r.directory)) for r in runs]
+    profiles = [(r, p) for r, p in profiles if p is not None]
+    if not profiles:
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.6))
+    for (r, (height, order, speed)), colour in zip(profiles, colours(len(profiles))):
+        label = f"{r.tilt:g} deg ({r.directory.name})"
+        axes[0].plot(order, height, color=colour, lw=1.2, label=label)
+        axes[1].plot(speed, height, color=colour, lw=1.2, label=label)
+    axes[0].set_xlabel("mean |psi_6| in 1 d slices")
+    axes[0].set_xlim(0, 1.02)
+    axes[1].set_xlabel("v_x / sqrt(g d)")
+    axes[1].set_xscale("symlog", linthresh=1.0)
+    for ax in axes:
+        ax.set_ylabel("height above the base, z / d")
+        ax.set_ylim(bottom=0)
+    axes[1].legend(fontsize=7)
+    fig.suptitle("2D: triangular order and velocity of each run's last state")
+    fig.tight_layout()
+    fig.savefig(out / "fig5_2d_order.png", dpi=150)
+    plt.close(fig)
 
 
 def figure_profiles(by_dim, out: Path):
@@ -914,12 +971,13 @@ def figures(args) -> int:
     figure_tilt_dependence(by_dim, lowered, raised, fits, out)
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
+    figure_2d_order(analyses, out)
     definitions = paper_definitions(runs_all, brackets, chains)
     write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {len(analyses)} runs' figures and tables to {out}: fig1_profiles.png fig2_tilt_dependence.png "
-          f"fig3_gap_angle.png fig4_bagnold.png derived.csv derived.md")
+          f"fig3_gap_angle.png fig4_bagnold.png fig5_2d_order.png derived.csv derived.md")
     return 0
 
 
