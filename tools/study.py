@@ -37,7 +37,9 @@ lowered, drawn open and fitted with the loose starts at theta_r by lowering), fi
 Mohr-Coulomb gap angle against height with exponential fits, and its surface and bulk values against
 tilt), fig4_bagnold.png (shear rate against sigma_xz with Bagnold fits below the surface layer),
 fig5_2d_order.png (2D: the triangular order |psi_6| and v_x of each run's last state against
-height, from its checkpoint), and derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
+height, from its checkpoint; a 2D run whose last state is one crystal, bulk |<psi_6>| at least
+0.9, is a lattice rather than a dense flow and stays out of fig2 and the phi(theta) fits), and
+derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
 the angle of repose and of the largest stable tilt). tools/chute_analysis.py holds the analysis.
 
 Units: d = m = g = 1 (velocities in sqrt(g d), stresses in m g / d^2, rates in sqrt(g / d));
@@ -786,6 +788,14 @@ def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
     return brackets, theta_r
 
 
+CRYSTAL_ORDER = 0.9  # bulk |<psi_6>| from which a 2D state counts as one crystal
+
+
+def crystallised(analyses) -> set:
+    """ids of the 2D analyses whose last state is a crystal (final_order)."""
+    return {id(a) for a in analyses if a.run.dimension == 2 and final_order(a.run.directory) >= CRYSTAL_ORDER}
+
+
 def lowered_flows(chains, analyses):
     """The analysed lowering steps before each chain's stop, by dimension (in the analysed flow
     states, drifting ones too, as for the loose starts), and theta_r by lowering of each dimension
@@ -948,6 +958,15 @@ def figures(args) -> int:
     for a in others:
         if id(a.run) in raised_ids:
             raised.setdefault(a.run.dimension, []).append(a)
+    crystals = crystallised(analyses)
+    dense = {dim: [a for a in group if id(a) not in crystals] for dim, group in by_dim.items()}
+    if crystals:
+        for group in (lowered, raised):
+            for dim in group:
+                group[dim] = [a for a in group[dim] if id(a) not in crystals]
+        notes.append(f"crystallised (bulk |<psi_6>| at least {CRYSTAL_ORDER:g} in the last state: a lattice, "
+                     "not a dense flow of Eq. 9), left out of Fig. 2 and the tilt fits: "
+                     + ", ".join(a.run.directory.name for a in analyses if id(a) in crystals))
     marks = {id(a): "L" for flows in lowered.values() for a in flows}
     marks.update({id(a): "R" for flows in raised.values() for a in flows})
     if marks:
@@ -960,15 +979,15 @@ def figures(args) -> int:
     if given is not None:
         theta_r_lowered[3] = given
         notes.append(f"--theta-r3d {given.text(2)}: the 3D lines of both series take it")
-    flowing = {dim: by_dim.get(dim, []) + lowered.get(dim, []) + raised.get(dim, []) for dim in set(lowered) | set(raised)}
-    fits = (tilt_fits(by_dim, theta_r, SERIES_LOOSE, "no theta_r: give --theta-r3d, or bracket it with stopped "
+    flowing = {dim: dense.get(dim, []) + lowered.get(dim, []) + raised.get(dim, []) for dim in set(lowered) | set(raised)}
+    fits = (tilt_fits(dense, theta_r, SERIES_LOOSE, "no theta_r: give --theta-r3d, or bracket it with stopped "
                       "and flowing loose starts")
             + tilt_fits(flowing, theta_r_lowered, SERIES_FLOWING, "no theta_r by lowering: no chain of this "
                         "dimension has flowed and then stopped", marks))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     figure_profiles(by_dim, out)
-    figure_tilt_dependence(by_dim, lowered, raised, fits, out)
+    figure_tilt_dependence(dense, lowered, raised, fits, out)
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
     figure_2d_order(analyses, out)
