@@ -44,8 +44,8 @@ def main(argv=None) -> int:
         path = Path(name)
         try:
             order = state_order(path, args.cutoff)
-        except (OSError, ValueError) as e:
-            print(f"bond_order: {e}", file=sys.stderr)
+        except (OSError, ValueError, KeyError) as e:
+            print(f"bond_order: {path}: {e}" if str(path) not in str(e) else f"bond_order: {e}", file=sys.stderr)
             failed += 1
             continue
         if order is None:

@@ -53,6 +53,7 @@ import argparse
 import csv
 import datetime
 import fcntl
+import functools
 import json
 import math
 import os
@@ -297,29 +298,40 @@ def profile_band(ax, height, value, err, colour, label):
     ax.fill_betweenx(height, value - e, value + e, color=colour, alpha=0.25, lw=0)
 
 
-def order_profile(directory: Path):
-    """A 2D run's last state (its checkpoint, live or saved) in 1 d slices above the base top:
-    (slice centres, mean |psi_6|, mean v_x), or None without a readable checkpoint."""
-    np = ca.np
+@functools.lru_cache(maxsize=None)
+def last_checkpoint(directory: Path):
+    """A run's last state, its checkpoint live or saved (xz), read once per process; None without
+    a readable one."""
     for name in ("checkpoint.bin", "checkpoint.bin.xz"):
         if (directory / name).exists():
             try:
-                c = ca.read_checkpoint(directory / name)
-            except (OSError, ValueError):
+                return ca.read_checkpoint(directory / name)
+            except (OSError, ValueError, KeyError):
                 return None
-            break
-    else:
+    return None
+
+
+def order_profile(directory: Path):
+    """A 2D run's last state in 1 d slices above the base top: (slice centres, mean |psi_6| of the
+    mobile disks, with the base's disks as their neighbours too, mean v_x), over the slices that
+    hold at least half a row of disks; None without a readable checkpoint or disks."""
+    np = ca.np
+    c = last_checkpoint(directory)
+    if c is None or c.dimension != 2:
         return None
     col = c.columns
     frozen = col["frozen"].astype(bool)
     mobile = ~frozen
-    x, z, vx, d = col["pos_x"][mobile], col["pos_z"][mobile], col["vel_x"][mobile], 2.0 * col["radius"][mobile]
-    psi, _ = ca.hexatic_order(x, z, c.length_x, 1.15 * float(np.median(d)))
+    if not mobile.any():
+        return None
+    d = 2.0 * col["radius"]
+    psi, _ = ca.hexatic_order(col["pos_x"], col["pos_z"], c.length_x, 1.15 * float(np.median(d[mobile])))
+    z, vx, psi = col["pos_z"][mobile], col["vel_x"][mobile], psi[mobile]
     base_top = float(np.max(col["pos_z"][frozen] + col["radius"][frozen])) if frozen.any() else float(z.min())
     slot = np.floor(z - base_top).astype(int)
     keep = slot >= 0
     counts = np.bincount(slot[keep])
-    used = counts > 0
+    used = counts >= max(1.0, 0.5 * c.length_x / float(np.median(d[mobile])))
     centres = np.arange(len(counts))[used] + 0.5
     order = np.bincount(slot[keep], np.abs(psi[keep]))[used] / counts[used]
     speed = np.bincount(slot[keep], vx[keep])[used] / counts[used]
@@ -583,13 +595,13 @@ RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_
 def final_order(directory: Path) -> float:
     """2D: |mean psi_6| of the bulk in the run's last state (its checkpoint, live or saved), else
     at its last recorded checkpoint (base_layer.csv); nan where neither holds it."""
-    for name in ("checkpoint.bin", "checkpoint.bin.xz"):
-        if (directory / name).exists():
-            try:
-                order = ca.checkpoint_order(ca.read_checkpoint(directory / name))
-            except (OSError, ValueError, KeyError):
-                break
-            return order.global_ if order else math.nan
+    c = last_checkpoint(directory)
+    if c is not None:
+        try:
+            order = ca.checkpoint_order(c)
+        except ValueError:  # not a 2D state
+            return math.nan
+        return order.global_ if order else math.nan
     path = directory / "base_layer.csv"
     try:
         b = ca.read_base_layer(path) if path.exists() else {}
@@ -972,7 +984,7 @@ def figures(args) -> int:
     if marks:
         notes.append(f"in the tilt figure (open) and the fits of {SERIES_FLOWING}: "
                      + ", ".join(a.run.directory.name for a in others if id(a) in marks))
-    apart = [a for a in others if id(a) not in marks]
+    apart = [a for a in others if id(a) not in marks and id(a) not in crystals]
     if apart:
         notes.append("not in the figures, the tilt fits or the loose-start brackets (other start, seed, contact "
                      "or size; in the per-run tables): " + ", ".join(a.run.directory.name for a in apart))
