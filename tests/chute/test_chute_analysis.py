@@ -26,8 +26,11 @@ status is 1 if any failed. Runs in a few seconds. Checked:
     detector windows (with today's layer means and the lifted_off state), and the packing
     fraction of a lattice (pi/6, pi/4); a flipped byte and a
     short file refused; the study's chains (lower until stopped, then raise from the stop);
-  - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one; the data-file
-    reader, and its error naming the line of a short atom line.
+  - psi_6 (tools/bond_order.py): 1 on a triangular lattice, 0 on a square one, the k-d tree's
+    neighbours against every pair across the wrap; the bulk order of a crystal on a base and of a
+    gas; the study's record of it (2D only; older series gain it); the committed crystal at 17
+    degrees told apart from the flow at 18; the data-file reader, and its errors naming the line
+    of a short atom line or of a 3D atom, and a binary file.
 Units d = m = g = 1, angles in degrees.
 """
 
@@ -1274,6 +1277,39 @@ def test_record_adds_the_bulk_order_to_a_2d_series():
         (three / "checkpoint.bin").write_bytes(lzma.decompress(source.read_bytes()))
         study_state.record(three)
         assert (three / "base_layer.csv").read_text().splitlines()[0] == study_state.BASE_LAYER_HEADER
+
+
+def test_crystallised_states_and_their_order_profile():
+    # The committed 2D states: lowered to 17 the layer is one crystal over a disordered basal
+    # layer; at 18 it flows dense but unordered across the bulk.
+    import types
+    runs = Path(__file__).resolve().parents[2] / "study" / "runs"
+    crystal, flow = runs / "2d-lower-04-t17.0", runs / "2d-lower-03-t18.0"
+    fake = [types.SimpleNamespace(run=types.SimpleNamespace(dimension=2, directory=d)) for d in (crystal, flow)]
+    assert study.crystallised(fake) == {id(fake[0])}
+    height, order, speed = study.order_profile(crystal)
+    bulk = (height > 10) & (height < 80)  # below the free surface's loose top layers
+    assert np.all(order[bulk] > 0.95) and np.all(order[height < 3] < 0.8), (height, order)
+    # A plug: the crystal moves as one above its basal layer, which carries the shear.
+    assert np.ptp(speed[bulk]) < 0.1 * speed[bulk].mean() and speed[0] < 0.2 * speed[bulk].mean()
+    height, order, _ = study.order_profile(flow)
+    assert np.all(order[(height > 10) & (height < 80)] < 0.9)
+    assert study.order_profile(runs / "3d-22") is None  # spheres: no psi_6
+
+
+def test_bond_order_reads_checkpoints_and_goes_on_past_a_bad_state():
+    import contextlib
+    import io
+    import bond_order
+    runs = Path(__file__).resolve().parents[2] / "study" / "runs"
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = bond_order.main([str(runs / "3d-22" / "checkpoint.bin.xz"), "/nonexistent.scene",
+                              str(runs / "2d-lower-04-t17.0" / "checkpoint.bin.xz")])
+    assert rc == 1
+    assert "3D" in err.getvalue() and "nonexistent" in err.getvalue(), err.getvalue()
+    row = [line for line in out.getvalue().splitlines() if line.startswith("| 2d-lower-04-t17.0")]
+    assert len(row) == 1 and float(row[0].split("|")[5]) > 0.95, out.getvalue()
 
 
 def test_lammps_disks_reader():
