@@ -829,8 +829,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     """Reads the run's checkpoint and writes study.json (step, phase, detector verdict and window
     means) and appends one row to base_layer.csv (the packing fraction of the 2 d next to the base,
     for lift-off, and of the bulk; in 2D the bulk's triangular order) when the checkpoint's step
-    is new. Returns the record, or None without a
-    checkpoint."""
+    is new. Returns the record, or None without a checkpoint."""
     path = directory / "checkpoint.bin"
     if not path.exists():
         return None
