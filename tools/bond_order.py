@@ -22,10 +22,7 @@ def state_order(path: Path, cutoff: float) -> ca.BulkOrder | None:
     with path.open("rb") as f:
         checkpoint = path.suffix == ".xz" or f.read(8) == b"DEM-CKPT"
     if checkpoint:
-        try:
-            return ca.checkpoint_order(ca.read_checkpoint(path), cutoff)
-        except ValueError as e:
-            raise ValueError(f"{path}: {e}" if str(path) not in str(e) else str(e)) from e
+        return ca.checkpoint_order(ca.read_checkpoint(path), cutoff)
     d = ca.read_lammps_disks(path)
     return ca.bulk_order(d.x, d.height, d.diameter, d.kind != 1, d.length_x, cutoff)
 

@@ -771,9 +771,8 @@ def paper_definitions(runs, brackets, chains) -> list:
         b = ca.read_base_layer(path)
         lifted, why = ca.lift_off(b["step"], b["ke_per_particle"], b["phi_base_layer"], b["phi_bulk"])
         if r.flow_state == "lifted_off":  # the driver's test, on its detector window, decides
-            verdict = ("lift-off (the driver's test on its last window); base_layer.csv agrees: " if lifted else
-                       "lift-off (the driver's test on its last window); base_layer.csv's quarters alone "
-                       "would not say so: ")
+            verdict = "lift-off (the driver's test on its last window); " + (
+                "base_layer.csv agrees: " if lifted else "base_layer.csv's quarters alone would not say so: ")
         else:
             verdict = "lift-off: " if lifted else "no lift-off: "
         rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
