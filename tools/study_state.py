@@ -343,8 +343,9 @@ class RunState:
     steps: int = 0
     phase: str = ""
     steady_at: int = 0
-    max_steps: int = 0
+    max_steps: int = 0               # a fixed-length run's run.steps
     average_steps: int = 0
+    fixed: bool = False              # run.mode = "fixed": it ends at max_steps, its average inside them
     steps_per_second: float = math.nan
     ke_per_particle: float = math.nan
     pid: int | None = None
@@ -455,7 +456,8 @@ def run_state(unit: Unit, live: Path, study: Path) -> RunState:
         config = tomllib.loads(meta.get("config", "")) if meta.get("config") else {}
     except tomllib.TOMLDecodeError:
         pass
-    s.max_steps = int(config.get("run", {}).get("max_steps", 0))
+    s.fixed = config.get("run", {}).get("mode") == "fixed"
+    s.max_steps = int(config.get("run", {}).get("steps" if s.fixed else "max_steps", 0))
     s.average_steps = int(config.get("run", {}).get("average_steps", 0))
     s.window_steps = int(config.get("run", {}).get("window_steps", 0))
     s.status = meta.get("status", "unknown")
@@ -639,6 +641,8 @@ def settling_estimate(s: RunState) -> tuple[float, str] | None:
 def remaining_text(s: RunState) -> str:
     if s.status == "finished":
         return "0"
+    if s.fixed and s.max_steps:
+        return f"{max(0, s.max_steps - s.steps):,} (a fixed run of {s.max_steps:,} steps)"
     if s.phase == "averaging" and s.steady_at:
         return f"{max(0, s.steady_at + s.average_steps - s.steps):,} (averaging)"
     if s.max_steps:
@@ -746,8 +750,8 @@ def status(args) -> int:
         if s.status == "running" and math.isfinite(s.steps_per_second) and s.steps_per_second > 0:
             # Before the verdict: to max_steps, then a whole averaging window (the driver averages
             # past max_steps), an upper bound.
-            left = (s.steady_at + s.average_steps - s.steps) if s.phase == "averaging" else (
-                s.max_steps + s.average_steps - s.steps)
+            left = (s.max_steps - s.steps) if s.fixed else (s.steady_at + s.average_steps - s.steps) if (
+                s.phase == "averaging") else (s.max_steps + s.average_steps - s.steps)
             hours = f"{max(left, 0) / s.steps_per_second / 3600:.1f}"
         print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
               f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
@@ -768,7 +772,8 @@ def status(args) -> int:
         if st.status in ("finished", "failed") or why.startswith(("not needed", BLOCKED)):
             continue
         longest = st.max_steps or unit_max_steps(plan, st.unit)
-        averaged = st.average_steps or unit_average_steps(st.unit)
+        averaged = 0 if st.fixed or 'run.mode="fixed"' in st.unit.sets else (
+            st.average_steps or unit_average_steps(st.unit))
         left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + averaged
     if left:
         print("steps left, at most (each run to its max_steps, then averaged; chain steps after a stop not counted): "

@@ -1030,6 +1030,10 @@ def test_relaxation_recovers_a_known_approach():
     s.windows = [[m, err, 5 * m, 5 * err] for m in means]
     text = study_state.remaining_text(s)
     assert text.startswith("about ") and "relaxation fit (KE/N -> " in text and "<= " in text, text
+    # A fixed-length run (the stopped state's hold) ends at its run.steps, averaged inside them:
+    # no relaxation guess and no averaging window past its end.
+    s.fixed, s.max_steps = True, s.steps + 1000000
+    assert study_state.remaining_text(s) == f"1,000,000 (a fixed run of {s.max_steps:,} steps)", s
 
 
 def test_flow_state_of_a_run_that_drifted_after_steady():
