@@ -155,7 +155,15 @@ def print_lammps(results):
         print(f"  {side}: {ratios}   [LAMMPS: {config['lammps']}; ours: {config['ours']}]")
 
 
+# Two threads' times follow where the host puts the vCPUs as much as the code (bench/README.md).
+MANY_THREADS_NOTE = ("note: times on more than one thread follow where the host placed the vCPUs, which can change "
+                     "between two runs of one build; two builds measured in the same rounds (regress.sh BASE HEAD) "
+                     "take that out, a stored baseline does not")
+
+
 def refresh_baseline(args):
+    if args.threads > 1:
+        log(MANY_THREADS_NOTE)
     source = worktree_build.resolve_ref(args.base) if args.base else worktree_build.snapshot_work_tree()
     if source.dirty:
         log("warning: the baseline is taken from a work tree with uncommitted changes")
@@ -199,6 +207,8 @@ def against_baseline(args):
     base_label = (f"stored baseline {os.path.relpath(path)} (commit {ctx.get('source_commit', ctx.get('git_commit', '?'))[:10]}, "
                   f"{stored['rounds']} rounds, measured {ctx.get('date', '?')})")
     print("note: a stored baseline was measured at another time; a change in the host's load since is not taken out")
+    if args.threads > 1:
+        print(MANY_THREADS_NOTE)
     slower = print_table(rows, missing, base_label, source.describe(), args)
     finish(args, {"mode": "baseline", "baseline": path, "head": source.describe(), "head_context": contexts["head"],
                   "head_times_ms": times["head"], "rows": table_json(rows)})
