@@ -924,30 +924,67 @@ def read_checkpoint(path: str | Path, particles: bool = True) -> Checkpoint:
                       length_x, length_y)
 
 
+def packing_between(c: Checkpoint, lo: float, hi: float) -> float:
+    """Packing fraction of a checkpoint's mobile particles between the planes z = lo and z = hi,
+    each counted with its volume (area in 2D) between them; nan for an empty band."""
+    if hi <= lo:
+        return math.nan
+    col = c.columns
+    mobile = ~col["frozen"].astype(bool)
+    z, rr = col["pos_z"][mobile], col["radius"][mobile]
+    a, b = np.clip(lo - z, -rr, rr), np.clip(hi - z, -rr, rr)
+    if c.dimension == 3:  # volume of a sphere slice: pi (r^2 h - h^3/3) between the two planes
+        part = np.pi * ((rr**2 * b - b**3 / 3) - (rr**2 * a - a**3 / 3))
+        return float(np.sum(part) / (c.length_x * c.length_y * (hi - lo)))
+    # area of a disk between two lines: the integral of 2 sqrt(r^2 - h^2)
+    def integral(h):
+        return h * np.sqrt(np.maximum(rr**2 - h**2, 0)) + rr**2 * np.arcsin(np.clip(h / rr, -1, 1))
+    return float(np.sum(integral(b) - integral(a)) / (c.length_x * (hi - lo)))
+
+
+def base_and_top(c: Checkpoint) -> tuple[float, float]:
+    """The frozen base's top (the lowest mobile particle's bottom without a base) and the pile's
+    top (the highest mobile particle's top)."""
+    col = c.columns
+    z, r, frozen = col["pos_z"], col["radius"], col["frozen"].astype(bool)
+    base_top = float(np.max(z[frozen] + r[frozen])) if frozen.any() else float(np.min(z - r))
+    return base_top, float(np.max(z[~frozen] + r[~frozen]))
+
+
 def layer_packing(c: Checkpoint, width: float = 2.0) -> tuple[float, float, float]:
     """(base top, packing fraction of the layer `width` thick above the base top, bulk packing
     fraction) of a checkpoint's particles, each counted with its volume (area in 2D) inside the
     layer. The bulk is the driver's: 4 d above the base top to 6 d below the top of the pile."""
+    base_top, top = base_and_top(c)
+    return base_top, packing_between(c, base_top, base_top + width), packing_between(c, base_top + 4.0, top - 6.0)
+
+
+HEIGHT_PROFILE_COLUMNS = ("step", "z", "phi", "vx", "psi6")
+
+
+def height_profile(c: Checkpoint, width: float = 2.0) -> dict[str, np.ndarray]:
+    """A checkpoint's layer in slices `width` thick from the base top up past the pile's top: slice
+    centres z above the base top, packing fraction, mean v_x of the particles whose centres lie in
+    the slice and, in 2D, their mean |psi_6| (hexatic_order, the base's disks as neighbours too;
+    nan in 3D). Follows a front through a layer: the 2D restart dilates from the base up (the
+    paper), a lowered 2D flow crystallises."""
+    base_top, top = base_and_top(c)
+    edges = base_top + width * np.arange(int(math.ceil(max(0.0, top - base_top) / width)) + 1)
     col = c.columns
-    z, r, frozen = col["pos_z"], col["radius"], col["frozen"].astype(bool)
-    base_top = float(np.max(z[frozen] + r[frozen])) if frozen.any() else float(np.min(z - r))
-    top = float(np.max(z[~frozen] + r[~frozen]))
-    mobile = ~frozen
-
-    def fraction(lo: float, hi: float) -> float:
-        if hi <= lo:
-            return math.nan
-        a, b = np.clip(lo - z[mobile], -r[mobile], r[mobile]), np.clip(hi - z[mobile], -r[mobile], r[mobile])
-        rr = r[mobile]
-        if c.dimension == 3:  # volume of a sphere slice: pi (r^2 h - h^3/3) between the two planes
-            part = np.pi * ((rr**2 * b - b**3 / 3) - (rr**2 * a - a**3 / 3))
-            return float(np.sum(part) / (c.length_x * c.length_y * (hi - lo)))
-        # area of a disk between two lines: the integral of 2 sqrt(r^2 - h^2)
-        def integral(h):
-            return h * np.sqrt(np.maximum(rr**2 - h**2, 0)) + rr**2 * np.arcsin(np.clip(h / rr, -1, 1))
-        return float(np.sum(integral(b) - integral(a)) / (c.length_x * (hi - lo)))
-
-    return base_top, fraction(base_top, base_top + width), fraction(base_top + 4.0, top - 6.0)
+    mobile = ~col["frozen"].astype(bool)
+    slot = np.floor((col["pos_z"][mobile] - base_top) / width).astype(int)
+    n = max(len(edges) - 1, 0)
+    inside = (slot >= 0) & (slot < n)
+    counts = np.bincount(slot[inside], minlength=n)[:n].astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        vx = np.bincount(slot[inside], col["vel_x"][mobile][inside], minlength=n)[:n] / counts
+        psi6 = np.full(n, np.nan)
+        if c.dimension == 2 and mobile.any():
+            d = 2.0 * col["radius"]
+            psi, _ = hexatic_order(col["pos_x"], col["pos_z"], c.length_x, 1.15 * float(np.median(d[mobile])))
+            psi6 = np.bincount(slot[inside], np.abs(psi[mobile][inside]), minlength=n)[:n] / counts
+    phi = np.array([packing_between(c, lo, lo + width) for lo in edges[:-1]])
+    return {"z": edges[:-1] - base_top + 0.5 * width, "phi": phi, "vx": vx, "psi6": psi6}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -824,6 +824,43 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
 # --- the derived record of a run (study.json, base_layer.csv)
 
 
+# height_profiles.csv: the layer in 2 d slices (chute_analysis.height_profile) at every checkpoint
+# PROFILE_EVERY steps or more after the last one recorded: the fronts through the layer (the 2D
+# restart's dilation from the base up, the lowered flow's crystallising) at about 20 rows of 2D and
+# 10 of 3D per 5e5 steps.
+HEIGHT_PROFILES = "height_profiles.csv"
+PROFILE_EVERY = 500000
+
+
+def last_step_of(path: Path) -> int | None:
+    """The step (first field) of a csv's last row, read from its end; None without rows."""
+    if not path.exists():
+        return None
+    with path.open("rb") as f:
+        f.seek(0, os.SEEK_END)
+        f.seek(max(0, f.tell() - 4096))
+        lines = f.read().decode().splitlines()
+    try:
+        return int(lines[-1].split(",")[0]) if len(lines) > 1 or f.tell() > 4096 else None
+    except (IndexError, ValueError):
+        return None
+
+
+def append_height_profile(directory: Path, c: "ca.Checkpoint") -> None:
+    path = directory / HEIGHT_PROFILES
+    last = last_step_of(path)
+    if last is not None and c.step - last < PROFILE_EVERY:
+        return
+    p = ca.height_profile(c)
+    rows = "".join(f"{c.step},{z:.4g},{phi:.5g},{vx:.5g},{psi:.4g}\n"
+                   for z, phi, vx, psi in zip(p["z"], p["phi"], p["vx"], p["psi6"]))
+    new = not path.exists()
+    with path.open("a") as f:
+        if new:
+            f.write(",".join(ca.HEIGHT_PROFILE_COLUMNS) + "\n")
+        f.write(rows)
+
+
 # base_layer.csv's columns; 2D runs add the triangular order of the bulk (chute_analysis.bulk_order):
 # psi6_global = |mean psi_6| (one crystal orientation), psi6_local = mean |psi_6|.
 BASE_LAYER_HEADER = ",".join(ca.BASE_LAYER_COLUMNS)
@@ -878,6 +915,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
                 if new:
                     f.write(header + "\n")
                 f.write(row + "\n")
+            append_height_profile(directory, c)
     return info
 
 
@@ -1266,8 +1304,9 @@ def save(args) -> int:
                 write_json_atomically(old, kept)
             # windows.csv as it is written now (a state saved with an older one gains it), and the
             # live base_layer.csv (the same rows; a 2D one may have gained its order columns)
-            if (here / "base_layer.csv").exists():
-                shutil.copy2(here / "base_layer.csv", saved / "base_layer.csv")
+            for name in ("base_layer.csv", HEIGHT_PROFILES):
+                if (here / name).exists():
+                    shutil.copy2(here / name, saved / name)
             if kept.get("window_means"):
                 (saved / "windows.csv").write_text(window_table(kept["window_means"], run_config(saved)))
             continue
@@ -1280,14 +1319,14 @@ def save(args) -> int:
         judged = judged_keys(here, info.get("step", 0)) if finished else {}
         info = record(tmp) or info
         info.update(judged)
-        (tmp / "base_layer.csv").unlink(missing_ok=True)
-        (tmp / "base_layer.csv.lock").unlink(missing_ok=True)
+        for name in ("base_layer.csv", "base_layer.csv.lock", HEIGHT_PROFILES):
+            (tmp / name).unlink(missing_ok=True)
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
         else:
             info["checkpoint"] = "not kept: the run is finished and no run starts from it"
         (tmp / "checkpoint.bin").unlink()
-        for name in ("metadata.json", "config.toml", "profiles.csv", "base_layer.csv", "study.json"):
+        for name in ("metadata.json", "config.toml", "profiles.csv", "base_layer.csv", HEIGHT_PROFILES, "study.json"):
             if (here / name).exists() and not (name == "study.json"):
                 shutil.copy2(here / name, tmp / name)
         info["machine_hours"] = machine_hours(here / "timeseries.csv")

@@ -1230,6 +1230,69 @@ def test_bulk_order_of_a_crystal_on_a_base():
     assert gas is not None and gas.global_ < 0.2 and gas.six < 0.3, gas
 
 
+def crystal_under_gas_columns(rows=24, width=24, gas=200, seed=5):
+    """Unit disks: a triangular crystal `rows` deep (spacing 1, touching) on a row of frozen 2 d
+    disks whose tops are at z = 1, and above it `gas` disks at random heights in a band 20 d
+    thick; v_x = z. Returns the columns and the crystal's top."""
+    rng = np.random.default_rng(seed)
+    h = math.sqrt(3.0) / 2.0
+    xs = [k + 0.5 * (row % 2) for row in range(rows) for k in range(width)]
+    zs = [1.5 + row * h for row in range(rows) for k in range(width)]
+    top = 1.5 + (rows - 1) * h + 0.5
+    xs += list(rng.uniform(0.0, width, gas))
+    zs += list(rng.uniform(top + 1.0, top + 21.0, gas))
+    base = np.arange(0.0, width, 2.0)
+    x, z = np.concatenate([base, xs]), np.concatenate([np.zeros(len(base)), zs])
+    n = len(x)
+    cols = {name: np.zeros(n) for name in ca._F64_COLUMNS}
+    cols["pos_x"], cols["pos_z"], cols["vel_x"] = x, z, z.copy()
+    cols["radius"] = np.concatenate([np.full(len(base), 1.0), np.full(n - len(base), 0.5)])
+    cols["mass"] = np.ones(n)
+    cols["id"] = np.arange(n, dtype="<i4")
+    cols["image_x"] = cols["image_y"] = np.zeros(n, dtype="<i4")
+    cols["frozen"] = (np.arange(n) < len(base)).astype("<u1")
+    return cols, top
+
+
+def test_height_profile_finds_the_front_between_crystal_and_gas():
+    # The slices of the crystal hold the triangular lattice's area fraction pi / (2 sqrt 3) and
+    # |psi_6| = 1; those of the gas above it much less of both; each slice's mean v_x is the mean
+    # height of its disks (v_x = z), which the slice centre gives to within the rows' spacing.
+    cols, top = crystal_under_gas_columns()
+    driver = "phase 0 steady_at 0 averaging_from 0 flux 0\nnone\nnone\n"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "c.bin"
+        path.write_bytes(checkpoint_bytes(2, 500000, cols, driver, 24.0, 1.0))
+        p = ca.height_profile(ca.read_checkpoint(path))
+    z = p["z"]
+    assert close(z[0], 1.0, 1e-12) and np.allclose(np.diff(z), 2.0), z  # 2 d slices from the base top (z = 1)
+    crystal = (z > 2.5) & (z + 1.0 < top - 1.0 - 1.0)  # whole slices inside the lattice, off its edges
+    gas = (z - 1.0 > top + 1.0) & (z + 1.0 < top + 20.0)
+    assert crystal.sum() >= 6 and gas.sum() >= 6, (crystal.sum(), gas.sum())
+    lattice = math.pi / (2.0 * math.sqrt(3.0))
+    assert np.all(np.abs(p["phi"][crystal] - lattice) < 0.04), p["phi"][crystal]
+    assert np.all(p["psi6"][crystal] > 0.99) and np.all(p["psi6"][gas] < 0.7), (p["psi6"][crystal], p["psi6"][gas])
+    assert np.all(p["phi"][gas] < 0.5), p["phi"][gas]  # 200 disks over 480 d^2: 0.33 on average
+    assert np.all(np.abs(p["vx"][crystal] - (z[crystal] + 1.0)) < 0.5), p["vx"][crystal] - z[crystal]
+    # The slices' areas add up to every mobile disk's area (all lie above the base top).
+    mobile = cols["frozen"] == 0
+    total = float(np.sum(np.pi * cols["radius"][mobile] ** 2))
+    assert close(float(np.nansum(p["phi"]) * 2.0 * 24.0), total, 1e-3), (np.nansum(p["phi"]) * 48.0, total)
+
+
+def test_record_keeps_a_height_profile_every_half_million_steps():
+    cols, _ = crystal_under_gas_columns(rows=10, gas=50)
+    driver = "phase 0 steady_at 0 averaging_from 0 flux 0\nnone\nnone\n"
+    with tempfile.TemporaryDirectory() as d:
+        run = Path(d)
+        for step in (0, 50000, 450000, 500000, 550000, 1100000):
+            (run / "checkpoint.bin").write_bytes(checkpoint_bytes(2, step, cols, driver, 24.0, 1.0))
+            study_state.record(run)
+        t = ca.read_timeseries(run / study_state.HEIGHT_PROFILES)
+        assert sorted(set(t["step"].astype(int))) == [0, 500000, 1100000], sorted(set(t["step"]))
+        assert study_state.last_step_of(run / study_state.HEIGHT_PROFILES) == 1100000
+
+
 def test_record_adds_the_bulk_order_to_a_2d_series():
     # The committed 2D state lowered to 18 degrees: a dense flow, not a crystal.
     import lzma
