@@ -1138,6 +1138,19 @@ BASE_LAYER_COLUMNS = ("step", "base_top", "phi_base_layer", "phi_bulk", "ke_per_
 BASE_LAYER_ORDER_COLUMNS = ("psi6_global", "psi6_local")  # 2D: the bulk's |mean psi_6|, mean |psi_6|
 
 
+def read_height_profiles(path: str | Path) -> dict[str, np.ndarray]:
+    """height_profiles.csv of the study (tools/study_state.py record) as grids: `step` (one per
+    recorded checkpoint), `z` (the slice centres of the deepest profile) and `phi`, `vx`, `psi6`
+    of shape (steps, slices), nan where a profile has no such slice."""
+    t = read_timeseries(path)
+    steps, z = np.unique(t["step"]), np.unique(t["z"])
+    grids = {name: np.full((len(steps), len(z)), np.nan) for name in ("phi", "vx", "psi6")}
+    row, col = np.searchsorted(steps, t["step"]), np.searchsorted(z, t["z"])
+    for name, grid in grids.items():
+        grid[row, col] = t[name]
+    return {"step": steps, "z": z, **grids}
+
+
 def read_base_layer(path: str | Path) -> dict[str, np.ndarray]:
     """base_layer.csv of the study (tools/study_state.py record), one row per checkpoint: step,
     base_top, phi_base_layer, phi_bulk, ke_per_particle and, in 2D, psi6_global and psi6_local.

@@ -38,8 +38,9 @@ Mohr-Coulomb gap angle against height with exponential fits, and its surface and
 tilt), fig4_bagnold.png (shear rate against sigma_xz with Bagnold fits below the surface layer),
 fig5_2d_order.png (2D: the triangular order |psi_6| and v_x of each run's last state against
 height, from its checkpoint; a 2D run whose last state is one crystal, bulk |<psi_6>| at least
-0.9, is a lattice rather than a dense flow and stays out of fig2 and the phi(theta) fits), and
-derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
+0.9, is a lattice rather than a dense flow and stays out of fig2 and the phi(theta) fits),
+fig6_fronts.png (the layer through time, slice by slice: |psi_6| in 2D, phi in 3D, from each
+run's height_profiles.csv, finished or not), and derived.csv / derived.md (every derived number with its error, the tilt fits, the brackets of
 the angle of repose and of the largest stable tilt). tools/chute_analysis.py holds the analysis.
 
 Units: d = m = g = 1 (velocities in sqrt(g d), stresses in m g / d^2, rates in sqrt(g / d));
@@ -839,6 +840,41 @@ def resumable(status: str) -> str:
     return "resumable" if status == "interrupted" else status
 
 
+FRONT_PANELS = 6
+
+
+def figure_fronts(runs_all, out: Path, notes: list) -> None:
+    """fig6: the layer through time in the runs whose height_profiles.csv holds at least three
+    profiles: mean |psi_6| in 2D (a crystal melting from the base, or forming), the packing
+    fraction in 3D (a base layer dilating before lift-off), slice by slice against the step."""
+    import matplotlib.pyplot as plt
+    series = []
+    for r in sorted(runs_all, key=lambda r: (r.dimension, r.directory.name)):
+        path = r.directory / study_state.HEIGHT_PROFILES
+        if path.exists():
+            p = ca.read_height_profiles(path)
+            if len(p["step"]) >= 3:
+                series.append((r, p))
+    if len(series) > FRONT_PANELS:
+        notes.append(f"fig6 shows the first {FRONT_PANELS} of the runs with height profiles; also recorded: "
+                     + ", ".join(r.directory.name for r, _ in series[FRONT_PANELS:]))
+        series = series[:FRONT_PANELS]
+    if not series:
+        return
+    fig, axes = plt.subplots(1, len(series), figsize=(3.2 * len(series) + 1.0, 4.2), squeeze=False)
+    for ax, (r, p) in zip(axes[0], series):
+        name, label, limits = ("psi6", "mean |psi_6|", (0.0, 1.0)) if r.dimension == 2 else ("phi", "phi", (0.45, 0.62))
+        mesh = ax.pcolormesh(p["step"] / 1e6, p["z"], p[name].T, shading="nearest", vmin=limits[0], vmax=limits[1])
+        fig.colorbar(mesh, ax=ax, label=label)
+        ax.set_title(f"{r.dimension}D {r.tilt:g} deg ({r.directory.name})", fontsize=8)
+        ax.set_xlabel("step / 1e6")
+        ax.set_ylabel("height above the base, z / d")
+    fig.suptitle("The layer through time, in 2 d slices")
+    fig.tight_layout()
+    fig.savefig(out / "fig6_fronts.png", dpi=150)
+    plt.close(fig)
+
+
 def restart_rows(chain: Chain, by_name: dict) -> list:
     """The packing fraction across a stop and a restart: the bulk phi of the stopped state's last
     checkpoint against the first and last checkpoints of each step started from it (the raised
@@ -1008,12 +1044,14 @@ def figures(args) -> int:
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
     figure_2d_order(analyses, out)
+    figure_fronts(runs_all, out, notes)
     definitions = paper_definitions(runs_all, brackets, chains)
     write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {len(analyses)} runs' figures and tables to {out}: fig1_profiles.png fig2_tilt_dependence.png "
-          f"fig3_gap_angle.png fig4_bagnold.png fig5_2d_order.png derived.csv derived.md")
+          f"fig3_gap_angle.png fig4_bagnold.png fig5_2d_order.png fig6_fronts.png (where profiles were recorded) "
+          "derived.csv derived.md")
     return 0
 
 

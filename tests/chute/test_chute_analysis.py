@@ -1291,6 +1291,9 @@ def test_record_keeps_a_height_profile_every_half_million_steps():
         t = ca.read_timeseries(run / study_state.HEIGHT_PROFILES)
         assert sorted(set(t["step"].astype(int))) == [0, 500000, 1100000], sorted(set(t["step"]))
         assert study_state.last_step_of(run / study_state.HEIGHT_PROFILES) == 1100000
+        g = ca.read_height_profiles(run / study_state.HEIGHT_PROFILES)
+        assert list(g["step"]) == [0, 500000, 1100000] and g["psi6"].shape == (3, len(g["z"])), g
+        assert np.all(g["psi6"][:, 1:4] > 0.99) and np.array_equal(g["phi"][0], g["phi"][2]), g  # the same state
 
 
 def test_record_adds_the_bulk_order_to_a_2d_series():
