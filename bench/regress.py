@@ -187,7 +187,8 @@ def against_baseline(args):
     path = baseline_path(args.threads)
     if not os.path.isfile(path):
         log(f"regress: no baseline for this host kind and thread count ({path}); "
-            f"make one with bench/regress.sh --refresh-baseline --threads {args.threads}")
+            + (f"make one with bench/regress.sh --refresh-baseline --threads {args.threads}" if args.threads == 1 else
+               "with more than one thread compare two builds in the same rounds: bench/regress.sh BASE [HEAD]"))
         return 2
     with open(path) as f:
         stored = json.load(f)

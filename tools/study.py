@@ -843,13 +843,21 @@ def resumable(status: str) -> str:
 FRONT_PANELS = 6
 
 
-def figure_fronts(runs_all, out: Path, notes: list) -> None:
+def front_rank(r: ca.Run, restarts: set) -> tuple:
+    """fig6's order: the chains' restarts and holds from a stopped state first (the paper's
+    dilation front), then runs that lifted off, then the rest; by name within each."""
+    first = 0 if r.directory.name in restarts else 1 if r.flow_state == "lifted_off" else 2
+    return first, r.dimension, r.directory.name
+
+
+def figure_fronts(runs_all, restarts: set, out: Path, notes: list) -> None:
     """fig6: the layer through time in the runs whose height_profiles.csv holds at least three
     profiles: mean |psi_6| in 2D (a crystal melting from the base, or forming), the packing
     fraction in 3D (a base layer dilating before lift-off), slice by slice against the step."""
     import matplotlib.pyplot as plt
     series = []
-    for r in sorted(runs_all, key=lambda r: (r.dimension, r.directory.name)):
+    (out / "fig6_fronts.png").unlink(missing_ok=True)  # never an old picture beside new tables
+    for r in sorted(runs_all, key=lambda r: front_rank(r, restarts)):
         path = r.directory / study_state.HEIGHT_PROFILES
         if path.exists():
             p = ca.read_height_profiles(path)
@@ -1044,7 +1052,8 @@ def figures(args) -> int:
     figure_gap_angle(by_dim, out)
     figure_bagnold(by_dim, out)
     figure_2d_order(analyses, out)
-    figure_fronts(runs_all, out, notes)
+    restarts = {u.name for chain, _ in chains for u in chain_units(chain) if u.role in ("raise", "hold")}
+    figure_fronts(runs_all, restarts, out, notes)
     definitions = paper_definitions(runs_all, brackets, chains)
     write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:

@@ -343,7 +343,7 @@ class RunState:
     steps: int = 0
     phase: str = ""
     steady_at: int = 0
-    max_steps: int = 0               # a fixed-length run's run.steps
+    max_steps: int = 0               # run.max_steps, or a fixed run's run.steps
     average_steps: int = 0
     fixed: bool = False              # run.mode = "fixed": it ends at max_steps, its average inside them
     steps_per_second: float = math.nan
@@ -642,9 +642,9 @@ def remaining_text(s: RunState) -> str:
     if s.status == "finished":
         return "0"
     if s.fixed and s.max_steps:
-        return f"{max(0, s.max_steps - s.steps):,} (a fixed run of {s.max_steps:,} steps)"
+        return f"{steps_left(s):,} (a fixed run of {s.max_steps:,} steps)"
     if s.phase == "averaging" and s.steady_at:
-        return f"{max(0, s.steady_at + s.average_steps - s.steps):,} (averaging)"
+        return f"{steps_left(s):,} (averaging)"
     if s.max_steps:
         bound = f"<= {max(0, s.max_steps - s.steps):,} (to max_steps; steady then +{s.average_steps:,} averaged)"
         estimate = settling_estimate(s) if s.phase in ("", "developing") else None
@@ -672,10 +672,31 @@ def last_set_steps(unit: Unit, keys: tuple, default: int) -> int:
     return value
 
 
+def unit_is_fixed(unit: Unit) -> bool:
+    """A fixed-length run (its last run.mode set is "fixed"): it ends at run.steps, averaged inside them."""
+    mode = ""
+    for s in unit.sets:
+        key, _, text = s.partition("=")
+        if key == "run.mode":
+            mode = text.strip().strip('"\'')
+    return mode == "fixed"
+
+
+def steps_left(s: RunState) -> int:
+    """Steps to the end of a live run: a fixed run to its run.steps; else to the end of its
+    averaging window or, before its steady verdict, to max_steps and a whole window after (the
+    driver averages past max_steps), an upper bound."""
+    if s.fixed:
+        return max(0, s.max_steps - s.steps)
+    if s.phase == "averaging" and s.steady_at:
+        return max(0, s.steady_at + s.average_steps - s.steps)
+    return max(0, s.max_steps + s.average_steps - s.steps)
+
+
 def unit_max_steps(plan: Plan, unit: Unit) -> int:
     """max_steps of a run not started yet: its own set (a fixed run's run.steps), else the plan's
     for its scene (30e6)."""
-    keys = ("run.max_steps", "run.steps") if 'run.mode="fixed"' in unit.sets else ("run.max_steps",)
+    keys = ("run.max_steps", "run.steps") if unit_is_fixed(unit) else ("run.max_steps",)
     return last_set_steps(unit, keys, (plan.max_steps or {}).get(unit.scene, 30000000))
 
 
@@ -748,11 +769,7 @@ def status(args) -> int:
         sps = f"{s.steps_per_second:.0f}" if math.isfinite(s.steps_per_second) and s.status == "running" else "-"
         hours = "-"
         if s.status == "running" and math.isfinite(s.steps_per_second) and s.steps_per_second > 0:
-            # Before the verdict: to max_steps, then a whole averaging window (the driver averages
-            # past max_steps), an upper bound.
-            left = (s.max_steps - s.steps) if s.fixed else (s.steady_at + s.average_steps - s.steps) if (
-                s.phase == "averaging") else (s.max_steps + s.average_steps - s.steps)
-            hours = f"{max(left, 0) / s.steps_per_second / 3600:.1f}"
+            hours = f"{steps_left(s) / s.steps_per_second / 3600:.1f}"
         print(f"{name:<22} {s.unit.tilt:>4g} {label + where:<19} {s.flow_state or '-':<12} {s.steps:>11,} "
               f"{steady:>11} {ke:>8} {sps:>7} {hours:>6}  {note}")
     print("totals: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
@@ -772,11 +789,11 @@ def status(args) -> int:
         if st.status in ("finished", "failed") or why.startswith(("not needed", BLOCKED)):
             continue
         longest = st.max_steps or unit_max_steps(plan, st.unit)
-        averaged = 0 if st.fixed or 'run.mode="fixed"' in st.unit.sets else (
-            st.average_steps or unit_average_steps(st.unit))
+        averaged = 0 if st.fixed or unit_is_fixed(st.unit) else (st.average_steps or unit_average_steps(st.unit))
         left[st.unit.scene] = left.get(st.unit.scene, 0) + max(longest - st.steps, 0) + averaged
     if left:
-        print("steps left, at most (each run to its max_steps, then averaged; chain steps after a stop not counted): "
+        print("steps left, at most (each run to its max_steps, then averaged, a fixed run to its steps; chain steps "
+              "after a stop not counted): "
               + "; ".join(f"{k.upper()} {v:.3g} = {v / REFERENCE_RATE[k] / 3600:.2g} run-hours at "
                           f"{REFERENCE_RATE[k]} steps/s" for k, v in sorted(left.items(), reverse=True)))
     if hours:
@@ -785,7 +802,7 @@ def status(args) -> int:
               f"core): {sum(hours.values()):.2f} ({listed})")
     print("KE/N: translational kinetic energy per flowing particle (m g d), the latest sample of a live run, else "
           "the last detector window; hours: at the run's current steps/s, to the end of its averaging window or, "
-          "before its steady verdict, to run.max_steps (an upper bound)")
+          "before its steady verdict, to run.max_steps (an upper bound); a fixed run to its run.steps")
     for scene in sorted(EXAMPLES, reverse=True):
         tilts = {}
         for s in states.values():
@@ -821,44 +838,60 @@ def print_brackets(plan: Plan, states: dict, scene: str) -> None:
                   f"{bracket.text()}")
 
 
-# --- the derived record of a run (study.json, base_layer.csv)
+# --- the derived record of a run (study.json, base_layer.csv, height_profiles.csv)
 
 
-# height_profiles.csv: the layer in 2 d slices (chute_analysis.height_profile) at every checkpoint
-# PROFILE_EVERY steps or more after the last one recorded: the fronts through the layer (the 2D
-# restart's dilation from the base up, the lowered flow's crystallising) at about 20 rows of 2D and
-# 10 of 3D per 5e5 steps.
+# height_profiles.csv: the layer in 2 d slices (chute_analysis.height_profile) at the first
+# checkpoint past every multiple of PROFILE_EVERY steps and at a run's last one: the fronts through
+# the layer (the 2D restart's dilation from the base up, the lowered flow's crystallising, a 3D
+# base layer dilating before lift-off), 45-55 rows per profile in 2D and about 22 in 3D.
 HEIGHT_PROFILES = "height_profiles.csv"
 PROFILE_EVERY = 500000
 
 
 def last_step_of(path: Path) -> int | None:
-    """The step (first field) of a csv's last row, read from its end; None without rows."""
+    """The step (first field) of a csv's last whole row (one that ends in a newline and reads as
+    an integer), from the file's end; None without one."""
     if not path.exists():
         return None
     with path.open("rb") as f:
-        f.seek(0, os.SEEK_END)
-        f.seek(max(0, f.tell() - 4096))
-        lines = f.read().decode().splitlines()
-    try:
-        return int(lines[-1].split(",")[0]) if len(lines) > 1 or f.tell() > 4096 else None
-    except (IndexError, ValueError):
-        return None
+        size = f.seek(0, os.SEEK_END)
+        f.seek(max(0, size - 4096))
+        tail = f.read().decode(errors="replace")
+    lines = [line for line in tail[:tail.rfind("\n") + 1].splitlines() if line.strip()]
+    if size <= 4096:
+        lines = lines[1:]  # the header
+    for line in reversed(lines):
+        try:
+            return int(line.split(",")[0])
+        except ValueError:
+            continue
+    return None
+
+
+def append_rows(path: Path, header: str, rows: str) -> None:
+    """Appends `rows` (lines ending in newlines) to a csv: the header first into a missing or empty
+    file, and a newline first after a line cut short (which then reads as a short row, dropped)."""
+    fresh = not path.exists() or path.stat().st_size == 0
+    cut = False
+    if not fresh:
+        with path.open("rb") as f:
+            f.seek(-1, os.SEEK_END)
+            cut = f.read(1) != b"\n"
+    with path.open("a") as f:
+        f.write((header + "\n" if fresh else "\n" if cut else "") + rows)
 
 
 def append_height_profile(directory: Path, c: "ca.Checkpoint") -> None:
     path = directory / HEIGHT_PROFILES
     last = last_step_of(path)
-    if last is not None and c.step - last < PROFILE_EVERY:
+    due = last is None or c.step // PROFILE_EVERY > last // PROFILE_EVERY or (c.phase == "done" and c.step > last)
+    if not due:
         return
     p = ca.height_profile(c)
-    rows = "".join(f"{c.step},{z:.4g},{phi:.5g},{vx:.5g},{psi:.4g}\n"
-                   for z, phi, vx, psi in zip(p["z"], p["phi"], p["vx"], p["psi6"]))
-    new = not path.exists()
-    with path.open("a") as f:
-        if new:
-            f.write(",".join(ca.HEIGHT_PROFILE_COLUMNS) + "\n")
-        f.write(rows)
+    append_rows(path, ",".join(ca.HEIGHT_PROFILE_COLUMNS),
+                "".join(f"{c.step},{z:.4g},{phi:.5g},{vx:.5g},{psi:.4g}\n"
+                        for z, phi, vx, psi in zip(p["z"], p["phi"], p["vx"], p["psi6"])))
 
 
 # base_layer.csv's columns; 2D runs add the triangular order of the bulk (chute_analysis.bulk_order):
@@ -871,7 +904,8 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     """Reads the run's checkpoint and writes study.json (step, phase, detector verdict and window
     means) and appends one row to base_layer.csv (the packing fraction of the 2 d next to the base,
     for lift-off, and of the bulk; in 2D the bulk's triangular order) when the checkpoint's step
-    is new. Returns the record, or None without a checkpoint."""
+    is new, and its height profile when one is due (append_height_profile). Returns the record, or
+    None without a checkpoint."""
     path = directory / "checkpoint.bin"
     if not path.exists():
         return None
@@ -898,7 +932,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     # The scheduler and `save` may record one run at once: one of them at a time appends.
     with (directory / "base_layer.csv.lock").open("a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        last = last_series_row_simple(series)
+        last = last_step_of(series)
         new_step = last is None or c.step > last
         if c.dimension == 2 and (new_step or series_lacks_order(series)):
             order = ca.checkpoint_order(c)
@@ -910,11 +944,7 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
             if c.dimension == 2:
                 header += BASE_LAYER_ORDER
                 row += measured
-            new = not series.exists()
-            with series.open("a") as f:
-                if new:
-                    f.write(header + "\n")
-                f.write(row + "\n")
+            append_rows(series, header, row + "\n")
             append_height_profile(directory, c)
     return info
 
@@ -937,13 +967,6 @@ def add_order_columns(series: Path, step: int, measured: str) -> None:
     tmp = series.with_name(series.name + f".tmp.{os.getpid()}")
     tmp.write_text("\n".join([lines[0] + BASE_LAYER_ORDER] + rows) + "\n")
     os.replace(tmp, series)
-
-
-def last_series_row_simple(path: Path) -> int | None:
-    if not path.exists():
-        return None
-    lines = path.read_text().splitlines()
-    return int(lines[-1].split(",")[0]) if len(lines) > 1 else None
 
 
 def write_json_atomically(path: Path, value) -> None:

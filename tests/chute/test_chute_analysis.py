@@ -1264,16 +1264,19 @@ def test_height_profile_finds_the_front_between_crystal_and_gas():
         path = Path(tmp) / "c.bin"
         path.write_bytes(checkpoint_bytes(2, 500000, cols, driver, 24.0, 1.0))
         p = ca.height_profile(ca.read_checkpoint(path))
-    z = p["z"]
-    assert close(z[0], 1.0, 1e-12) and np.allclose(np.diff(z), 2.0), z  # 2 d slices from the base top (z = 1)
-    crystal = (z > 2.5) & (z + 1.0 < top - 1.0 - 1.0)  # whole slices inside the lattice, off its edges
-    gas = (z - 1.0 > top + 1.0) & (z + 1.0 < top + 20.0)
+    base_top = 1.0
+    z = p["z"]  # slice centres above the base top
+    assert close(z[0], 1.0, 1e-12) and np.allclose(np.diff(z), 2.0), z  # 2 d slices from the base top
+    low, high = base_top + z - 1.0, base_top + z + 1.0  # each slice's edges, absolute
+    crystal = (low > base_top + 1.5) & (high < top - 1.0)  # whole slices inside the lattice, off its edges
+    gas = (low > top + 1.0) & (high < top + 20.0)
     assert crystal.sum() >= 6 and gas.sum() >= 6, (crystal.sum(), gas.sum())
     lattice = math.pi / (2.0 * math.sqrt(3.0))
     assert np.all(np.abs(p["phi"][crystal] - lattice) < 0.04), p["phi"][crystal]
     assert np.all(p["psi6"][crystal] > 0.99) and np.all(p["psi6"][gas] < 0.7), (p["psi6"][crystal], p["psi6"][gas])
     assert np.all(p["phi"][gas] < 0.5), p["phi"][gas]  # 200 disks over 480 d^2: 0.33 on average
-    assert np.all(np.abs(p["vx"][crystal] - (z[crystal] + 1.0)) < 0.5), p["vx"][crystal] - z[crystal]
+    centre = base_top + z[crystal]
+    assert np.all(np.abs(p["vx"][crystal] - centre) < 0.5), p["vx"][crystal] - centre
     # The slices' areas add up to every mobile disk's area (all lie above the base top).
     mobile = cols["frozen"] == 0
     total = float(np.sum(np.pi * cols["radius"][mobile] ** 2))
@@ -1294,6 +1297,27 @@ def test_record_keeps_a_height_profile_every_half_million_steps():
         g = ca.read_height_profiles(run / study_state.HEIGHT_PROFILES)
         assert list(g["step"]) == [0, 500000, 1100000] and g["psi6"].shape == (3, len(g["z"])), g
         assert np.all(g["psi6"][:, 1:4] > 0.99) and np.array_equal(g["phi"][0], g["phi"][2]), g  # the same state
+
+
+def test_series_rows_survive_a_cut_line_and_an_empty_file():
+    # The record's csv files (base_layer.csv, height_profiles.csv) outlive crashes: a last line cut
+    # short is neither taken for the last step nor glued to the next row; an empty file gets its
+    # header; a long file is read from its end.
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "s.csv"
+        assert study_state.last_step_of(path) is None
+        path.write_text("")
+        study_state.append_rows(path, "step,a", "10,1\n")
+        assert path.read_text() == "step,a\n10,1\n" and study_state.last_step_of(path) == 10
+        path.write_text("step,a\n")
+        assert study_state.last_step_of(path) is None  # the header alone
+        path.write_text("step,a\n10,1\n20,2\n9")  # a row cut short by a crash
+        assert study_state.last_step_of(path) == 20
+        study_state.append_rows(path, "step,a", "30,3\n")
+        assert path.read_text().splitlines() == ["step,a", "10,1", "20,2", "9", "30,3"]
+        assert list(ca.read_timeseries(path)["step"]) == [10, 20, 30]  # the cut row, one field, dropped
+        path.write_text("step,a\n" + "".join(f"{k},{k}\n" for k in range(2000)) + "\n")  # > 4096 B, a blank line
+        assert path.stat().st_size > 4096 and study_state.last_step_of(path) == 1999
 
 
 def test_record_adds_the_bulk_order_to_a_2d_series():
