@@ -915,11 +915,21 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
     return rows
 
 
+def is_replica_candidate(config: dict) -> bool:
+    """A loose start, or a start from a checkpoint kicked by scene.perturb (a replica of its source's
+    flow); not a chain step or a raised flow, which carry their source's state on unkicked."""
+    scene = config.get("scene", {})
+    return scene.get("start", "loose") != "checkpoint" or float(scene.get("perturb", 0.0)) > 0.0
+
+
 def replica_rows(analyses) -> list:
-    """Runs that differ only in their seed, grouped: their scatter against their block errors."""
+    """Runs that differ only in their seed (loose starts, or kicked starts from their source's
+    state), grouped: their scatter against their block errors."""
     groups = {}
     for a in analyses:
         c = a.run.config
+        if not is_replica_candidate(c):
+            continue
         key = (a.run.dimension, a.run.tilt, c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"),
                ca.mobile_count(c), c.get("scene", {}).get("length_x"))
         groups.setdefault(key, []).append(a)

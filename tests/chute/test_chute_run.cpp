@@ -386,6 +386,91 @@ TEST_CASE("a stacked start: copies of a flowing layer one above the other, each 
   }
 }
 
+// scene.perturb from a flowing state: every mobile velocity kicked by about the rms asked for,
+// the momentum kept, the positions and the base untouched; a seed repeats its kicks. And the
+// physics a replica rests on: the flow is chaotic, so two runs kicked by 1e-6 with different
+// seeds grow far apart in a few t_0, while the unkicked restart follows its source exactly.
+template <int Dim>
+void check_perturbed_start(const std::vector<std::string>& scene) {
+  ScratchDirectory source_dir("source");
+  const std::atomic<bool> no_stop{false};
+  std::vector<std::string> source_settings = scene;
+  source_settings.insert(source_settings.end(), {"run.steps=30000", "run.average_steps=0"});
+  ChuteRun<Dim>::start(small_chute(source_dir.path(), source_settings))->run(no_stop);
+  const std::string checkpoint = (source_dir / "checkpoint.bin").string();
+  const CheckpointContents<Dim> saved = read_checkpoint<Dim>(checkpoint);
+  const ParticleColumns<Dim>& a = saved.particles;
+  ScratchDirectory kicked_dir("kicked"), again_dir("again"), one_dir("one"), other_dir("other"), plain_dir("plain"),
+      plain2_dir("plain2");
+  auto restart = [&](const ScratchDirectory& dir, const std::string& perturb, const std::string& seed) {
+    std::vector<std::string> settings = scene;
+    settings.insert(settings.end(), {"scene.start=\"checkpoint\"", "scene.checkpoint=\"" + checkpoint + "\"",
+                                     "scene.perturb=" + perturb, "scene.seed=" + seed, "run.steps=20000",
+                                     "run.average_steps=0"});
+    return ChuteRun<Dim>::start(small_chute(dir.path(), settings));
+  };
+  std::vector<std::size_t> slot_of(a.size());
+  for (std::size_t s = 0; s < a.size(); ++s) slot_of[a.id[s].value] = s;
+  // The kicks of one start, by id: (velocity now - the checkpoint's) per axis.
+  auto kicks = [&](const ParticleColumns<Dim>& b) {
+    std::vector<Vec3> k(b.size());
+    for (std::size_t s = 0; s < b.size(); ++s) {
+      const std::size_t o = slot_of[b.id[s].value];
+      CHECK(b.pos_x[s] == a.pos_x[o]);
+      CHECK(b.pos_z[s] == a.pos_z[o]);
+      k[b.id[s].value] = {b.vel_x[s] - a.vel_x[o], b.vel_y[s] - a.vel_y[o], b.vel_z[s] - a.vel_z[o]};
+      if (b.frozen[s]) CHECK((k[b.id[s].value].x == 0.0 && k[b.id[s].value].z == 0.0));
+    }
+    return k;
+  };
+  auto kicked = restart(kicked_dir, "1e-3", "2");
+  const ParticleColumns<Dim>& b = kicked->simulation().particles();
+  const std::vector<Vec3> k2 = kicks(b);
+  double sum_x = 0.0, sum_z = 0.0, sq_x = 0.0, sq_z = 0.0, sq_y = 0.0, mobile = 0.0;
+  for (std::size_t s = 0; s < b.size(); ++s) {
+    if (b.frozen[s]) continue;
+    const Vec3 k = k2[b.id[s].value];
+    sum_x += b.mass[s] * k.x, sum_z += b.mass[s] * k.z;
+    sq_x += k.x * k.x, sq_z += k.z * k.z, sq_y += k.y * k.y, mobile += 1.0;
+  }
+  // The momentum kept: unremoved, the kicks' sum would be about M rms / sqrt(N), 1e-2 here; what
+  // is left is the rounding of velocities of order 1.
+  CHECK(std::abs(sum_x) < 1e-12);
+  CHECK(std::abs(sum_z) < 1e-12);
+  // rms 1e-3 per axis; 150-200 samples give it to about 6 %.
+  CHECK(std::sqrt(sq_x / mobile) == doctest::Approx(1e-3).epsilon(0.2));
+  CHECK(std::sqrt(sq_z / mobile) == doctest::Approx(1e-3).epsilon(0.2));
+  if constexpr (Dim == 2) CHECK(sq_y == 0.0);
+  if constexpr (Dim == 3) CHECK(std::sqrt(sq_y / mobile) == doctest::Approx(1e-3).epsilon(0.2));
+  auto again = restart(again_dir, "1e-3", "2");
+  const std::vector<Vec3> k2_again = kicks(again->simulation().particles());
+  for (std::size_t i = 0; i < k2.size(); ++i) CHECK((k2[i].x == k2_again[i].x && k2[i].z == k2_again[i].z));
+  // Divergence: two tiny kicks with different seeds, against the unkicked restart.
+  auto one = restart(one_dir, "1e-6", "3");
+  auto other = restart(other_dir, "1e-6", "4");
+  auto plain = restart(plain_dir, "0", "3");
+  auto plain2 = restart(plain2_dir, "0", "4");
+  for (auto* r : {one.get(), other.get(), plain.get(), plain2.get()}) r->run(no_stop);
+  auto rms_difference = [](const ParticleColumns<Dim>& p, const ParticleColumns<Dim>& q) {
+    std::vector<double> vx(p.size());
+    for (std::size_t s = 0; s < p.size(); ++s) vx[p.id[s].value] = p.vel_x[s];
+    double sq = 0.0;
+    for (std::size_t s = 0; s < q.size(); ++s) sq += (q.vel_x[s] - vx[q.id[s].value]) * (q.vel_x[s] - vx[q.id[s].value]);
+    return std::sqrt(sq / static_cast<double>(q.size()));
+  };
+  CHECK(rms_difference(plain->simulation().particles(), plain2->simulation().particles()) == 0.0);  // seed unused
+  // 0.29-0.31 in 2 t_0 from kicks of 1e-6: the flow amplifies them by some 1e5.
+  CHECK(rms_difference(one->simulation().particles(), other->simulation().particles()) > 1e-3);
+}
+
+TEST_CASE("a perturbed start: a replica of a flowing state, kicked by a seed's noise, parts from its source") {
+  SUBCASE("2D") { check_perturbed_start<2>({}); }
+  SUBCASE("3D") {
+    check_perturbed_start<3>({"scene.dimension=3", "scene.length_x=5", "scene.length_y=5", "scene.flowing=200",
+                              "scene.loose_packing_fraction=0.3"});
+  }
+}
+
 namespace {
 
 std::vector<std::string> series_rows(const std::filesystem::path& file) {

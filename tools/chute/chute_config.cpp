@@ -288,6 +288,7 @@ const std::vector<KeyDeclaration>& declarations() {
     k.push_back(count_key("scene", "frozen_type", [](auto& c) -> auto& { return c.scene.frozen_type; }, 1, 1000000));
     k.push_back(text_key("scene", "checkpoint", [](auto& c) -> auto& { return c.scene.checkpoint; }));
     k.push_back(count_key("scene", "stack", [](auto& c) -> auto& { return c.scene.stack; }, 1, 64));
+    k.push_back(real_key("scene", "perturb", [](auto& c) -> auto& { return c.scene.perturb; }, 0.0, 1.0));
     // [contact]: the preset first, then any keys over it.
     KeyDeclaration preset = text_key("contact", "preset", [](auto& c) -> auto& { return c.contact_preset_name; });
     preset.read = [](TableReader& t, ChuteConfig& c) {
@@ -429,8 +430,11 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
     const std::string why = s.start == StartKind::checkpoint ? "the particles and the box come from the checkpoint"
                                                              : "the particles and the box come from the data file";
     for (const char* key : {"length_x", "length_y", "flowing", "base", "base_thickness", "base_diameter",
-                            "loose_packing_fraction", "seed"})
+                            "loose_packing_fraction"})
       note(key, why);
+    if (s.start != StartKind::checkpoint || s.perturb == 0.0)
+      note("seed", s.start == StartKind::checkpoint ? "the particles come from the checkpoint and scene.perturb is 0"
+                                                    : why);
   } else {
     if (s.dimension == 3) note("base_diameter", "it sizes the 2D row base; the 3D base is an rcp-slice");
     if (s.dimension == 2) note("base_thickness", "it sizes the 3D rcp-slice; the 2D base is a row");
@@ -440,6 +444,7 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
   if (s.start != StartKind::data_file) note("frozen_type", "scene.start is not 'data-file'");
   if (s.start != StartKind::checkpoint) note("checkpoint", "scene.start is not 'checkpoint'");
   if (s.start != StartKind::checkpoint) note("stack", "scene.start is not 'checkpoint'");
+  if (s.start != StartKind::checkpoint) note("perturb", "scene.start is not 'checkpoint'");
   return unused;
 }
 

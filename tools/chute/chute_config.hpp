@@ -39,6 +39,7 @@ struct SceneConfig {
   int frozen_type = 2;                     // start = data_file: the atom type that is the base
   std::string checkpoint;                  // start = checkpoint: the checkpoint file
   int stack = 1;                           // start = checkpoint: copies of its mobile layer, stacked (stacked_layer.hpp)
+  double perturb = 0.0;                    // start = checkpoint: rms velocity kick per axis, from seed (velocity_kick.hpp)
 };
 
 enum class RunMode {

@@ -13,6 +13,7 @@
 #include "io/atomic_file.hpp"
 #include "io/lammps_data.hpp"
 #include "kernel/energy.hpp"
+#include "kernel/primitives/exact_text.hpp"
 #include "kernel/primitives/thread_range.hpp"
 #include "tools/chute/block_statistics.hpp"
 #include "tools/chute/checkpoint.hpp"
@@ -183,7 +184,11 @@ std::unique_ptr<ChuteRun<Dim>> ChuteRun<Dim>::start(const ChuteConfig& config) {
                               std::to_string(saved.source_step) + ")" +
                               (config.scene.stack > 1 ? ", its mobile layer stacked " + std::to_string(config.scene.stack) +
                                                             " times"
-                                                      : "");
+                                                      : "") +
+                              (config.scene.perturb > 0.0 ? ", its velocities kicked by rms " +
+                                                                exact_text(config.scene.perturb) + " per axis (seed " +
+                                                                std::to_string(config.scene.seed) + ")"
+                                                          : "");
     run->check_starting_state();
     return run;
   }

@@ -30,6 +30,7 @@
 #include "soa/particle_columns.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_config.hpp"
+#include "tools/chute/velocity_kick.hpp"
 
 namespace dem {
 
@@ -105,7 +106,8 @@ void stack_layer(ParticleColumns<Dim>& p, std::vector<CarriedHistory>& history, 
 }
 
 // The state a start = "checkpoint" run (and its export) begins from: the checkpoint's particles,
-// box and contact history, its mobile layer stacked scene.stack times. The rest of the
+// box and contact history, its mobile layer stacked scene.stack times and its velocities kicked by
+// scene.perturb (velocity_kick.hpp). The rest of the
 // checkpoint (step, Gear columns, driver state) belongs to the run it came from and is dropped.
 template <int Dim>
 struct StartingState {
@@ -121,6 +123,7 @@ StartingState<Dim> read_starting_state(const SceneConfig& scene) {
   StartingState<Dim> start{std::move(saved.particles), saved.box, std::move(saved.resumed.history),
                            saved.resumed.step};
   stack_layer(start.particles, start.history, scene.stack);
+  kick_velocities(start.particles, scene.perturb, scene.seed);
   return start;
 }
 
