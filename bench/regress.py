@@ -163,7 +163,8 @@ MANY_THREADS_NOTE = ("note: times on more than one thread follow where the host 
 
 def refresh_baseline(args):
     if args.threads > 1:
-        log(MANY_THREADS_NOTE)
+        log("regress: no baseline is stored for more than one thread: " + MANY_THREADS_NOTE.removeprefix("note: "))
+        return 2
     source = worktree_build.resolve_ref(args.base) if args.base else worktree_build.snapshot_work_tree()
     if source.dirty:
         log("warning: the baseline is taken from a work tree with uncommitted changes")

@@ -694,7 +694,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
         md += [f"| {d} | {what} | {runs} | {result} |" for d, what, runs, result in definitions]
     if replicas:
         md += ["", "## Replicas (different seeds)", "",
-               "| dimension | tilt | quantity | seeds | mean (error from the scatter) | scatter / block error |",
+               "| dimension | tilt | quantity | runs | mean (error from the scatter) | scatter / block error |",
                "|---|---|---|---|---|---|"]
         md += [f"| {d}D | {t:g} | {q} | {n} | {fmt(m)} | {r:.2f} |" for d, t, q, n, m, r in replicas]
     if laws:
@@ -850,10 +850,11 @@ def front_rank(r: ca.Run, restarts: set) -> tuple:
     return first, r.dimension, r.directory.name
 
 
-def figure_fronts(runs_all, restarts: set, out: Path, notes: list) -> None:
+def figure_fronts(runs_all, restarts: set, out: Path, notes: list) -> bool:
     """fig6: the layer through time in the runs whose height_profiles.csv holds at least three
     profiles: mean |psi_6| in 2D (a crystal melting from the base, or forming), the packing
-    fraction in 3D (a base layer dilating before lift-off), slice by slice against the step."""
+    fraction in 3D (a base layer dilating before lift-off), slice by slice against the step. False,
+    with a note, when no run has three profiles yet."""
     import matplotlib.pyplot as plt
     series = []
     (out / "fig6_fronts.png").unlink(missing_ok=True)  # never an old picture beside new tables
@@ -868,7 +869,9 @@ def figure_fronts(runs_all, restarts: set, out: Path, notes: list) -> None:
                      + ", ".join(r.directory.name for r, _ in series[FRONT_PANELS:]))
         series = series[:FRONT_PANELS]
     if not series:
-        return
+        notes.append(f"fig6_fronts.png not written: no run below the roots has a {study_state.HEIGHT_PROFILES} "
+                     "with three profiles or more (the record keeps one per 5e5 steps)")
+        return False
     fig, axes = plt.subplots(1, len(series), figsize=(3.2 * len(series) + 1.0, 4.2), squeeze=False)
     for ax, (r, p) in zip(axes[0], series):
         name, label, limits = ("psi6", "mean |psi_6|", (0.0, 1.0)) if r.dimension == 2 else ("phi", "phi", (0.45, 0.62))
@@ -881,6 +884,7 @@ def figure_fronts(runs_all, restarts: set, out: Path, notes: list) -> None:
     fig.tight_layout()
     fig.savefig(out / "fig6_fronts.png", dpi=150)
     plt.close(fig)
+    return True
 
 
 def restart_rows(chain: Chain, by_name: dict) -> list:
@@ -915,32 +919,44 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
     return rows
 
 
-def is_replica_candidate(config: dict) -> bool:
-    """A loose start, or a start from a checkpoint kicked by scene.perturb (a replica of its source's
-    flow); not a chain step or a raised flow, which carry their source's state on unkicked."""
-    scene = config.get("scene", {})
-    return scene.get("start", "loose") != "checkpoint" or float(scene.get("perturb", 0.0)) > 0.0
+def replica_key(a, by_name: dict):
+    """The group of a run's replicas: a loose start's own cell, law and tilt; a start kicked by
+    scene.perturb joins the loose start it was kicked from (its scene.checkpoint's run) at the same
+    tilt and law, else a group of the runs kicked from that source. None: not a replica (a chain
+    step or a raised flow carries its source's state on unkicked)."""
+    c, scene = a.run.config, a.run.config.get("scene", {})
+    law = (c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"))
+    if scene.get("start", "loose") != "checkpoint":
+        return (a.run.dimension, a.run.tilt, "loose", *law, ca.mobile_count(c), scene.get("length_x"))
+    if not float(scene.get("perturb", 0.0)) > 0.0:
+        return None
+    name = Path(scene.get("checkpoint", "")).parent.name
+    source = by_name.get(name)
+    if source is not None and source is not a:
+        key = replica_key(source, by_name)
+        if key is not None and key[:3] == (a.run.dimension, a.run.tilt, "loose") and key[3:5] == law:
+            return key
+    return (a.run.dimension, a.run.tilt, "kicked from " + name, *law)
 
 
 def replica_rows(analyses) -> list:
-    """Runs that differ only in their seed (loose starts, or kicked starts from their source's
-    state), grouped: their scatter against their block errors."""
+    """Runs that differ only in their seed (loose starts, with the starts kicked from their states),
+    grouped: (dimension, tilt, quantity, the runs, their mean, scatter / block error)."""
+    by_name = {a.run.directory.name: a for a in analyses}
     groups = {}
     for a in analyses:
-        c = a.run.config
-        if not is_replica_candidate(c):
-            continue
-        key = (a.run.dimension, a.run.tilt, c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"),
-               ca.mobile_count(c), c.get("scene", {}).get("length_x"))
-        groups.setdefault(key, []).append(a)
+        key = replica_key(a, by_name)
+        if key is not None:
+            groups.setdefault(key, []).append(a)
     rows = []
-    for key, members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1])):
+    for key, members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], str(kv[0][2]))):
         if len({m.run.config.get("scene", {}).get("seed") for m in members}) < 2:
             continue
+        names = ", ".join(sorted(m.run.directory.name for m in members))
         for q in ("phi", "anomaly", "yy_ratio"):
             mean, ratio = ca.replica_scatter([getattr(m, q) for m in members])
             if math.isfinite(mean.value):
-                rows.append((key[0], key[1], q, len(members), mean, ratio))
+                rows.append((key[0], key[1], q, names, mean, ratio))
     return rows
 
 
@@ -1063,14 +1079,14 @@ def figures(args) -> int:
     figure_bagnold(by_dim, out)
     figure_2d_order(analyses, out)
     restarts = {u.name for chain, _ in chains for u in chain_units(chain) if u.role in ("raise", "hold")}
-    figure_fronts(runs_all, restarts, out, notes)
+    fronts = figure_fronts(runs_all, restarts, out, notes)
     definitions = paper_definitions(runs_all, brackets, chains)
     write_tables(analyses, fits, brackets, notes, out, definitions, replica_rows(analyses), law_rows(analyses))
     for n in notes:
         print(f"note: {n}")
     print(f"wrote {len(analyses)} runs' figures and tables to {out}: fig1_profiles.png fig2_tilt_dependence.png "
-          f"fig3_gap_angle.png fig4_bagnold.png fig5_2d_order.png fig6_fronts.png (where profiles were recorded) "
-          "derived.csv derived.md")
+          f"fig3_gap_angle.png fig4_bagnold.png fig5_2d_order.png {'fig6_fronts.png ' if fronts else ''}derived.csv "
+          "derived.md")
     return 0
 
 

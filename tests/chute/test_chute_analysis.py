@@ -575,18 +575,23 @@ def test_replicas_are_loose_starts_or_kicked_restarts():
     # 22 degrees, one cell and law: the loose start (seed 1), two restarts from its state kicked
     # with seeds 2 and 3, and a chain's flow raised back to 22 (seed 1, unkicked): the replicas
     # are the first three, whose phi 0.5790, 0.5794 and 0.5798 scatter by 4e-4 against block
-    # errors of 1e-4 (ratio 4); the raised flow, 0.5900, stays out.
+    # errors of 1e-4 (ratio 4); the raised flow, 0.5900, stays out, and so does a run kicked from
+    # another source (whose config's cell keys, which a checkpoint start ignores, differ too).
     from types import SimpleNamespace
 
     def analysis(name, phi, **scene):
         config = {"scene": {"flowing": 8000, "length_x": 18.6, **scene}, "contact": {"preset": "3d-hertz", "k_n": 2e5}}
         return SimpleNamespace(run=ca.Run(Path(name), "finished", 3, 22.0, config, {}, None),
                                phi=ca.Measured(phi, 1e-4), anomaly=ca.NOT_MEASURED, yy_ratio=ca.NOT_MEASURED)
-    analyses = [analysis("3d-22", 0.5790, seed=1), analysis("kick2", 0.5794, seed=2, start="checkpoint", perturb=1e-3),
-                analysis("kick3", 0.5798, seed=3, start="checkpoint", perturb=1e-3),
-                analysis("raised", 0.5900, seed=1, start="checkpoint")]
+    kicked = {"start": "checkpoint", "perturb": 1e-3, "checkpoint": "runs/study/3d-22/checkpoint.bin"}
+    analyses = [analysis("3d-22", 0.5790, seed=1), analysis("kick2", 0.5794, seed=2, **kicked),
+                analysis("kick3", 0.5798, seed=3, **kicked),
+                analysis("raised", 0.5900, seed=1, start="checkpoint", checkpoint="runs/study/3d-22/checkpoint.bin"),
+                # kicked from another source: not 3d-22's replica, and alone in its group
+                analysis("other", 0.6000, seed=2, start="checkpoint", perturb=1e-3, checkpoint="runs/study/x/checkpoint.bin",
+                         flowing=1, length_x=1.0)]
     rows = study.replica_rows(analyses)
-    assert [(r[0], r[1], r[2], r[3]) for r in rows] == [(3, 22.0, "phi", 3)], rows
+    assert [(r[0], r[1], r[2], r[3]) for r in rows] == [(3, 22.0, "phi", "3d-22, kick2, kick3")], rows
     mean, ratio = rows[0][4], rows[0][5]
     assert close(mean.value, 0.5794, 1e-12) and close(ratio, 4.0, 1e-9), (mean, ratio)
 
