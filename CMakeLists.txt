@@ -28,6 +28,11 @@ endif()
 add_library(dem_options INTERFACE)
 add_library(dem::options ALIAS dem_options)
 target_compile_options(dem_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
+# GCC 12's AVX-512 headers fill unused lanes from _mm256_undefined_pd, which it then calls "maybe
+# uninitialized" wherever Eigen's vector reductions inline them: some forty warnings, none in our code.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13 AND DEM_NATIVE)
+  target_compile_options(dem_options INTERFACE -Wno-maybe-uninitialized)
+endif()
 # sqrt without the errno branch (we never read errno); results are unchanged.
 target_compile_options(dem_options INTERFACE -fno-math-errno -fopenmp-simd)
 if(DEM_WERROR)

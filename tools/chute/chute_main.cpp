@@ -214,7 +214,8 @@ int main(int argc, char** argv) {
     // checkpoint's magic bytes, not by the file's name.
     const bool from_checkpoint = looks_like_checkpoint(export_source);
     if (from_checkpoint && !overrides.empty()) throw std::invalid_argument("export: --set applies to config sources only");
-    const ChuteConfig c = from_checkpoint ? ChuteConfig{} : load_config(export_source, overrides);
+    ChuteConfig c;  // a checkpoint source carries its own
+    if (!from_checkpoint) c = load_config(export_source, overrides);
     return with_dimension(from_checkpoint ? checkpoint_dimension(export_source) : c.scene.dimension, [&]<int Dim>() {
       if (from_checkpoint) {
         const auto saved = read_checkpoint<Dim>(export_source);

@@ -78,9 +78,10 @@ class VtuText {
     } else {
       // One base64 stream of the byte count (UInt64, the header_type) and then the values.
       const std::uint64_t byte_count = values.size() * sizeof(T);
-      std::vector<unsigned char> bytes(sizeof byte_count + byte_count);
+      std::vector<unsigned char> bytes(sizeof byte_count);
       std::memcpy(bytes.data(), &byte_count, sizeof byte_count);
-      if (byte_count > 0) std::memcpy(bytes.data() + sizeof byte_count, values.data(), byte_count);
+      const auto* raw = reinterpret_cast<const unsigned char*>(values.data());
+      bytes.insert(bytes.end(), raw, raw + byte_count);
       append_base64(text_, bytes);
     }
     text_ += '\n';
