@@ -763,6 +763,8 @@ def status(args) -> int:
             note += f"; {layer}"
         if s.status == "not started" and ok and source:
             note = f"starts from {source}"
+        if s.status == "not started" and ok and s.unit.sets:
+            note += ("; " if note else "") + "sets " + ", ".join(s.unit.sets)
         where = "" if s.where in ("", "live") else " [saved]"
         steady = f"{s.steady_at:,}" if s.steady_at else "-"
         ke = f"{s.ke_per_particle:.4g}" if math.isfinite(s.ke_per_particle) else "-"
