@@ -922,8 +922,9 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
 def replica_key(a, by_name: dict):
     """The group of a run's replicas: a loose start's own cell, law and tilt; a start kicked by
     scene.perturb joins the loose start it was kicked from (its scene.checkpoint's run) at the same
-    tilt and law, else a group of the runs kicked from that source. None: not a replica (a chain
-    step or a raised flow carries its source's state on unkicked)."""
+    tilt, law and particle count (a stacked start is not its replica), else a group of the runs
+    kicked from that source. None: not a replica (a chain step or a raised flow carries its
+    source's state on unkicked)."""
     c, scene = a.run.config, a.run.config.get("scene", {})
     law = (c.get("contact", {}).get("preset"), c.get("contact", {}).get("k_n"))
     if scene.get("start", "loose") != "checkpoint":
@@ -934,9 +935,10 @@ def replica_key(a, by_name: dict):
     source = by_name.get(name)
     if source is not None and source is not a:
         key = replica_key(source, by_name)
-        if key is not None and key[:3] == (a.run.dimension, a.run.tilt, "loose") and key[3:5] == law:
+        count = ca.mobile_count(c)  # times scene.stack
+        if key is not None and key[:3] == (a.run.dimension, a.run.tilt, "loose") and key[3:6] == (*law, count):
             return key
-    return (a.run.dimension, a.run.tilt, "kicked from " + name, *law)
+    return (a.run.dimension, a.run.tilt, "kicked from " + name, *law, ca.mobile_count(c))
 
 
 def replica_rows(analyses) -> list:

@@ -576,7 +576,8 @@ def test_replicas_are_loose_starts_or_kicked_restarts():
     # with seeds 2 and 3, and a chain's flow raised back to 22 (seed 1, unkicked): the replicas
     # are the first three, whose phi 0.5790, 0.5794 and 0.5798 scatter by 4e-4 against block
     # errors of 1e-4 (ratio 4); the raised flow, 0.5900, stays out, and so does a run kicked from
-    # another source (whose config's cell keys, which a checkpoint start ignores, differ too).
+    # another source (whose config's cell keys, which a checkpoint start ignores, differ too) and
+    # a kicked start stacked twice.
     from types import SimpleNamespace
 
     def analysis(name, phi, **scene):
@@ -589,7 +590,9 @@ def test_replicas_are_loose_starts_or_kicked_restarts():
                 analysis("raised", 0.5900, seed=1, start="checkpoint", checkpoint="runs/study/3d-22/checkpoint.bin"),
                 # kicked from another source: not 3d-22's replica, and alone in its group
                 analysis("other", 0.6000, seed=2, start="checkpoint", perturb=1e-3, checkpoint="runs/study/x/checkpoint.bin",
-                         flowing=1, length_x=1.0)]
+                         flowing=1, length_x=1.0),
+                # kicked from 3d-22 but stacked twice: twice the particles, not its replica
+                analysis("stacked", 0.5700, seed=4, stack=2, **kicked)]
     rows = study.replica_rows(analyses)
     assert [(r[0], r[1], r[2], r[3]) for r in rows] == [(3, 22.0, "phi", "3d-22, kick2, kick3")], rows
     mean, ratio = rows[0][4], rows[0][5]

@@ -96,6 +96,11 @@ TEST_CASE("a run length the mode does not read is warned about, unless left at i
   CHECK(warned("[run]\nmode = \"steady\"\nsteps = 1000\n", "run.steps has no effect in steady mode"));
   CHECK(warned("[run]\nmode = \"fixed\"\nmax_steps = 1000\n", "run.max_steps has no effect in a fixed run"));
   CHECK(!warned("[run]\nmode = \"steady\"\nmax_steps = 1000\n", "no effect"));
+  // A kick needs a checkpoint start, and a checkpoint start reads its seed only for a kick.
+  CHECK(warned("[scene]\nperturb = 1e-3\n", "scene.perturb has no effect: scene.start is not 'checkpoint'"));
+  const std::string start = "[scene]\nstart = \"checkpoint\"\ncheckpoint = \"c.bin\"\nseed = 2\n";
+  CHECK(warned(start, "scene.seed has no effect: the particles come from the checkpoint and scene.perturb is 0"));
+  CHECK(!warned(start + "perturb = 1e-3\n", "scene.seed has no effect"));
   // A config written by `chute config` sets every key, the unread one at its default: no word.
   const std::string full = to_toml(parse_chute_config("[run]\nmode = \"steady\"\n", "c.toml"));
   CHECK(!warned(full, "no effect"));

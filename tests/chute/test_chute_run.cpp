@@ -14,6 +14,7 @@
 #include "tests/support/scratch_directory.hpp"
 #include "tools/chute/checkpoint.hpp"
 #include "tools/chute/chute_run.hpp"
+#include "tools/chute/velocity_kick.hpp"
 
 using namespace dem;
 using dem::test::ScratchDirectory;
@@ -389,7 +390,7 @@ TEST_CASE("a stacked start: copies of a flowing layer one above the other, each 
 // scene.perturb from a flowing state: every mobile velocity kicked by about the rms asked for,
 // the momentum kept, the positions and the base untouched; a seed repeats its kicks. And the
 // physics a replica rests on: the flow is chaotic, so two runs kicked by 1e-6 with different
-// seeds grow far apart in a few t_0, while the unkicked restart follows its source exactly.
+// seeds grow far apart in a few t_0, while two unkicked restarts stay identical.
 template <int Dim>
 void check_perturbed_start(const std::vector<std::string>& scene) {
   ScratchDirectory source_dir("source");
@@ -426,25 +427,27 @@ void check_perturbed_start(const std::vector<std::string>& scene) {
   auto kicked = restart(kicked_dir, "1e-3", "2");
   const ParticleColumns<Dim>& b = kicked->simulation().particles();
   const std::vector<Vec3> k2 = kicks(b);
-  double sum_x = 0.0, sum_z = 0.0, sq_x = 0.0, sq_z = 0.0, sq_y = 0.0, mobile = 0.0;
+  double sum_x = 0.0, sum_y = 0.0, sum_z = 0.0, sq_x = 0.0, sq_z = 0.0, sq_y = 0.0, mobile = 0.0;
   for (std::size_t s = 0; s < b.size(); ++s) {
     if (b.frozen[s]) continue;
     const Vec3 k = k2[b.id[s].value];
-    sum_x += b.mass[s] * k.x, sum_z += b.mass[s] * k.z;
+    sum_x += b.mass[s] * k.x, sum_y += b.mass[s] * k.y, sum_z += b.mass[s] * k.z;
     sq_x += k.x * k.x, sq_z += k.z * k.z, sq_y += k.y * k.y, mobile += 1.0;
   }
   // The momentum kept: unremoved, the kicks' sum would be about M rms / sqrt(N), 1e-2 here; what
   // is left is the rounding of velocities of order 1.
   CHECK(std::abs(sum_x) < 1e-12);
+  CHECK(std::abs(sum_y) < 1e-12);
   CHECK(std::abs(sum_z) < 1e-12);
   // rms 1e-3 per axis; 150-200 samples give it to about 6 %.
-  CHECK(std::sqrt(sq_x / mobile) == doctest::Approx(1e-3).epsilon(0.2));
-  CHECK(std::sqrt(sq_z / mobile) == doctest::Approx(1e-3).epsilon(0.2));
+  CHECK(std::sqrt(sq_x / mobile) / 1e-3 == doctest::Approx(1.0).epsilon(0.2));
+  CHECK(std::sqrt(sq_z / mobile) / 1e-3 == doctest::Approx(1.0).epsilon(0.2));
   if constexpr (Dim == 2) CHECK(sq_y == 0.0);
-  if constexpr (Dim == 3) CHECK(std::sqrt(sq_y / mobile) == doctest::Approx(1e-3).epsilon(0.2));
+  if constexpr (Dim == 3) CHECK(std::sqrt(sq_y / mobile) / 1e-3 == doctest::Approx(1.0).epsilon(0.2));
   auto again = restart(again_dir, "1e-3", "2");
   const std::vector<Vec3> k2_again = kicks(again->simulation().particles());
-  for (std::size_t i = 0; i < k2.size(); ++i) CHECK((k2[i].x == k2_again[i].x && k2[i].z == k2_again[i].z));
+  for (std::size_t i = 0; i < k2.size(); ++i)
+    CHECK((k2[i].x == k2_again[i].x && k2[i].y == k2_again[i].y && k2[i].z == k2_again[i].z));
   // Divergence: two tiny kicks with different seeds, against the unkicked restart.
   auto one = restart(one_dir, "1e-6", "3");
   auto other = restart(other_dir, "1e-6", "4");
@@ -461,6 +464,51 @@ void check_perturbed_start(const std::vector<std::string>& scene) {
   CHECK(rms_difference(plain->simulation().particles(), plain2->simulation().particles()) == 0.0);  // seed unused
   // 0.29-0.31 in 2 t_0 from kicks of 1e-6: the flow amplifies them by some 1e5.
   CHECK(rms_difference(one->simulation().particles(), other->simulation().particles()) > 1e-3);
+}
+
+// The kick itself on 3000 spheres of unequal masses: Gaussian per axis (68.3 % of the deviates
+// within one rms, 95.4 % within two: the normal distribution's own fractions), the momentum of
+// the kicks zero however the masses differ, the same kicks by id whatever the slot order, the
+// frozen particles untouched.
+TEST_CASE("a velocity kick is Gaussian, keeps the momentum and follows the ids, not the slots") {
+  constexpr std::size_t n = 3000;
+  ParticleColumns<3> p, shuffled;
+  std::vector<std::size_t> order(n);
+  for (std::size_t k = 0; k < n; ++k) order[k] = (k * 1237) % n;  // 1237 is prime to 3000: a permutation
+  for (std::size_t k = 0; k < n; ++k) {
+    p.add(ParticleId{static_cast<std::uint32_t>(k)}, 0.0, 0.0, double(k), 1.0, 1.0 + double(k % 7) / 3.0);
+    const std::size_t q = order[k];
+    shuffled.add(ParticleId{static_cast<std::uint32_t>(q)}, 0.0, 0.0, double(q), 1.0, 1.0 + double(q % 7) / 3.0);
+  }
+  for (std::size_t k = 0; k < n; k += 100) p.freeze(static_cast<ParticleIndex>(k));
+  for (std::size_t k = 0; k < n; ++k)
+    if (order[k] % 100 == 0) shuffled.freeze(static_cast<ParticleIndex>(k));
+  const double rms = 0.01;
+  kick_velocities(p, rms, 5);
+  kick_velocities(shuffled, rms, 5);
+  double momentum[3] = {0.0, 0.0, 0.0}, within1 = 0.0, within2 = 0.0, count = 0.0, sq = 0.0;
+  for (std::size_t s = 0; s < n; ++s) {
+    if (p.frozen[s]) {
+      CHECK((p.vel_x[s] == 0.0 && p.vel_y[s] == 0.0 && p.vel_z[s] == 0.0));
+      continue;
+    }
+    const double v[3] = {p.vel_x[s], p.vel_y[s], p.vel_z[s]};
+    for (int a = 0; a < 3; ++a) {
+      momentum[a] += p.mass[s] * v[a];
+      within1 += std::abs(v[a]) < rms;
+      within2 += std::abs(v[a]) < 2.0 * rms;
+      sq += v[a] * v[a];
+      count += 1.0;
+    }
+  }
+  for (double m : momentum) CHECK(std::abs(m) < 1e-13);
+  CHECK(std::sqrt(sq / count) / rms == doctest::Approx(1.0).epsilon(0.03));  // 8900 deviates: 0.8 % scatter
+  CHECK(within1 / count == doctest::Approx(0.6827).epsilon(0.03));
+  CHECK(within2 / count == doctest::Approx(0.9545).epsilon(0.01));
+  for (std::size_t k = 0; k < n; ++k) {  // slot k of `shuffled` holds id order[k], slot order[k] of p
+    const std::size_t s = order[k];
+    CHECK((shuffled.vel_x[k] == p.vel_x[s] && shuffled.vel_y[k] == p.vel_y[s] && shuffled.vel_z[k] == p.vel_z[s]));
+  }
 }
 
 TEST_CASE("a perturbed start: a replica of a flowing state, kicked by a seed's noise, parts from its source") {

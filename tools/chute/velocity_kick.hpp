@@ -1,6 +1,7 @@
 // A replica of a flowing state (scene.perturb, with start = "checkpoint"): every mobile particle's
 // velocity gets a Gaussian kick of rms `rms` per axis of its motion (x and z for disks), drawn
-// from scene.seed in id order, less the kicks' mass-weighted mean, so that the momentum is kept.
+// from scene.seed in id order (Box-Muller on the generator's bits, so the same kicks with every
+// standard library), less the kicks' mass-weighted mean, so that the momentum is kept.
 // The flow is chaotic: a kick far below its velocity fluctuations sets the run's trajectory apart
 // from the source's within a few t_0, so runs kicked with different seeds sample the source's
 // steady state independently, for the cost of a decorrelation instead of a loose start's
@@ -8,6 +9,7 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <numeric>
@@ -18,6 +20,29 @@
 
 namespace dem {
 
+// Independent standard normal deviates from a generator's raw bits (Box-Muller, two per draw).
+class NormalDeviates {
+ public:
+  explicit NormalDeviates(std::uint64_t seed) : rng_(seed) {}
+  double operator()() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
+    const double u = 1.0 - unit(), v = unit();  // u in (0, 1]: log(u) finite
+    const double r = std::sqrt(-2.0 * std::log(u)), angle = 2.0 * 3.141592653589793 * v;
+    spare_ = r * std::sin(angle);
+    has_spare_ = true;
+    return r * std::cos(angle);
+  }
+
+ private:
+  double unit() { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; }  // [0, 1)
+  std::mt19937_64 rng_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+};
+
 template <int Dim>
 void kick_velocities(ParticleColumns<Dim>& p, double rms, std::uint64_t seed) {
   if (!(rms > 0.0)) return;
@@ -26,15 +51,14 @@ void kick_velocities(ParticleColumns<Dim>& p, double rms, std::uint64_t seed) {
     if (!p.frozen[s]) mobile.push_back(s);
   std::sort(mobile.begin(), mobile.end(), [&](std::size_t a, std::size_t b) { return p.id[a].value < p.id[b].value; });
   if (mobile.empty()) return;
-  std::mt19937_64 rng(seed ^ 0x6a09e667f3bcc909ULL);  // a stream apart from the scene builder's
-  std::normal_distribution<double> gauss(0.0, rms);
+  NormalDeviates normal(seed ^ 0x6a09e667f3bcc909ULL);  // a stream apart from the scene builder's
   std::vector<Vec3> kick(mobile.size());
   Vec3 momentum{};
   double mass = 0.0;
   for (std::size_t k = 0; k < mobile.size(); ++k) {
-    kick[k].x = gauss(rng);
-    kick[k].y = Dim == 3 ? gauss(rng) : 0.0;
-    kick[k].z = gauss(rng);
+    kick[k].x = rms * normal();
+    kick[k].y = Dim == 3 ? rms * normal() : 0.0;
+    kick[k].z = rms * normal();
     momentum += p.mass[mobile[k]] * kick[k];
     mass += p.mass[mobile[k]];
   }
