@@ -952,7 +952,9 @@ def replica_rows(analyses) -> list:
             groups.setdefault(key, []).append(a)
     rows = []
     for key, members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1], str(kv[0][2]))):
-        if len({m.run.config.get("scene", {}).get("seed") for m in members}) < 2:
+        # Distinct realisations: another seed, or the source and a start kicked from it.
+        if len({(m.run.config.get("scene", {}).get("seed", 1), float(m.run.config.get("scene", {}).get("perturb", 0)) > 0)
+                for m in members}) < 2:
             continue
         names = ", ".join(sorted(m.run.directory.name for m in members))
         for q in ("phi", "anomaly", "yy_ratio"):
