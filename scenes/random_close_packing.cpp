@@ -12,6 +12,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "scenes/unit_interval.hpp"
+
 namespace dem {
 
 namespace {
@@ -40,9 +42,6 @@ std::string text(double v) {
   out << v;
   return out.str();
 }
-
-// Bits of the generator straight into [0, 1): the same doubles with every standard library.
-double unit_interval(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
 
 double min_image(double d, double length) {
   if (d > 0.5 * length) return d - length;

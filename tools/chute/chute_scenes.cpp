@@ -16,6 +16,7 @@
 #include "io/lammps_data.hpp"
 #include "io/memory_budget.hpp"
 #include "scenes/random_close_packing.hpp"
+#include "scenes/unit_interval.hpp"
 
 namespace dem {
 
@@ -37,9 +38,6 @@ std::string text(double v) {
 }
 
 [[noreturn]] void refuse(const std::string& what) { throw std::invalid_argument("scene: " + what); }
-
-// Bits of the generator straight into [0, 1): the same doubles with every standard library.
-double unit_interval(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
 
 double min_image(double d, double length) {
   if (d > 0.5 * length) return d - length;

@@ -12,10 +12,10 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
-#include <numeric>
 #include <random>
 #include <vector>
 
+#include "scenes/unit_interval.hpp"
 #include "soa/particle_columns.hpp"
 
 namespace dem {
@@ -29,7 +29,7 @@ class NormalDeviates {
       has_spare_ = false;
       return spare_;
     }
-    const double u = 1.0 - unit(), v = unit();  // u in (0, 1]: log(u) finite
+    const double u = 1.0 - unit_interval(rng_), v = unit_interval(rng_);  // u in (0, 1]: log(u) finite
     const double r = std::sqrt(-2.0 * std::log(u)), angle = 2.0 * 3.141592653589793 * v;
     spare_ = r * std::sin(angle);
     has_spare_ = true;
@@ -37,7 +37,6 @@ class NormalDeviates {
   }
 
  private:
-  double unit() { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; }  // [0, 1)
   std::mt19937_64 rng_;
   double spare_ = 0.0;
   bool has_spare_ = false;
