@@ -902,12 +902,10 @@ BASE_LAYER_HEADER = ",".join(ca.BASE_LAYER_COLUMNS)
 BASE_LAYER_ORDER = "," + ",".join(ca.BASE_LAYER_ORDER_COLUMNS)
 
 
-def record(directory: Path, window_steps: int | None = None) -> dict | None:
+def record(directory: Path, keep_series: bool = True) -> dict | None:
     """Reads the run's checkpoint and writes study.json (step, phase, detector verdict and window
-    means) and appends one row to base_layer.csv (the packing fraction of the 2 d next to the base,
-    for lift-off, and of the bulk; in 2D the bulk's triangular order) when the checkpoint's step
-    is new, and its height profile when one is due (append_height_profile). Returns the record, or
-    None without a checkpoint."""
+    means) and, with keep_series, the run's series (append_series). Returns the record, or None
+    without a checkpoint."""
     path = directory / "checkpoint.bin"
     if not path.exists():
         return None
@@ -915,10 +913,6 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
         c = ca.read_checkpoint(path)
     except (OSError, ValueError, KeyError) as e:
         return {"error": str(e)}
-    base_top, base_phi, bulk_phi = ca.layer_packing(c)
-    vel = [c.columns[f"vel_{a}"] for a in "xyz"]
-    mobile = ~c.columns["frozen"].astype(bool)
-    ke = float(0.5 * sum(float(np.sum(c.columns["mass"][mobile] * v[mobile] ** 2)) for v in vel) / mobile.sum())
     info = {"step": c.step, "phase": c.phase, "steady_at_step": c.steady_at_step,
             "averaging_from_step": c.averaging_from_step, "detector_state": c.detector_state,
             "windows": len(c.windows), "last_window_ke": float(c.windows[-1, 0]) if len(c.windows) else math.nan,
@@ -930,6 +924,15 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
     except (OSError, json.JSONDecodeError):
         pass
     write_json_atomically(directory / "study.json", info)
+    if keep_series:
+        append_series(directory, c)
+    return info
+
+
+def append_series(directory: Path, c: "ca.Checkpoint") -> None:
+    """One row of base_layer.csv when the checkpoint's step is new (the packing fraction of the 2 d
+    next to the base, for lift-off, and of the bulk; KE/N; in 2D the bulk's triangular order), and
+    its height profile when one is due (append_height_profile)."""
     series = directory / "base_layer.csv"
     # The scheduler and `save` may record one run at once: one of them at a time appends.
     with (directory / "base_layer.csv.lock").open("a") as lock:
@@ -941,6 +944,10 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
             measured = f",{order.global_:.4g},{order.local:.4g}" if order else ",nan,nan"
             add_order_columns(series, c.step, measured)
         if new_step:
+            base_top, base_phi, bulk_phi = ca.layer_packing(c)
+            vel = [c.columns[f"vel_{a}"] for a in "xyz"]
+            mobile = ~c.columns["frozen"].astype(bool)
+            ke = float(0.5 * sum(float(np.sum(c.columns["mass"][mobile] * v[mobile] ** 2)) for v in vel) / mobile.sum())
             row = f"{c.step},{base_top:.6g},{base_phi:.6g},{bulk_phi:.6g},{ke:.6g}"
             header = BASE_LAYER_HEADER
             if c.dimension == 2:
@@ -948,7 +955,6 @@ def record(directory: Path, window_steps: int | None = None) -> dict | None:
                 row += measured
             append_rows(series, header, row + "\n")
             append_height_profile(directory, c)
-    return info
 
 
 def series_lacks_order(series: Path) -> bool:
@@ -1342,10 +1348,8 @@ def save(args) -> int:
         # The checkpoint is replaced by rename, so a copy is always one whole checkpoint.
         shutil.copyfile(here / "checkpoint.bin", tmp / "checkpoint.bin")
         judged = judged_keys(here, info.get("step", 0)) if finished else {}
-        info = record(tmp) or info
+        info = record(tmp, keep_series=False) or info  # the series come from the live run, below
         info.update(judged)
-        for name in ("base_layer.csv", "base_layer.csv.lock", HEIGHT_PROFILES):
-            (tmp / name).unlink(missing_ok=True)
         if args.all_checkpoints or not finished or unit.name in sources:
             xz_file(tmp / "checkpoint.bin", tmp / "checkpoint.bin.xz")
         else:
