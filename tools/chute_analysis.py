@@ -966,7 +966,7 @@ def height_profile(c: Checkpoint, width: float = 2.0) -> dict[str, np.ndarray]:
     """A checkpoint's layer in slices `width` thick from the base top up past the pile's top: slice
     centres z above the base top, packing fraction, mean v_x of the particles whose centres lie in
     the slice and, in 2D, their mean |psi_6| (hexatic_order, the base's disks as neighbours too;
-    nan in 3D). Follows a front through a layer: the 2D restart dilates from the base up (the
+    nan in 3D), and how many there are (`count`). Follows a front through a layer: the 2D restart dilates from the base up (the
     paper), a lowered 2D flow crystallises."""
     base_top, top = base_and_top(c)
     edges = base_top + width * np.arange(int(math.ceil(max(0.0, top - base_top) / width)) + 1)
@@ -984,7 +984,7 @@ def height_profile(c: Checkpoint, width: float = 2.0) -> dict[str, np.ndarray]:
             psi, _ = hexatic_order(col["pos_x"], col["pos_z"], c.length_x, 1.15 * float(np.median(d[mobile])))
             psi6 = np.bincount(slot[inside], np.abs(psi[mobile][inside]), minlength=n)[:n] / counts
     phi = np.array([packing_between(c, lo, lo + width) for lo in edges[:-1]])
-    return {"z": edges[:-1] - base_top + 0.5 * width, "phi": phi, "vx": vx, "psi6": psi6}
+    return {"z": edges[:-1] - base_top + 0.5 * width, "phi": phi, "vx": vx, "psi6": psi6, "count": counts}
 
 
 # ---------------------------------------------------------------------------------------------

@@ -313,30 +313,19 @@ def last_checkpoint(directory: Path):
 
 
 def order_profile(directory: Path):
-    """A 2D run's last state in 1 d slices above the base top: (slice centres, mean |psi_6| of the
-    mobile disks, with the base's disks as their neighbours too, mean v_x), over the slices that
-    hold at least half a row of disks; None without a readable checkpoint or disks."""
-    np = ca.np
+    """A 2D run's last state in 1 d slices above the base top (chute_analysis.height_profile):
+    (slice centres, mean |psi_6| of the mobile disks, with the base's disks as their neighbours
+    too, mean v_x), over the slices that hold at least half a row of disks; None without a
+    readable checkpoint or disks."""
     c = last_checkpoint(directory)
     if c is None or c.dimension != 2:
         return None
-    col = c.columns
-    frozen = col["frozen"].astype(bool)
-    mobile = ~frozen
+    mobile = ~c.columns["frozen"].astype(bool)
     if not mobile.any():
         return None
-    d = 2.0 * col["radius"]
-    psi, _ = ca.hexatic_order(col["pos_x"], col["pos_z"], c.length_x, 1.15 * float(np.median(d[mobile])))
-    z, vx, psi = col["pos_z"][mobile], col["vel_x"][mobile], psi[mobile]
-    base_top = float(np.max(col["pos_z"][frozen] + col["radius"][frozen])) if frozen.any() else float(z.min())
-    slot = np.floor(z - base_top).astype(int)
-    keep = slot >= 0
-    counts = np.bincount(slot[keep])
-    used = counts >= max(1.0, 0.5 * c.length_x / float(np.median(d[mobile])))
-    centres = np.arange(len(counts))[used] + 0.5
-    order = np.bincount(slot[keep], np.abs(psi[keep]))[used] / counts[used]
-    speed = np.bincount(slot[keep], vx[keep])[used] / counts[used]
-    return centres, order, speed
+    p = ca.height_profile(c, width=1.0)
+    used = p["count"] >= max(1.0, 0.5 * c.length_x / float(ca.np.median(2.0 * c.columns["radius"][mobile])))
+    return p["z"][used], p["psi6"][used], p["vx"][used]
 
 
 def figure_2d_order(analyses, out: Path):
