@@ -661,25 +661,25 @@ def remaining_text(s: RunState) -> str:
 REFERENCE_RATE = {"3d": 3000, "2d": 5000}
 
 
-def last_set_steps(unit: Unit, keys: tuple, default: int) -> int:
-    """The step count of the unit's last set of one of `keys` (the driver takes the last value),
-    else `default`."""
-    value = default
+def last_set(unit: Unit, keys: tuple) -> str | None:
+    """The text of the unit's last set of one of `keys` (the driver takes the last value), else None."""
+    value = None
     for s in unit.sets:
         key, _, text = s.partition("=")
         if key in keys:
-            value = int(float(text))
+            value = text
     return value
+
+
+def last_set_steps(unit: Unit, keys: tuple, default: int) -> int:
+    """The step count of the unit's last set of one of `keys`, else `default`."""
+    text = last_set(unit, keys)
+    return default if text is None else int(float(text))
 
 
 def unit_is_fixed(unit: Unit) -> bool:
     """A fixed-length run (its last run.mode set is "fixed"): it ends at run.steps, averaged inside them."""
-    mode = ""
-    for s in unit.sets:
-        key, _, text = s.partition("=")
-        if key == "run.mode":
-            mode = text.strip().strip('"\'')
-    return mode == "fixed"
+    return (last_set(unit, ("run.mode",)) or "").strip().strip('"\'') == "fixed"
 
 
 def steps_left(s: RunState) -> int:
