@@ -8,10 +8,11 @@
 #include <cmath>
 #include <numbers>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
+#include "kernel/primitives/exact_text.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "scenes/unit_interval.hpp"
 
 namespace dem {
@@ -35,19 +36,6 @@ constexpr double k_zero_energy = 1e-14;
 constexpr double k_balance = 1e-2;
 constexpr std::size_t k_max_minimiser_steps = 200000;
 constexpr int k_max_protocol_steps = 400;
-
-// A length as a reader would write it ("18.6", not std::to_string's "18.600000").
-std::string text(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
-double min_image(double d, double length) {
-  if (d > 0.5 * length) return d - length;
-  if (d < -0.5 * length) return d + length;
-  return d;
-}
 
 double wrapped(double x, double length) {
   if (x >= length) x -= length;
@@ -152,7 +140,8 @@ class SoftSpheres {
 
  private:
   Vec3 separation(const Vec3& a, const Vec3& b) const {
-    return {min_image(a.x - b.x, length_[0]), min_image(a.y - b.y, length_[1]), min_image(a.z - b.z, length_[2])};
+    return {PeriodicBox::min_image(a.x - b.x, length_[0]), PeriodicBox::min_image(a.y - b.y, length_[1]),
+            PeriodicBox::min_image(a.z - b.z, length_[2])};
   }
 
   // Cell list by count, prefix sum and fill; each sphere looks at the 27 cells around its own
@@ -286,18 +275,18 @@ std::size_t random_close_packing_count(double length_x, double length_y, double 
 
 RandomClosePacking make_random_close_packing(const RandomClosePackingSpec& spec) {
   if (!(spec.length_x >= k_min_length))
-    throw std::invalid_argument("random close packing: length_x = " + text(spec.length_x) +
+    throw std::invalid_argument("random close packing: length_x = " + exact_text(spec.length_x) +
                                 " is below the 4 d the packing's cell list needs");
   if (!(spec.length_y >= k_min_length))
-    throw std::invalid_argument("random close packing: length_y = " + text(spec.length_y) +
+    throw std::invalid_argument("random close packing: length_y = " + exact_text(spec.length_y) +
                                 " is below the 4 d the packing's cell list needs");
   const double area = spec.length_x * spec.length_y;
   const double volume = static_cast<double>(spec.count) * k_sphere_volume;
   const std::size_t fewest = fewest_spheres(spec.length_x, spec.length_y);
   if (spec.count < fewest)
     throw std::invalid_argument("random close packing: count = " + std::to_string(spec.count) +
-                                " is too few for a packing 4 d tall on " + text(spec.length_x) + " x " +
-                                text(spec.length_y) + " (need >= " + std::to_string(fewest) + ")");
+                                " is too few for a packing 4 d tall on " + exact_text(spec.length_x) + " x " +
+                                exact_text(spec.length_y) + " (need >= " + std::to_string(fewest) + ")");
 
   std::mt19937_64 rng(spec.seed);
   const double start_height = volume / (k_start_fraction * area);

@@ -9,12 +9,13 @@
 #include <limits>
 #include <numbers>
 #include <random>
-#include <sstream>
 #include <stdexcept>
 #include <string>
 
 #include "io/lammps_data.hpp"
 #include "io/memory_budget.hpp"
+#include "kernel/primitives/exact_text.hpp"
+#include "kernel/primitives/periodic_box.hpp"
 #include "scenes/random_close_packing.hpp"
 #include "scenes/unit_interval.hpp"
 
@@ -31,19 +32,7 @@ constexpr double k_packing_margin = 2.5;
 constexpr double k_hole_sample = 0.025;  // spacing of the hole measure's sample points, in d
 constexpr double k_hole_reach = 3.0;     // base particles farther than this from a point are not looked at
 
-std::string text(double v) {
-  std::ostringstream out;
-  out << v;
-  return out.str();
-}
-
 [[noreturn]] void refuse(const std::string& what) { throw std::invalid_argument("scene: " + what); }
-
-double min_image(double d, double length) {
-  if (d > 0.5 * length) return d - length;
-  if (d < -0.5 * length) return d + length;
-  return d;
-}
 
 // 3D rcp_slice base: spheres with centres in [0, base_thickness) of a packing periodic in x and
 // y with the chute's lengths, moved down so that the lowest centre is at z = 0. Returns the
@@ -59,7 +48,7 @@ double add_rcp_slice_base(ParticleColumns<3>& p, const SceneConfig& config) {
   std::vector<Vec3> slab;
   for (const Vec3& c : packing.centres)
     if (c.z < thickness) slab.push_back(c);
-  if (slab.empty()) refuse("base_thickness = " + text(thickness) + " cuts no sphere from the packing");
+  if (slab.empty()) refuse("base_thickness = " + exact_text(thickness) + " cuts no sphere from the packing");
   double lowest = slab.front().z;
   for (const Vec3& c : slab) lowest = std::min(lowest, c.z);
   for (const Vec3& c : slab) {
@@ -115,7 +104,7 @@ void add_loose_fill(ParticleColumns<Dim>& p, const SceneConfig& config, double f
   while (placed.size() < n) {
     if (++tries > max_tries)
       refuse("could place only " + std::to_string(placed.size()) + " of flowing = " + std::to_string(n) +
-             " particles at loose_packing_fraction = " + text(config.loose_packing_fraction));
+             " particles at loose_packing_fraction = " + exact_text(config.loose_packing_fraction));
     Vec3 c{unit_interval(rng) * lx, 0.0, 0.0};
     if constexpr (Dim == 3) c.y = unit_interval(rng) * ly;
     c.z = z_low + unit_interval(rng) * z_span;
@@ -129,7 +118,8 @@ void add_loose_fill(ParticleColumns<Dim>& p, const SceneConfig& config, double f
           const int kx = (home[0] + dx + nx) % nx, ky = (home[1] + dy + ny) % ny;
           for (std::int32_t j = head[(static_cast<std::size_t>(kx) * ny + ky) * nz + kz]; j >= 0 && free; j = next[j]) {
             const Vec3& q = placed[static_cast<std::size_t>(j)];
-            const double rx = min_image(c.x - q.x, lx), ry = Dim == 3 ? min_image(c.y - q.y, ly) : 0.0, rz = c.z - q.z;
+            const double rx = PeriodicBox::min_image(c.x - q.x, lx);
+            const double ry = Dim == 3 ? PeriodicBox::min_image(c.y - q.y, ly) : 0.0, rz = c.z - q.z;
             free = rx * rx + ry * ry + rz * rz >= 1.0;
           }
         }
@@ -168,7 +158,7 @@ ChuteSceneReport measure(const ParticleColumns<Dim>& p, const PeriodicBox& box) 
 void check_hole(const ChuteSceneReport& r, const std::string& base_value) {
   if (r.base_hole_diameter >= 1.0)
     refuse(base_value + " leaves a hole in the base through which a particle of diameter " +
-           text(r.base_hole_diameter) + " d falls straight down; flowing particles (1 d) would fall through");
+           exact_text(r.base_hole_diameter) + " d falls straight down; flowing particles (1 d) would fall through");
 }
 
 ChuteScene<3> data_file_scene(const SceneConfig& config) {
@@ -182,9 +172,9 @@ ChuteScene<3> data_file_scene(const SceneConfig& config) {
     scene.report.warnings.push_back(std::to_string(data.frozen_with_velocity) + " frozen atoms of '" +
                                     config.data_file + "' have non-zero velocities; they are set to rest");
   if (data.box.length_x != config.length_x || data.box.length_y != config.length_y)
-    scene.report.warnings.push_back("the box of '" + config.data_file + "' (" + text(data.box.length_x) + " x " +
-                                    text(data.box.length_y) + ") is used, not length_x x length_y (" +
-                                    text(config.length_x) + " x " + text(config.length_y) + ")");
+    scene.report.warnings.push_back("the box of '" + config.data_file + "' (" + exact_text(data.box.length_x) + " x " +
+                                    exact_text(data.box.length_y) + ") is used, not length_x x length_y (" +
+                                    exact_text(config.length_x) + " x " + exact_text(config.length_y) + ")");
   return scene;
 }
 
@@ -195,26 +185,26 @@ void validate(const SceneConfig& c) {
     if (Dim == 2) refuse("start = data-file is 3D only (LAMMPS 2D runs lie in x-y, ours in x-z)");
     return;
   }
-  if (!(std::isfinite(c.length_x) && c.length_x > 0.0)) refuse("length_x must be > 0, got " + text(c.length_x));
+  if (!(std::isfinite(c.length_x) && c.length_x > 0.0)) refuse("length_x must be > 0, got " + exact_text(c.length_x));
   if (Dim == 3 && !(std::isfinite(c.length_y) && c.length_y > 0.0))
-    refuse("length_y must be > 0, got " + text(c.length_y));
+    refuse("length_y must be > 0, got " + exact_text(c.length_y));
   if (Dim == 3) {
     if (c.base != BaseKind::rcp_slice) refuse("base = row is a 2D base; 3D uses rcp-slice");
     if (!(std::isfinite(c.base_thickness) && c.base_thickness > 0.0))
-      refuse("base_thickness must be > 0, got " + text(c.base_thickness));
-    if (c.length_x < 4.0) refuse("length_x = " + text(c.length_x) + " is too small for an rcp-slice base (needs >= 4 d)");
-    if (c.length_y < 4.0) refuse("length_y = " + text(c.length_y) + " is too small for an rcp-slice base (needs >= 4 d)");
+      refuse("base_thickness must be > 0, got " + exact_text(c.base_thickness));
+    if (c.length_x < 4.0) refuse("length_x = " + exact_text(c.length_x) + " is too small for an rcp-slice base (needs >= 4 d)");
+    if (c.length_y < 4.0) refuse("length_y = " + exact_text(c.length_y) + " is too small for an rcp-slice base (needs >= 4 d)");
   } else {
     if (c.base != BaseKind::row) refuse("base = rcp-slice is a 3D base; 2D uses row");
     if (!(std::isfinite(c.base_diameter) && c.base_diameter > 0.0))
-      refuse("base_diameter must be > 0, got " + text(c.base_diameter));
+      refuse("base_diameter must be > 0, got " + exact_text(c.base_diameter));
     if (c.length_x < 3.0 || std::lround(c.length_x / c.base_diameter) < 3)
-      refuse("length_x = " + text(c.length_x) + " is too small for a row base of base_diameter = " +
-             text(c.base_diameter) + " (needs >= 3 d and >= 3 disks)");
+      refuse("length_x = " + exact_text(c.length_x) + " is too small for a row base of base_diameter = " +
+             exact_text(c.base_diameter) + " (needs >= 3 d and >= 3 disks)");
   }
   const double cap = Dim == 3 ? k_max_loose_fraction_3d : k_max_loose_fraction_2d;
   if (!(c.loose_packing_fraction > 0.0 && c.loose_packing_fraction <= cap))
-    refuse("loose_packing_fraction = " + text(c.loose_packing_fraction) + " is outside (0, " + text(cap) +
+    refuse("loose_packing_fraction = " + exact_text(c.loose_packing_fraction) + " is outside (0, " + exact_text(cap) +
            "]: random insertion stalls near " + (Dim == 3 ? "0.38" : "0.55") + " in " + std::to_string(Dim) + "D");
   if (c.flowing > std::numeric_limits<std::uint32_t>::max() / 2)
     refuse("flowing = " + std::to_string(c.flowing) + " is more particles than 32-bit ids can number");
@@ -236,8 +226,8 @@ ChuteScene<Dim> make_chute_scene(const SceneConfig& config) {
   else
     add_row_base(scene.particles, config);
   const ChuteSceneReport base = measure(scene.particles, scene.box);
-  check_hole(base, Dim == 3 ? "base_thickness = " + text(config.base_thickness)
-                            : "base_diameter = " + text(config.base_diameter) + " on length_x = " + text(config.length_x));
+  check_hole(base, Dim == 3 ? "base_thickness = " + exact_text(config.base_thickness)
+                            : "base_diameter = " + exact_text(config.base_diameter) + " on length_x = " + exact_text(config.length_x));
   add_loose_fill(scene.particles, config, base.base_top);
   scene.report = measure(scene.particles, scene.box);
   scene.report.rcp_packing_fraction = packing_fraction;
@@ -274,7 +264,7 @@ double base_hole_diameter(const ParticleColumns<Dim>& p, const PeriodicBox& box)
         for (int dy = -reach_y; dy <= reach_y; ++dy) {
           const int cx = ((kx + dx) % nx + nx) % nx, cy = ((ky + dy) % ny + ny) % ny;
           for (const ParticleIndex j : cells[static_cast<std::size_t>(cx) * ny + cy]) {
-            const double rx = min_image(x - p.pos_x[j], lx), ry = Dim == 3 ? min_image(y - p.pos_y[j], ly) : 0.0;
+            const double rx = PeriodicBox::min_image(x - p.pos_x[j], lx), ry = Dim == 3 ? PeriodicBox::min_image(y - p.pos_y[j], ly) : 0.0;
             passing = std::min(passing, 2.0 * std::sqrt(rx * rx + ry * ry) - 2.0 * p.radius[j]);
           }
         }
