@@ -262,14 +262,15 @@ def cmake_note(cmake_args):
 
 
 def main(argv):
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+    parser = argparse.ArgumentParser(prog="bench/regress.sh", description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
     parser.add_argument("base", nargs="?", help="the base ref (with --refresh-baseline: the ref to measure)")
     parser.add_argument("head", nargs="?", help="the head ref (default: the work tree)")
     parser.add_argument("--baseline", action="store_true", help="compare the work tree against the stored baseline")
     parser.add_argument("--refresh-baseline", action="store_true", help="rewrite the stored baseline of this host kind")
     parser.add_argument("--set", choices=sorted(bench_runs.BENCHMARK_SETS), default="default",
-                        help="default: data.chute and the stages at 32k (minutes); full: every size (an hour and more)")
+                        help="default: data.chute and the stages at 32k (minutes); chute, stages: either half of it; "
+                             "full: every size (an hour and more); smoke: one iteration of the smallest cases")
     parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (default 10)")
     parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of the benchmarks (default 1)")
     parser.add_argument("--min-time", type=float, default=0.2,
