@@ -305,6 +305,36 @@ def bulk_mean(values: np.ndarray, errors: np.ndarray, mask: np.ndarray) -> Measu
     return Measured(float(np.mean(values[use])), float(np.mean(errors[use])))
 
 
+@dataclass(frozen=True)
+class BoundaryLayers:
+    """How far phi differs from the bulk's at the base and below the surface (d, to a slice)."""
+
+    base: float        # base top to the highest slice of the lower half off the bulk phi
+    surface: float     # the lowest slice of the upper half off the bulk phi to the surface
+
+
+def boundary_layers(p: Profiles, base_top: float, surface: float, bulk_phi: float,
+                    tolerance: float = 0.02) -> BoundaryLayers:
+    """The paper's boundary layers (its 2D runs at N = 5000 and 20 000: "the thicknesses of the
+    boundary layers at the bottom and top are independent of the height"), read slice by slice:
+    a slice is off the bulk when its phi differs from bulk_phi by more than `tolerance` of it.
+    Unsmoothed, so the base's layering (phi alternating slice by slice) counts until its
+    amplitude falls below the tolerance. Distances are between slice centres and base_top or the
+    surface; nan when the middle of the layer is itself off the bulk (no plateau to measure
+    from)."""
+    z, phi = p.z, p["phi"]
+    middle = 0.5 * (base_top + surface)
+    inside = np.isfinite(phi) & (z > base_top) & (z <= surface)
+    off = inside & (np.abs(phi - bulk_phi) > tolerance * bulk_phi)
+    plateau = inside & (np.abs(z - middle) <= 1.0)
+    if not plateau.any() or off[plateau].any():
+        return BoundaryLayers(math.nan, math.nan)
+    lower, upper = off & (z < middle), off & (z > middle)
+    base = float(z[lower].max() - base_top) if lower.any() else 0.0
+    top = float(surface - z[upper].min()) if upper.any() else 0.0
+    return BoundaryLayers(base, top)
+
+
 # ---------------------------------------------------------------------------------------------
 # Stress-derived slice quantities
 

@@ -579,7 +579,7 @@ def fit_value(fit: ca.Fit | None, name: str) -> ca.Measured:
 RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_height", "bulk_lo", "bulk_hi",
                "phi", "anomaly", "yy_ratio", "psi6_global", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
                "gap_chi2_dof", "gap_rho", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
-               "bagnold_pinned", "directory")
+               "bagnold_pinned", "layer_base", "layer_surface", "directory")
 
 
 def final_order(directory: Path) -> float:
@@ -607,6 +607,7 @@ def run_row(a: ca.RunAnalysis) -> dict:
     # sigma_xz = B gamma_dot^2, B = 1/a^2, error 2 B err(a)/a.
     b = (ca.Measured(1 / a_fit.value**2, 2 * a_fit.error / a_fit.value**3) if math.isfinite(a_fit.value) and
          a_fit.value > 0 else ca.NOT_MEASURED)
+    layers = ca.boundary_layers(r.profiles, r.base_top, r.surface_height, a.phi.value)
     return {"dimension": r.dimension, "tilt": r.tilt, "flow_state": r.flow_state, "steps": r.summary.get("steps"),
             "base_top": r.base_top, "surface_height": r.surface_height, "bulk_lo": a.bulk_bounds[0],
             "bulk_hi": a.bulk_bounds[1], "phi": a.phi, "anomaly": a.anomaly, "yy_ratio": a.yy_ratio,
@@ -617,7 +618,15 @@ def run_row(a: ca.RunAnalysis) -> dict:
             "gap_pinned": " ".join(a.gap_fit.at_bounds) if a.gap_fit else "", "bagnold_a": a_fit,
             "bagnold_s0": fit_value(a.bagnold, "s0") if r.dimension == 2 else ca.NOT_MEASURED, "bagnold_B": b,
             "bagnold_chi2_dof": a.bagnold.reduced_chi2 if a.bagnold else math.nan,
-            "bagnold_pinned": " ".join(a.bagnold.at_bounds) if a.bagnold else "", "directory": str(r.directory)}
+            "bagnold_pinned": " ".join(a.bagnold.at_bounds) if a.bagnold else "", "layer_base": layers.base,
+            "layer_surface": layers.surface, "directory": str(r.directory)}
+
+
+def layer_text(r: dict) -> str:
+    """The base and surface layers of a run row; n/a without a bulk plateau (a crystal's layering)."""
+    if math.isnan(r["layer_base"]):
+        return "n/a"
+    return f"{r['layer_base']:.2f} / {r['layer_surface']:.2f}"
 
 
 def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), replicas=(), laws=()):
@@ -639,14 +648,16 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "Units d, m, g; angles in degrees. Errors: see tools/chute_analysis.py (bulk means: the mean slice "
           "error, an upper bound; bulk phi, (sxx-szz)/szz and syy/szz over the default bulk: the driver's "
           "block errors; fits: covariance, scaled by "
-          "sqrt(chi2/dof) when above 1).", ""]
+          "sqrt(chi2/dof) when above 1). Base / surface layer: from the base top to the highest slice, and from "
+          "the lowest slice to the surface, whose phi differs from the bulk's by more than 2 % "
+          "(chute_analysis.boundary_layers; to the 0.5 d slice).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         order = " bulk \\|<psi_6>\\| |" if dim == 2 else ""  # the triangular order of disks
         md += [f"## {dim}D runs", "",
                f"| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz |{order} gap bulk (mean) "
                "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
-               "| Bagnold chi2/dof |",
-               "|---" * (15 + (dim == 2)) + "|"]
+               "| Bagnold chi2/dof | base / surface layer |",
+               "|---" * (16 + (dim == 2)) + "|"]
         pinned = False
         for r in (r for r in rows if r["dimension"] == dim):
             gap = "*" if r["gap_pinned"] else ""
@@ -659,7 +670,8 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
                       f"{fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
                       f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
                       f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
-                      f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} |")
+                      f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} | "
+                      f"{layer_text(r)} |")
         md += ["", "\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): "
                "not a measurement.", ""] if pinned else [""]
     md += ["## Fits of bulk phi against tilt", "",

@@ -338,6 +338,30 @@ def test_bulk_selection_and_surface():
     assert math.isnan(ca.bulk_mean(values, values, np.zeros(len(z), bool)).value)
 
 
+def test_boundary_layers_of_layering_and_a_surface_decay():
+    # phi = bulk (1 + A e^(-(z-b)/lam) (-1)^k) at the base, slice k, and bulk (1 - e^((z-s)/mu) / 2)
+    # below the surface s: off the bulk by more than tol up to z* = b + lam ln(A / tol) and from
+    # s + mu ln(2 tol) up. The measure gives the last (first) slice centre past each crossing.
+    bulk, amp, lam, mu, tol, base, surface = 0.76, 0.06, 2.0, 2.0, 0.02, 1.0, 60.25
+    z = np.arange(0.25, 70.0, 0.5)
+    k = np.arange(len(z))
+    layering = amp * np.exp(-(z - base) / lam) * np.where(k % 2 == 0, 1.0, -1.0)
+    decay = np.where(z <= surface, 0.5 * np.exp((z - surface) / mu), 1.0)
+    phi = np.where(z > base, bulk * (1.0 + layering - decay), 0.0)
+    p = ca.Profiles(z, {"phi": phi}, {"phi": np.zeros_like(z)})
+    layers = ca.boundary_layers(p, base, surface, bulk, tol)
+    base_cross = lam * math.log(amp / tol)      # 2.197 d above the base
+    surface_cross = -mu * math.log(2.0 * tol)   # 6.438 d below the surface
+    assert base_cross - 0.5 < layers.base <= base_cross, (layers.base, base_cross)
+    assert surface_cross - 0.5 < layers.surface <= surface_cross, (layers.surface, surface_cross)
+    # Half the tolerance reaches deeper by lam ln 2 and mu ln 2 (to a slice).
+    half = ca.boundary_layers(p, base, surface, bulk, tol / 2)
+    assert abs(half.base - layers.base - lam * math.log(2.0)) <= 0.5
+    assert abs(half.surface - layers.surface - mu * math.log(2.0)) <= 0.5
+    # A bulk phi that the middle of the layer does not have leaves no plateau to measure from.
+    assert math.isnan(ca.boundary_layers(p, base, surface, 1.05 * bulk, tol).base)
+
+
 def test_brackets():
     repose, largest, notes = ca.bracket_angles(
         [(18, "stopped"), (19, "stopped"), (20, "steady"), (22, "steady"), (26, "steady"), (28, "accelerating"),
