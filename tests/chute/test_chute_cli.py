@@ -201,10 +201,11 @@ def two_runs_one_directory(work):
 
 def progress_after_resume(work):
     """A resumed run's plain progress lines fall on multiples of output.progress_every, as a fresh
-    run's do, not on the resume's step plus multiples."""
+    run's do, not on the resume's step plus multiples. Resumed by naming its run directory, which
+    stands for the directory's checkpoint."""
     out = work / "progress"
     run(CHUTE, "run", *SMALL_3D, "--set", "run.steps=2000", "--set", f"output.directory={out}", "--stop-after", "700")
-    r = run(CHUTE, "resume", str(out / "checkpoint.bin"), "--set", "output.progress_every=500")
+    r = run(CHUTE, "resume", str(out), "--set", "output.progress_every=500")
     steps = [int(line.split()[1].split("/")[0]) for line in r.stdout.splitlines() if line.startswith("step ")]
     check("a resumed run's progress lines fall on multiples of progress_every",
           r.returncode == 0 and steps == [1000, 1500, 2000], f"exit {r.returncode}: {steps}")

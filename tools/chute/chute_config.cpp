@@ -408,7 +408,7 @@ void check_table(const std::string& table, TableReader& t, ChuteConfig& c, Confi
     if (r.mode == RunMode::fixed && r.average_steps > 0 && r.average_steps >= r.steps)
       t.fail("average_steps",
              "(" + std::to_string(r.average_steps) + ") must be below run.steps (" + std::to_string(r.steps) +
-                 ") in a fixed run: averaging begins at a sample after the first step",
+                 ") in a fixed run: averaging begins at a sample after the first step (0 averages nothing)",
              t.at("average_steps"));
   }
 }
@@ -452,7 +452,8 @@ std::vector<std::string> unused_scene_keys(const TableReader& t, const ChuteConf
 std::vector<std::string> unused_run_keys(const TableReader& t, const ChuteConfig& c, const ChuteConfig& defaults) {
   std::vector<std::string> unused;
   if (c.run.mode == RunMode::steady && t.has("steps") && c.run.steps != defaults.run.steps)
-    unused.push_back("run.steps has no effect in steady mode: run.max_steps bounds its search for a steady state");
+    unused.push_back("run.steps has no effect in steady mode: run.max_steps bounds its search for a steady state "
+                     "(run.mode = \"fixed\" runs exactly run.steps)");
   if (c.run.mode == RunMode::fixed && t.has("max_steps") && c.run.max_steps != defaults.run.max_steps)
     unused.push_back("run.max_steps has no effect in a fixed run: run.steps is its length");
   return unused;

@@ -17,6 +17,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -72,6 +73,14 @@ const CLI::Validator k_positive_steps(
     },
     "STEPS > 0");
 
+// A run directory given to resume stands for its checkpoint.
+const CLI::Validator k_run_directory_checkpoint(
+    [](std::string& path) {
+      if (std::filesystem::is_directory(path)) path = (std::filesystem::path(path) / "checkpoint.bin").string();
+      return std::string();
+    },
+    "");
+
 std::string read_text(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::invalid_argument("cannot read config file " + path);
@@ -101,6 +110,7 @@ int execute(std::unique_ptr<ChuteRun<Dim>> run, std::uint64_t stop_after) {
   std::printf("chute: %s; %s; tilt %g deg, dt %g, %d thread%s\n", run->scene_description().c_str(),
               run->config().contact.describe().c_str(), run->config().run.tilt_degrees, run->config().run.dt,
               max_threads(), max_threads() == 1 ? "" : "s");
+  std::fflush(stdout);  // before the run's notices on stderr, also when stdout is a pipe
   on_stop_signals(request_stop);
   const RunSummary s = run->run(g_stop, stop_after);
   if (s.interrupted) {
@@ -152,14 +162,19 @@ int main(int argc, char** argv) {
   CLI::App* run_cmd = app.add_subcommand("run", "run a chute configured by a TOML file (docs/chute.md)");
   run_cmd->add_option("config", config_path, "TOML config (default: the paper's 3D Hertz scene)")->check(CLI::ExistingFile);
   run_cmd->add_option("--set", overrides, "override a config key: table.key=value (repeatable)");
-  run_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
+  run_cmd->add_option("--stop-after", stop_after,
+                      "stop at the first sample at or after this step, as if interrupted (for tests)")
       ->check(k_positive_steps);
 
   CLI::App* resume_cmd = app.add_subcommand("resume", "continue a run from its checkpoint");
-  resume_cmd->add_option("checkpoint", checkpoint_path, "the run's checkpoint.bin")->required()->check(CLI::ExistingFile);
+  resume_cmd->add_option("checkpoint", checkpoint_path, "the run's checkpoint.bin (or its run directory)")
+      ->required()
+      ->transform(k_run_directory_checkpoint)
+      ->check(CLI::ExistingFile);
   resume_cmd->add_option("--set", overrides,
                          "override one of " + resumable_keys() + "; any other key only with its stored value (repeatable)");
-  resume_cmd->add_option("--stop-after", stop_after, "stop at this step as if interrupted (for tests)")
+  resume_cmd->add_option("--stop-after", stop_after,
+                         "stop at the first sample at or after this step, as if interrupted (for tests)")
       ->check(k_positive_steps);
 
   CLI::App* export_cmd = app.add_subcommand("export", "write a scene (config or checkpoint) as LAMMPS data + input");

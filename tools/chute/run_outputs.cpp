@@ -134,9 +134,9 @@ TimeSeriesFile::TimeSeriesFile(const std::filesystem::path& file, std::uint64_t 
     std::ostringstream kept;
     kept << k_series_preamble << k_series_header << '\n';
     if (!in) {
-      const std::string what = std::filesystem::exists(from) ? " cannot be read: " : " does not exist: ";
-      warnings_.push_back("time series " + from.string() + what + file.string() + " starts again at step " +
-                          std::to_string(keep_until_step));
+      const std::string what = std::filesystem::exists(from) ? " cannot be read; " : " does not exist; ";
+      warnings_.push_back("time series " + from.string() + what + (from == file ? "it" : file.string()) +
+                          " starts again at step " + std::to_string(keep_until_step));
     }
     std::string line;
     std::size_t dropped = 0, line_number = 0;
@@ -223,7 +223,7 @@ std::string summary_line(const RunSummary& s, int dimension, int threads) {
                   s.flux_error, flux_unit(dimension), s.steps_per_second, threads, threads == 1 ? "" : "s");
   else
     std::snprintf(text, sizeof text,
-                  "summary: %llu steps, %.0f steps/s; no averaged profiles (the run ended before its averaging window)",
+                  "summary: %llu steps, %.0f steps/s; no averaged profiles (the run reached no averaging window)",
                   static_cast<unsigned long long>(s.steps), s.steps_per_second);
   return text;
 }
