@@ -317,15 +317,17 @@ def boundary_layers(p: Profiles, base_top: float, surface: float, bulk_phi: floa
                     tolerance: float = 0.02) -> BoundaryLayers:
     """The paper's boundary layers (its 2D runs at N = 5000 and 20 000: "the thicknesses of the
     boundary layers at the bottom and top are independent of the height"), read slice by slice:
-    a slice is off the bulk when its phi differs from bulk_phi by more than `tolerance` of it.
-    Unsmoothed, so the base's layering (phi alternating slice by slice) counts until its
-    amplitude falls below the tolerance. Distances are between slice centres and base_top or the
-    surface; nan when the middle of the layer is itself off the bulk (no plateau to measure
-    from)."""
+    a slice is off the bulk when its phi differs from bulk_phi by more than `tolerance` of it plus
+    two of its standard errors (so that noise at the threshold does not count). Unsmoothed, so
+    the base's layering (phi alternating slice by slice) counts until its amplitude falls below
+    the tolerance. Distances are between slice centres and base_top or the surface (the surface
+    slice, at half the peak phi, is always off: a surface layer is at least one slice); nan when
+    the middle of the layer is itself off the bulk (no plateau to measure from)."""
     z, phi = p.z, p["phi"]
+    err = np.nan_to_num(p.error("phi"), nan=0.0)
     middle = 0.5 * (base_top + surface)
     inside = np.isfinite(phi) & (z > base_top) & (z <= surface)
-    off = inside & (np.abs(phi - bulk_phi) > tolerance * bulk_phi)
+    off = inside & (np.abs(phi - bulk_phi) > tolerance * bulk_phi + 2.0 * err)
     plateau = inside & (np.abs(z - middle) <= 1.0)
     if not plateau.any() or off[plateau].any():
         return BoundaryLayers(math.nan, math.nan)

@@ -622,11 +622,61 @@ def run_row(a: ca.RunAnalysis) -> dict:
             "layer_surface": layers.surface, "directory": str(r.directory)}
 
 
+def cell(text) -> str:
+    """Text for a Markdown table cell: its own bars (|<psi_6>|) escaped, so they split no cell."""
+    return str(text).replace("|", "\\|")
+
+
 def layer_text(r: dict) -> str:
     """The base and surface layers of a run row; n/a without a bulk plateau (a crystal's layering)."""
     if math.isnan(r["layer_base"]):
         return "n/a"
     return f"{r['layer_base']:.2f} / {r['layer_surface']:.2f}"
+
+
+def run_table(dim: int, rows: list) -> list:
+    """derived.md's table of one dimension's runs. A 2D run whose last state is one crystal gets no
+    fits (a lattice has no Bagnold profile, and its gap angle is the lattice's)."""
+    order = " bulk \\|<psi_6>\\| |" if dim == 2 else ""  # the triangular order of disks
+    md = [f"## {dim}D runs", "",
+          f"| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz |{order} gap bulk (mean) "
+          "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
+          "| Bagnold chi2/dof | base / surface layer |",
+          "|---" * (16 + (dim == 2)) + "|"]
+    pinned = crystal_rows = False
+    for r in rows:
+        crystal = dim == 2 and r["psi6_global"] >= CRYSTAL_ORDER
+        crystal_rows = crystal_rows or crystal
+        gap = "*" if r["gap_pinned"] and not crystal else ""
+        bag = "*" if r["bagnold_pinned"] and not crystal else ""
+        pinned = pinned or bool(gap or bag)
+        psi6 = "" if dim == 3 else " n/a |" if math.isnan(r["psi6_global"]) else f" {r['psi6_global']:.3f} |"
+        if crystal:
+            fits = "crystal | crystal | crystal | - | crystal | crystal | - | crystal"
+        else:
+            fits = (f"{fmt(r['gap_bulk_fit'], 2)}{gap} | {fmt(r['gap_surf_fit'], 2)}{gap} | "
+                    f"{fmt(r['gap_decay'], 2)}{gap} | {r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
+                    f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | "
+                    f"{r['bagnold_chi2_dof']:.2f} | {layer_text(r)}")
+        md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | "
+                  f"{fmt(r['phi'])} | {fmt(r['anomaly'])} | {fmt(r['yy_ratio'], 3)} |{psi6} "
+                  f"{fmt(r['gap_bulk_mean'], 2)} | {fits} |")
+    md.append("")
+    if pinned:
+        md += ["\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): not a measurement.",
+               ""]
+    if crystal_rows:
+        md += [f"crystal: the last state is one crystal (bulk \\|<psi_6>\\| at least {CRYSTAL_ORDER:g}); its "
+               "profiles are a lattice's, so no fit is made and no boundary layer measured (derived.csv keeps "
+               "the numbers).", ""]
+    return md
+
+
+def fit_note(f) -> str:
+    """A phi(theta) fit's note, naming a fit through as many tilts as it has parameters (chi2/dof nan)."""
+    if f.note or f.fit is None or math.isfinite(f.fit.reduced_chi2):
+        return f.note
+    return "no dof: as many tilts as parameters, so no chi2 test"
 
 
 def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), replicas=(), laws=()):
@@ -648,32 +698,13 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "Units d, m, g; angles in degrees. Errors: see tools/chute_analysis.py (bulk means: the mean slice "
           "error, an upper bound; bulk phi, (sxx-szz)/szz and syy/szz over the default bulk: the driver's "
           "block errors; fits: covariance, scaled by "
-          "sqrt(chi2/dof) when above 1). Base / surface layer: from the base top to the highest slice, and from "
-          "the lowest slice to the surface, whose phi differs from the bulk's by more than 2 % "
-          "(chute_analysis.boundary_layers; to the 0.5 d slice).", ""]
+          "sqrt(chi2/dof) when above 1). Base / surface layer (d): from the base top to the centre of the "
+          "highest slice, and from the centre of the lowest slice to the surface, whose phi differs from the "
+          "bulk's by more than 2 % of it plus two slice errors (chute_analysis.boundary_layers; slices 0.5 d "
+          "wide, the 3D base top between slice centres): 0 where no slice near the base is off, and the "
+          "surface slice itself is always off; n/a where the middle of the layer is off the bulk too.", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
-        order = " bulk \\|<psi_6>\\| |" if dim == 2 else ""  # the triangular order of disks
-        md += [f"## {dim}D runs", "",
-               f"| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz |{order} gap bulk (mean) "
-               "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
-               "| Bagnold chi2/dof | base / surface layer |",
-               "|---" * (16 + (dim == 2)) + "|"]
-        pinned = False
-        for r in (r for r in rows if r["dimension"] == dim):
-            gap = "*" if r["gap_pinned"] else ""
-            bag = "*" if r["bagnold_pinned"] else ""
-            pinned = pinned or bool(gap or bag)
-            psi6 = "" if dim == 3 else " n/a |" if math.isnan(r["psi6_global"]) else f" {r['psi6_global']:.3f} |"
-            md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | {fmt(r['phi'])} | "
-                      f"{fmt(r['anomaly'])} | "
-                      f"{fmt(r['yy_ratio'], 3)} |{psi6} "
-                      f"{fmt(r['gap_bulk_mean'], 2)} | {fmt(r['gap_bulk_fit'], 2)}{gap} | "
-                      f"{fmt(r['gap_surf_fit'], 2)}{gap} | {fmt(r['gap_decay'], 2)}{gap} | "
-                      f"{r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
-                      f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | {r['bagnold_chi2_dof']:.2f} | "
-                      f"{layer_text(r)} |")
-        md += ["", "\\* a fit parameter sits at its bound (derived.csv: gap_pinned, bagnold_pinned): "
-               "not a measurement.", ""] if pinned else [""]
+        md += run_table(dim, [r for r in rows if r["dimension"] == dim])
     md += ["## Fits of bulk phi against tilt", "",
            "vertex: phi_max - c (theta - theta_r)^2, all three fitted (Eq. 9); line: phi_max - c (theta - theta_r) "
            "at the theta_r given (Eq. 10), its error carried into phi_max.", "",
@@ -683,7 +714,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
         given = " (given)" if f.fit is not None and "theta_r" in f.fit.fixed else ""
         md.append(f"| {f.dimension}D | {f.series} | {f.points} | {f.form} | {fmt(fit_value(f.fit, 'phi_max'))} | "
                   f"{fmt(fit_value(f.fit, 'c'), 5)} | {fmt(fit_value(f.fit, 'theta_r'), 2)}{given} | "
-                  f"{f.fit.reduced_chi2 if f.fit else math.nan:.3g} | {f.note} |")
+                  f"{f.fit.reduced_chi2 if f.fit else math.nan:.3g} | {fit_note(f)} |")
     md += ["", "## Angle of repose and largest stable tilt (from the runs' flow states)", "",
            "| dimension | tilts: state | theta_r in | theta_max in |", "|---|---|---|---|"]
     for dim, (states, repose, largest) in sorted(brackets.items()):
@@ -692,7 +723,7 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
     if definitions:
         md += ["", "## theta_r and theta_max by the paper's definitions", "",
                "| dimension | definition | runs | result |", "|---|---|---|---|"]
-        md += [f"| {d} | {what} | {runs} | {result} |" for d, what, runs, result in definitions]
+        md += [f"| {d} | {cell(what)} | {cell(runs)} | {cell(result)} |" for d, what, runs, result in definitions]
     if replicas:
         md += ["", "## Replicas (different seeds)", "",
                "| dimension | tilt | quantity | runs | mean (error from the scatter) | scatter / block error |",
@@ -778,7 +809,7 @@ def paper_definitions(runs, brackets, chains) -> list:
         else:
             verdict = "lift-off: " if lifted else "no lift-off: "
         rows.append((f"{r.dimension}D", f"theta_max, lift-off at {r.tilt:g} ({r.directory.name})",
-                     f"{resumable(r.status)}, {r.flow_state}", verdict + why))
+                     f"{resumable(r)}, {r.flow_state}", verdict + why))
     return rows
 
 
@@ -835,10 +866,17 @@ def lowered_flows(chains, analyses):
     return lowered, theta_r
 
 
-def resumable(status: str) -> str:
-    """A run that a signal ended mid-run, as `study.py status` names it: it goes on from its
+def resumable(r: ca.Run) -> str:
+    """A run's status as `study.py status` names it: one that a signal ended, or one saved or
+    killed mid-run (its metadata still says running, no chute runs it), goes on from its
     checkpoint."""
-    return "resumable" if status == "interrupted" else status
+    if r.status == "interrupted":
+        return "resumable"
+    if r.status == "running":
+        pid = study_state.read_pid(r.directory / "chute.pid")
+        if pid is None or not study_state.chute_alive(pid, r.directory):
+            return "resumable"
+    return r.status
 
 
 FRONT_PANELS = 6
@@ -913,7 +951,7 @@ def restart_rows(chain: Chain, by_name: dict) -> list:
             continue
         after = ca.read_base_layer(path)
         rows.append((chain.scene.upper(), f"bulk phi: stopped at {stopped.tilt:g}, then {u.role} at {u.tilt:g}",
-                     f"{resumable(by_name[u.name].status)}, {by_name[u.name].flow_state}",
+                     f"{resumable(by_name[u.name])}, {by_name[u.name].flow_state}",
                      f"{phi_stop:.4f}{order(before, -1)} at the stop; {after['phi_bulk'][0]:.4f}{order(after, 0)} at "
                      f"step {int(after['step'][0]):,}, {after['phi_bulk'][-1]:.4f}{order(after, -1)} at step "
                      f"{int(after['step'][-1]):,}"))

@@ -730,7 +730,7 @@ def base_layer_text(directory: Path) -> str:
     if len(lines) < 2:
         return ""
     cells = lines[-1].split(",")
-    text = f"phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
+    text = f"last checkpoint: phi base layer {float(cells[2]):.3f}, bulk {float(cells[3]):.3f}"
     if lines[0].endswith(BASE_LAYER_ORDER) and len(cells) == len(lines[0].split(",")):
         text += f", bulk |<psi_6>| {float(cells[5]):.2f}"
     return text
