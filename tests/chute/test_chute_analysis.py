@@ -358,6 +358,16 @@ def test_boundary_layers_of_layering_and_a_surface_decay():
     half = ca.boundary_layers(p, base, surface, bulk, tol / 2)
     assert abs(half.base - layers.base - lam * math.log(2.0)) <= 0.5
     assert abs(half.surface - layers.surface - mu * math.log(2.0)) <= 0.5
+    # A slice 2.5 % off at 12 d with a 0.5 % error is noise at the threshold, not a layer; with a
+    # 0.1 % error it is off, and the base layer reaches it.
+    k12 = int(np.argmin(np.abs(z - 12.25)))
+    bumped = phi.copy()
+    bumped[k12] = bulk * 0.975
+    noisy = np.zeros_like(z)
+    noisy[k12] = 0.005 * bulk
+    assert ca.boundary_layers(ca.Profiles(z, {"phi": bumped}, {"phi": noisy}), base, surface, bulk, tol).base == layers.base
+    sharp = ca.Profiles(z, {"phi": bumped}, {"phi": noisy / 5.0})
+    assert ca.boundary_layers(sharp, base, surface, bulk, tol).base == z[k12] - base
     # A bulk phi that the middle of the layer does not have leaves no plateau to measure from.
     assert math.isnan(ca.boundary_layers(p, base, surface, 1.05 * bulk, tol).base)
 
