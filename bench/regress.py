@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """Performance regression check of two builds, or of the work tree against the stored baseline.
 
-  regress.py BASE [HEAD]          build both (HEAD: the work tree, uncommitted changes included),
+  regress.sh BASE [HEAD]          build both (HEAD: the work tree, uncommitted changes included),
                                   run them interleaved, print the table; exit 1 if slower
-  regress.py --baseline           the work tree against bench/baselines/<host kind>-t<threads>.json
-  regress.py --refresh-baseline [REF]   rewrite that baseline from REF (default: the work tree)
+  regress.sh --baseline           the work tree against bench/baselines/<host kind>-t<threads>.json
+  regress.sh --refresh-baseline [REF]   rewrite that baseline from REF (default: the work tree)
 
 Both builds come from bench/worktree_build.py (a git worktree each under build-bench/, only the
 benchmark targets, ccache when installed). Each round runs every selected benchmark of each
@@ -137,8 +137,8 @@ def lammps_ratios(build_dir, args):
     with tempfile.TemporaryDirectory() as scratch:
         out = os.path.join(scratch, "side_by_side.json")
         cmd = [sys.executable, os.path.join(HERE, "side_by_side.py"), "--dem",
-               os.path.join(build_dir, "tools", "dem_lammps_run"), "--steps", str(args.lammps_steps), "--repeat",
-               "3", "--json", out]  # side_by_side's own 2 MPI processes against 2 threads, not --threads
+               os.path.join(build_dir, "tools", "dem_lammps_run"), "--data", bench_runs.chute_data_path(),
+               "--steps", str(args.lammps_steps), "--repeat", "3", "--json", out]  # side_by_side's own 2 MPI processes against 2 threads, not --threads
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         if proc.returncode != 0:
             raise bench_runs.RunFailure(f"side_by_side.py exited with {proc.returncode}:\n{proc.stdout[-2000:]}")
@@ -262,25 +262,26 @@ def cmake_note(cmake_args):
 
 
 def main(argv):
-    parser = argparse.ArgumentParser(prog="bench/regress.sh", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    parser = argparse.ArgumentParser(prog="bench/regress.sh", formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     description=__doc__)
     parser.add_argument("base", nargs="?", help="the base ref (with --refresh-baseline: the ref to measure)")
     parser.add_argument("head", nargs="?", help="the head ref (default: the work tree)")
     parser.add_argument("--baseline", action="store_true", help="compare the work tree against the stored baseline")
     parser.add_argument("--refresh-baseline", action="store_true", help="rewrite the stored baseline of this host kind")
     parser.add_argument("--set", choices=sorted(bench_runs.BENCHMARK_SETS), default="default",
-                        help="default: data.chute and the stages at 32k (minutes); chute, stages: either half of it; "
+                        help="default: data.chute and the stages at 32k particles (minutes); chute, stages: either half of it; "
                              "full: every size (an hour and more); smoke: one iteration of the smallest cases")
-    parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds (default 10)")
+    parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds, at least 4 (default 10)")
     parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of the benchmarks (default 1)")
     parser.add_argument("--min-time", type=float, default=0.2,
                         help="Google Benchmark's --benchmark_min_time in seconds per benchmark and run (default 0.2)")
     parser.add_argument("--clock", choices=["cpu", "real"],
                         help="the time compared (default: cpu on 1 thread, where other processes' time is not "
                              "counted; real on more threads)")
-    parser.add_argument("--level", type=float, default=0.95, help="confidence of the intervals (default 0.95)")
-    parser.add_argument("--lammps", action="store_true", help="also run bench/side_by_side.py on both builds")
-    parser.add_argument("--lammps-steps", type=int, default=1000)
+    parser.add_argument("--level", type=float, default=0.95, help="confidence of the intervals, between 0.5 and 1 (default 0.95)")
+    parser.add_argument("--lammps", action="store_true", help="also run bench/side_by_side.py on both builds (two builds only; data.chute from "
+                             "DEM_CHUTE_DATA, else shared/reference/lammps-chute/ beside the repository)")
+    parser.add_argument("--lammps-steps", type=int, default=1000, help="steps of each --lammps run (default 1000)")
     parser.add_argument("--base-cmake-arg", action="append", default=[], help="extra CMake argument of the base build")
     parser.add_argument("--head-cmake-arg", action="append", default=[],
                         help="extra CMake argument of the head build (e.g. -DDEM_BENCH_SLOWDOWN=10, test only)")
