@@ -302,6 +302,8 @@ def main(argv):
         parser.error("--threads >= 1, --min-time >= 0 and 0.5 < --level < 1")
     if args.lammps and (args.baseline or args.refresh_baseline):
         parser.error("--lammps needs two builds")
+    if args.lammps_steps < 1:
+        parser.error("--lammps-steps must be at least 1")
     for ref in (args.base, args.head):
         if ref:
             try:
@@ -310,7 +312,7 @@ def main(argv):
                 parser.error(str(e))
     args.benchmark_set = bench_runs.BENCHMARK_SETS[args.set]
     args.clock = args.clock or bench_runs.default_clock(args.threads)
-    if "bench_chute" in args.benchmark_set and not os.path.isfile(bench_runs.chute_data_path()):
+    if (args.lammps or "bench_chute" in args.benchmark_set) and not os.path.isfile(bench_runs.chute_data_path()):
         parser.error(f"data.chute not found at {bench_runs.chute_data_path()} (set DEM_CHUTE_DATA)")
     try:
         if args.refresh_baseline:

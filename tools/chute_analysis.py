@@ -305,36 +305,87 @@ def bulk_mean(values: np.ndarray, errors: np.ndarray, mask: np.ndarray) -> Measu
     return Measured(float(np.mean(values[use])), float(np.mean(errors[use])))
 
 
+# A boundary layer: slices off the bulk phi by more than this fraction of it and this many of their
+# standard errors, counted from the wall inward; it ends at the first run of LAYER_GAP_SLICES
+# slices within them (one period of the base's layering, whose troughs and crests cross the
+# tolerance at different heights).
+LAYER_TOLERANCE = 0.02
+LAYER_SIGMAS = 2.0
+LAYER_GAP_SLICES = 2
+
+
 @dataclass(frozen=True)
 class BoundaryLayers:
-    """How far phi differs from the bulk's at the base and below the surface (d, to a slice)."""
+    """The layers at the base and below the surface where phi is off the bulk's (d), and the decay
+    length of the surface layer's deficit (a fit; None where too few slices are off). The base's
+    layering has no such fit: its envelope stays near its first amplitude for several d, then
+    falls (an exponential from the wall misses it by chi^2/dof 17-265 on the study's 2D flows)."""
 
-    base: float        # base top to the highest slice of the lower half off the bulk phi
-    surface: float     # the lowest slice of the upper half off the bulk phi to the surface
+    base: float                         # base top to the centre of the layer's last slice
+    surface: float                      # the centre of the layer's last slice to the surface
+    surface_decay: "Fit | None" = None  # |phi - bulk| / bulk = amplitude exp(-(surface - z) / length)
+
+
+def wall_layer(off: np.ndarray) -> int:
+    """How many slices, from the wall inward (index 0), belong to the layer: up to the last off
+    slice before the first LAYER_GAP_SLICES in a row that are not."""
+    last, gap = -1, 0
+    for k, is_off in enumerate(off):
+        if is_off:
+            last, gap = k, 0
+        else:
+            gap += 1
+            if gap >= LAYER_GAP_SLICES:
+                break
+    return last + 1
+
+
+def layer_decay(distance: np.ndarray, deviation: np.ndarray, error: np.ndarray) -> "Fit | None":
+    """deviation = A exp(-distance / length) over a layer's slices (distances from its wall)."""
+    if len(distance) < 3:
+        return None
+    model = lambda x, amplitude, length: amplitude * np.exp(-x / length)  # noqa: E731
+    depth = float(np.max(distance)) + 1.0
+    try:
+        return weighted_fit(model, distance, deviation, np.maximum(error, 1e-12),
+                            [float(np.max(deviation)), 0.5 * depth], ("amplitude", "length"),
+                            bounds=([0.0, 0.05], [1.0, 10.0 * depth]))
+    except (ValueError, RuntimeError):
+        return None
 
 
 def boundary_layers(p: Profiles, base_top: float, surface: float, bulk_phi: float,
-                    tolerance: float = 0.02) -> BoundaryLayers:
+                    tolerance: float = LAYER_TOLERANCE) -> BoundaryLayers:
     """The paper's boundary layers (its 2D runs at N = 5000 and 20 000: "the thicknesses of the
-    boundary layers at the bottom and top are independent of the height"), read slice by slice:
-    a slice is off the bulk when its phi differs from bulk_phi by more than `tolerance` of it plus
-    two of its standard errors (so that noise at the threshold does not count). Unsmoothed, so
-    the base's layering (phi alternating slice by slice) counts until its amplitude falls below
-    the tolerance. Distances are between slice centres and base_top or the surface (the surface
-    slice, at half the peak phi, is always off: a surface layer is at least one slice); nan when
+    boundary layers at the bottom and top are independent of the height"), read slice by slice
+    from each wall inward: a slice is off when its phi differs from bulk_phi by more than
+    `tolerance` of it plus LAYER_SIGMAS of its standard errors (noise at the threshold does not
+    count), and a layer ends at LAYER_GAP_SLICES slices in a row that are not off. Unsmoothed, so
+    the base's layering (phi alternating slice by slice) counts until its amplitude falls below the
+    tolerance. Distances are between slice centres and base_top or the surface (0: no slice next
+    to the wall is off). The surface layer's relative deficit is fitted by an exponential decay
+    from the surface over the layer's slices: its length does not depend on where between slices
+    the surface falls, where the extent and the amplitude do. nan when bulk_phi is not finite or
     the middle of the layer is itself off the bulk (no plateau to measure from)."""
+    nan = BoundaryLayers(math.nan, math.nan)
+    if not (math.isfinite(bulk_phi) and bulk_phi > 0.0):
+        return nan
     z, phi = p.z, p["phi"]
     err = np.nan_to_num(p.error("phi"), nan=0.0)
     middle = 0.5 * (base_top + surface)
     inside = np.isfinite(phi) & (z > base_top) & (z <= surface)
-    off = inside & (np.abs(phi - bulk_phi) > tolerance * bulk_phi + 2.0 * err)
+    deviation = np.abs(phi - bulk_phi) / bulk_phi
+    off = inside & (deviation > tolerance + LAYER_SIGMAS * err / bulk_phi)
     plateau = inside & (np.abs(z - middle) <= 1.0)
     if not plateau.any() or off[plateau].any():
-        return BoundaryLayers(math.nan, math.nan)
-    lower, upper = off & (z < middle), off & (z > middle)
-    base = float(z[lower].max() - base_top) if lower.any() else 0.0
-    top = float(surface - z[upper].min()) if upper.any() else 0.0
-    return BoundaryLayers(base, top)
+        return nan
+    lower = np.flatnonzero(inside & (z < middle))          # from the base up
+    upper = np.flatnonzero(inside & (z > middle))[::-1]    # from the surface down
+    n_low, n_up = wall_layer(off[lower]), wall_layer(off[upper])
+    base = float(z[lower[n_low - 1]] - base_top) if n_low else 0.0
+    top = float(surface - z[upper[n_up - 1]]) if n_up else 0.0
+    up = upper[:n_up]
+    return BoundaryLayers(base, top, layer_decay(surface - z[up], deviation[up], err[up] / bulk_phi))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -579,7 +579,7 @@ def fit_value(fit: ca.Fit | None, name: str) -> ca.Measured:
 RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_height", "bulk_lo", "bulk_hi",
                "phi", "anomaly", "yy_ratio", "psi6_global", "gap_bulk_mean", "gap_bulk_fit", "gap_surf_fit", "gap_decay",
                "gap_chi2_dof", "gap_rho", "gap_pinned", "bagnold_a", "bagnold_s0", "bagnold_B", "bagnold_chi2_dof",
-               "bagnold_pinned", "layer_base", "layer_surface", "directory")
+               "bagnold_pinned", "layer_base", "layer_surface", "layer_decay", "layer_decay_chi2_dof", "directory")
 
 
 def final_order(directory: Path) -> float:
@@ -619,7 +619,9 @@ def run_row(a: ca.RunAnalysis) -> dict:
             "bagnold_s0": fit_value(a.bagnold, "s0") if r.dimension == 2 else ca.NOT_MEASURED, "bagnold_B": b,
             "bagnold_chi2_dof": a.bagnold.reduced_chi2 if a.bagnold else math.nan,
             "bagnold_pinned": " ".join(a.bagnold.at_bounds) if a.bagnold else "", "layer_base": layers.base,
-            "layer_surface": layers.surface, "directory": str(r.directory)}
+            "layer_surface": layers.surface, "layer_decay": fit_value(layers.surface_decay, "length"),
+            "layer_decay_chi2_dof": layers.surface_decay.reduced_chi2 if layers.surface_decay else math.nan,
+            "directory": str(r.directory)}
 
 
 def cell(text) -> str:
@@ -628,10 +630,10 @@ def cell(text) -> str:
 
 
 def layer_text(r: dict) -> str:
-    """The base and surface layers of a run row; n/a without a bulk plateau (a crystal's layering)."""
+    """The base and surface layers of a run row (two cells); n/a without a bulk plateau."""
     if math.isnan(r["layer_base"]):
-        return "n/a"
-    return f"{r['layer_base']:.2f} / {r['layer_surface']:.2f}"
+        return "n/a | n/a"
+    return f"{r['layer_base']:.2f} | {r['layer_surface']:.2f}"
 
 
 def run_table(dim: int, rows: list) -> list:
@@ -641,8 +643,8 @@ def run_table(dim: int, rows: list) -> list:
     md = [f"## {dim}D runs", "",
           f"| run | tilt | state | steps | bulk phi | (sxx-szz)/szz | syy/szz |{order} gap bulk (mean) "
           "| gap bulk (fit) | gap surf (fit) | decay length | gap chi2/dof (rho) | Bagnold a | Bagnold s0 "
-          "| Bagnold chi2/dof | base / surface layer |",
-          "|---" * (16 + (dim == 2)) + "|"]
+          "| Bagnold chi2/dof |",
+          "|---" * (15 + (dim == 2)) + "|"]
     pinned = crystal_rows = False
     for r in rows:
         crystal = dim == 2 and r["psi6_global"] >= CRYSTAL_ORDER
@@ -652,12 +654,12 @@ def run_table(dim: int, rows: list) -> list:
         pinned = pinned or bool(gap or bag)
         psi6 = "" if dim == 3 else " n/a |" if math.isnan(r["psi6_global"]) else f" {r['psi6_global']:.3f} |"
         if crystal:
-            fits = "crystal | crystal | crystal | - | crystal | crystal | - | crystal"
+            fits = "crystal | crystal | crystal | - | crystal | crystal | -"
         else:
             fits = (f"{fmt(r['gap_bulk_fit'], 2)}{gap} | {fmt(r['gap_surf_fit'], 2)}{gap} | "
                     f"{fmt(r['gap_decay'], 2)}{gap} | {r['gap_chi2_dof']:.2f} ({r['gap_rho']:.2f}) | "
                     f"{fmt(r['bagnold_a'], 3)}{bag} | {fmt(r['bagnold_s0'], 2)}{bag} | "
-                    f"{r['bagnold_chi2_dof']:.2f} | {layer_text(r)}")
+                    f"{r['bagnold_chi2_dof']:.2f}")
         md.append(f"| {Path(r['directory']).name} | {r['tilt']:g} | {r['flow_state']} | {r['steps'] or 0:,} | "
                   f"{fmt(r['phi'])} | {fmt(r['anomaly'])} | {fmt(r['yy_ratio'], 3)} |{psi6} "
                   f"{fmt(r['gap_bulk_mean'], 2)} | {fits} |")
@@ -667,9 +669,29 @@ def run_table(dim: int, rows: list) -> list:
                ""]
     if crystal_rows:
         md += [f"crystal: the last state is one crystal (bulk \\|<psi_6>\\| at least {CRYSTAL_ORDER:g}); its "
-               "profiles are a lattice's, so no fit is made and no boundary layer measured (derived.csv keeps "
-               "the numbers).", ""]
+               "profiles are a lattice's, so no fit is made (derived.csv keeps the numbers).", ""]
     return md
+
+
+def layer_table(rows: list) -> list:
+    """derived.md's boundary layers of the flowing runs (not crystals, not stopped states)."""
+    md = ["## Boundary layers", "",
+          f"Where phi is off the bulk's by more than {100 * ca.LAYER_TOLERANCE:g} % of it and {ca.LAYER_SIGMAS:g} slice "
+          f"errors, counted from each wall inward until {ca.LAYER_GAP_SLICES} slices in a row are not "
+          "(chute_analysis.boundary_layers): base layer from the base top to the centre of its last slice, "
+          "surface layer from the centre of its last slice to the surface (0: no slice next to the base off; "
+          "the 3D base top lies between slice centres). The surface layer's deficit (bulk - phi) / bulk is "
+          "fitted by amplitude exp(-(surface - z) / length) over its slices: the length does not depend on "
+          "where between slices the surface falls. n/a: the middle of the layer is off the bulk too.", "",
+          "| run | dimension | tilt | state | steps | base layer | surface layer | surface decay length "
+          "| its chi2/dof |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["flow_state"] in ("stopped",) or (r["dimension"] == 2 and r["psi6_global"] >= CRYSTAL_ORDER):
+            continue
+        md.append(f"| {Path(r['directory']).name} | {r['dimension']}D | {r['tilt']:g} | {r['flow_state']} | "
+                  f"{r['steps'] or 0:,} | {layer_text(r)} | {fmt(r['layer_decay'], 2)} | "
+                  f"{r['layer_decay_chi2_dof']:.2f} |")
+    return md + [""]
 
 
 def fit_note(f) -> str:
@@ -698,13 +720,10 @@ def write_tables(analyses, fits, brackets, notes, out: Path, definitions=(), rep
           "Units d, m, g; angles in degrees. Errors: see tools/chute_analysis.py (bulk means: the mean slice "
           "error, an upper bound; bulk phi, (sxx-szz)/szz and syy/szz over the default bulk: the driver's "
           "block errors; fits: covariance, scaled by "
-          "sqrt(chi2/dof) when above 1). Base / surface layer (d): from the base top to the centre of the "
-          "highest slice, and from the centre of the lowest slice to the surface, whose phi differs from the "
-          "bulk's by more than 2 % of it plus two slice errors (chute_analysis.boundary_layers; slices 0.5 d "
-          "wide, the 3D base top between slice centres): 0 where no slice near the base is off, and the "
-          "surface slice itself is always off; n/a where the middle of the layer is off the bulk too.", ""]
+          "sqrt(chi2/dof) when above 1).", ""]
     for dim in sorted({a.run.dimension for a in analyses}):
         md += run_table(dim, [r for r in rows if r["dimension"] == dim])
+    md += layer_table(rows)
     md += ["## Fits of bulk phi against tilt", "",
            "vertex: phi_max - c (theta - theta_r)^2, all three fitted (Eq. 9); line: phi_max - c (theta - theta_r) "
            "at the theta_r given (Eq. 10), its error carried into phi_max.", "",

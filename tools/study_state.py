@@ -398,7 +398,8 @@ def chute_alive(pid: int, directory: Path) -> bool:
         return False
     rel = os.path.relpath(directory, REPO)
     return (bool(argv) and Path(argv[0]).name == "chute"
-            and any(a in (f"output.directory={rel}", f"{rel}/checkpoint.bin") for a in argv) and in_this_checkout(pid))
+            and any(a in (f"output.directory={rel}", f"{rel}/checkpoint.bin", rel, f"{rel}/") for a in argv)
+            and in_this_checkout(pid))
 
 
 def read_pid(path: Path) -> int | None:

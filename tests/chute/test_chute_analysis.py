@@ -358,16 +358,22 @@ def test_boundary_layers_of_layering_and_a_surface_decay():
     half = ca.boundary_layers(p, base, surface, bulk, tol / 2)
     assert abs(half.base - layers.base - lam * math.log(2.0)) <= 0.5
     assert abs(half.surface - layers.surface - mu * math.log(2.0)) <= 0.5
-    # A slice 2.5 % off at 12 d with a 0.5 % error is noise at the threshold, not a layer; with a
-    # 0.1 % error it is off, and the base layer reaches it.
-    k12 = int(np.argmin(np.abs(z - 12.25)))
-    bumped = phi.copy()
-    bumped[k12] = bulk * 0.975
-    noisy = np.zeros_like(z)
-    noisy[k12] = 0.005 * bulk
-    assert ca.boundary_layers(ca.Profiles(z, {"phi": bumped}, {"phi": noisy}), base, surface, bulk, tol).base == layers.base
-    sharp = ca.Profiles(z, {"phi": bumped}, {"phi": noisy / 5.0})
-    assert ca.boundary_layers(sharp, base, surface, bulk, tol).base == z[k12] - base
+    # The surface layer's deficit is bulk e^(-(s - z) / mu) / 2: its fitted decay length is mu.
+    assert layers.surface_decay is not None and abs(layers.surface_decay["length"].value - mu) < 1e-6
+    # A slice 2.5 % off one slice past the base layer's end: with a 0.5 % error it is noise at the
+    # threshold and the layer ends where it did; with 0.1 % it is off, and the layer, broken by a
+    # single slice (less than one period of layering), goes on to it. The same slice far from the
+    # base (12.25 d) is no part of the layer, whatever its error.
+    def bumped(at: float, error: float):
+        k = int(np.argmin(np.abs(z - at)))
+        values, errors = phi.copy(), np.zeros_like(z)
+        values[k], errors[k] = bulk * 0.975, error * bulk
+        return ca.boundary_layers(ca.Profiles(z, {"phi": values}, {"phi": errors}), base, surface, bulk, tol).base
+    assert layers.base == 1.75, layers.base
+    assert bumped(3.75, 0.005) == 1.75
+    assert bumped(3.75, 0.001) == 2.75
+    assert bumped(12.25, 0.001) == 1.75
+    assert math.isnan(ca.boundary_layers(p, base, surface, math.nan, tol).base)
     # A bulk phi that the middle of the layer does not have leaves no plateau to measure from.
     assert math.isnan(ca.boundary_layers(p, base, surface, 1.05 * bulk, tol).base)
 

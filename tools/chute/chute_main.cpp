@@ -76,7 +76,9 @@ const CLI::Validator k_positive_steps(
 // A run directory given to resume stands for its checkpoint.
 const CLI::Validator k_run_directory_checkpoint(
     [](std::string& path) {
-      if (std::filesystem::is_directory(path)) path = (std::filesystem::path(path) / "checkpoint.bin").string();
+      std::error_code unreadable;  // then the path is left as given, for the existence check to name
+      if (std::filesystem::is_directory(path, unreadable))
+        path = (std::filesystem::path(path) / "checkpoint.bin").string();
       return std::string();
     },
     "");
