@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <limits>
 #include <numbers>
 #include <random>
@@ -156,9 +157,11 @@ ChuteSceneReport measure(const ParticleColumns<Dim>& p, const PeriodicBox& box) 
 }
 
 void check_hole(const ChuteSceneReport& r, const std::string& base_value) {
-  if (r.base_hole_diameter >= 1.0)
-    refuse(base_value + " leaves a hole in the base through which a particle of diameter " +
-           exact_text(r.base_hole_diameter) + " d falls straight down; flowing particles (1 d) would fall through");
+  if (r.base_hole_diameter < 1.0) return;
+  char diameter[32];  // measured on a grid of 0.025 d: three digits say all it knows
+  std::snprintf(diameter, sizeof diameter, "%.3g", r.base_hole_diameter);
+  refuse(base_value + " leaves a hole in the base through which a particle of diameter " + diameter +
+         " d falls straight down; flowing particles (1 d) would fall through");
 }
 
 ChuteScene<3> data_file_scene(const SceneConfig& config) {
