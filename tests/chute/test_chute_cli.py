@@ -54,6 +54,10 @@ def cli_exit_codes(work):
     r = run(CHUTE, "rnu", "x.toml")
     check("a misspelt command is named with the commands there are",
           r.returncode == 1 and "'rnu' is not a command" in r.stderr and "resume" in r.stderr, r.stderr)
+    (work / "no-checkpoint").mkdir()
+    r = run(CHUTE, "resume", str(work / "no-checkpoint"))
+    check("resume of a run directory without a checkpoint names the checkpoint it looked for",
+          r.returncode == 1 and "no-checkpoint/checkpoint.bin" in r.stderr, f"exit {r.returncode}: {r.stderr.strip()}")
     r = run(CHUTE, "--version")
     check("--version names the commit and the build", r.returncode == 0 and "commit" in r.stdout and "build:" in r.stdout,
           r.stdout + r.stderr)
