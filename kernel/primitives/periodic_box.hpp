@@ -4,6 +4,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "kernel/primitives/exact_text.hpp"
 #include "soa/vec3.hpp"
 
 namespace dem {
@@ -14,8 +15,8 @@ struct PeriodicBox {
 
   PeriodicBox() = default;
   PeriodicBox(double lx, double ly) : length_x(lx), length_y(ly) {
-    if (!(lx > 0.0)) throw std::invalid_argument("box length_x must be > 0, got " + std::to_string(lx));
-    if (!(ly > 0.0)) throw std::invalid_argument("box length_y must be > 0, got " + std::to_string(ly));
+    if (!(lx > 0.0)) throw std::invalid_argument("box length_x must be > 0, got " + exact_text(lx));
+    if (!(ly > 0.0)) throw std::invalid_argument("box length_y must be > 0, got " + exact_text(ly));
   }
 
   // Minimum image of one component. Positions are kept in [0, L), so |d| < L and one
