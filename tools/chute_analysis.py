@@ -319,7 +319,7 @@ class BoundaryLayers:
     """The layers at the base and below the surface where phi is off the bulk's (d), and the decay
     length of the surface layer's deficit (a fit; None where too few slices are off). The base's
     layering has no such fit: its envelope stays near its first amplitude for several d, then
-    falls (an exponential from the wall misses it by chi^2/dof 17-265 on the study's 2D flows)."""
+    falls, which an exponential from the wall does not describe."""
 
     base: float                         # base top to the centre of the layer's last slice
     surface: float                      # the centre of the layer's last slice to the surface
