@@ -136,9 +136,10 @@ def lammps_ratios(build_dir, args):
     """Runs bench/side_by_side.py on a build's dem_lammps_run; returns {law: ours/LAMMPS}."""
     with tempfile.TemporaryDirectory() as scratch:
         out = os.path.join(scratch, "side_by_side.json")
+        # side_by_side's own 2 MPI processes against 2 threads, not --threads
         cmd = [sys.executable, os.path.join(HERE, "side_by_side.py"), "--dem",
                os.path.join(build_dir, "tools", "dem_lammps_run"), "--data", bench_runs.chute_data_path(),
-               "--steps", str(args.lammps_steps), "--repeat", "3", "--json", out]  # side_by_side's own 2 MPI processes against 2 threads, not --threads
+               "--steps", str(args.lammps_steps), "--repeat", "3", "--json", out]
         proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         if proc.returncode != 0:
             raise bench_runs.RunFailure(f"side_by_side.py exited with {proc.returncode}:\n{proc.stdout[-2000:]}")
@@ -269,8 +270,9 @@ def main(argv):
     parser.add_argument("--baseline", action="store_true", help="compare the work tree against the stored baseline")
     parser.add_argument("--refresh-baseline", action="store_true", help="rewrite the stored baseline of this host kind")
     parser.add_argument("--set", choices=sorted(bench_runs.BENCHMARK_SETS), default="default",
-                        help="default: data.chute and the stages at 32k particles (minutes); chute, stages: either half of it; "
-                             "full: every size (an hour and more); smoke: one iteration of the smallest cases")
+                        help="default: data.chute and the stages at 32k particles (minutes); chute, stages: "
+                             "either half of it; full: every size (an hour and more); smoke: one iteration of the "
+                             "smallest cases")
     parser.add_argument("--rounds", type=int, default=10, help="interleaved rounds, at least 4 (default 10)")
     parser.add_argument("--threads", type=int, default=1, help="OMP_NUM_THREADS of the benchmarks (default 1)")
     parser.add_argument("--min-time", type=float, default=0.2,
@@ -278,8 +280,10 @@ def main(argv):
     parser.add_argument("--clock", choices=["cpu", "real"],
                         help="the time compared (default: cpu on 1 thread, where other processes' time is not "
                              "counted; real on more threads)")
-    parser.add_argument("--level", type=float, default=0.95, help="confidence of the intervals, between 0.5 and 1 (default 0.95)")
-    parser.add_argument("--lammps", action="store_true", help="also run bench/side_by_side.py on both builds (two builds only; data.chute from "
+    parser.add_argument("--level", type=float, default=0.95,
+                        help="confidence of the intervals, between 0.5 and 1 (default 0.95)")
+    parser.add_argument("--lammps", action="store_true",
+                        help="also run bench/side_by_side.py on both builds (two builds only; data.chute from "
                              "DEM_CHUTE_DATA, else shared/reference/lammps-chute/ beside the repository)")
     parser.add_argument("--lammps-steps", type=int, default=1000, help="steps of each --lammps run (default 1000)")
     parser.add_argument("--base-cmake-arg", action="append", default=[], help="extra CMake argument of the base build")
