@@ -36,6 +36,7 @@ Units d = m = g = 1, angles in degrees.
 
 import json
 import math
+import os
 import sys
 import tempfile
 import traceback
@@ -376,6 +377,20 @@ def test_boundary_layers_of_layering_and_a_surface_decay():
     assert math.isnan(ca.boundary_layers(p, base, surface, math.nan, tol).base)
     # A bulk phi that the middle of the layer does not have leaves no plateau to measure from.
     assert math.isnan(ca.boundary_layers(p, base, surface, 1.05 * bulk, tol).base)
+
+
+def test_saved_mid_run_state_reads_resumable():
+    # A run saved (or killed) mid-run keeps "running" in its metadata; with no chute behind it the
+    # figures call it resumable, as status does. A pid file naming a process that is not a chute
+    # of this directory (here the test itself) changes nothing; a finished run stays finished.
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        run = ca.Run(d, "running", 2, 22.0, {}, {}, None)
+        assert study.resumable(run) == "resumable"
+        (d / "chute.pid").write_text(f"{os.getpid()}\n")
+        assert study.resumable(run) == "resumable"
+        assert study.resumable(ca.Run(d, "interrupted", 2, 22.0, {}, {}, None)) == "resumable"
+        assert study.resumable(ca.Run(d, "finished", 2, 22.0, {}, {}, None)) == "finished"
 
 
 def test_brackets():
