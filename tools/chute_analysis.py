@@ -709,7 +709,10 @@ def bracket_angles(states: Sequence[tuple[float, str]]) -> tuple[Bracket, Bracke
         if stopped or accel:
             notes.append("no steady run: the bracket spans the whole steady range")
         return Bracket(stopped[-1] if stopped else nan, accel[0] if accel else nan), Bracket(nan, nan), notes
-    repose = largest = Bracket(nan, nan)
+    # Without a bound from one side a bracket keeps the other: a lift-off above flows that all
+    # drifted up still caps theta_max, a stop below flows that all drifted down still floors theta_r.
+    repose = Bracket(stopped[-1] if stopped else nan, nan)
+    largest = Bracket(nan, accel[0] if accel else nan)
     if flows:
         below = [t for t in stopped if t < flows[0]]
         repose = Bracket(below[-1] if below else nan, flows[0])

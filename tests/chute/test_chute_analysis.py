@@ -417,6 +417,13 @@ def test_brackets():
     assert len(notes) == 2 and "up at 24" in notes[0] and "down at 22" in notes[1], notes
     repose, largest, _ = ca.bracket_angles([(22, "drifting_up")])
     assert repose.upper == 22 and math.isnan(largest.lower)
+    # A bound from one side only is kept: a lift-off above flows that all drifted up caps theta_max
+    # (the 2D series: 22 drifting up, 26 lifted off), a stop below flows that all drifted down
+    # floors theta_r.
+    repose, largest, _ = ca.bracket_angles([(22, "drifting_up"), (26, "lifted_off")])
+    assert repose.upper == 22 and math.isnan(largest.lower) and largest.upper == 26
+    repose, largest, _ = ca.bracket_angles([(18, "stopped"), (20, "drifting_down")])
+    assert repose.lower == 18 and math.isnan(repose.upper) and largest.lower == 20
 
 
 def test_theta_r_by_lowering():
