@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -30,7 +31,7 @@ class NormalDeviates {
       return spare_;
     }
     const double u = 1.0 - unit_interval(rng_), v = unit_interval(rng_);  // u in (0, 1]: log(u) finite
-    const double r = std::sqrt(-2.0 * std::log(u)), angle = 2.0 * 3.141592653589793 * v;
+    const double r = std::sqrt(-2.0 * std::log(u)), angle = 2.0 * std::numbers::pi * v;
     spare_ = r * std::sin(angle);
     has_spare_ = true;
     return r * std::cos(angle);
