@@ -582,6 +582,7 @@ RUN_COLUMNS = ("dimension", "tilt", "flow_state", "steps", "base_top", "surface_
                "bagnold_pinned", "layer_base", "layer_surface", "layer_decay", "layer_decay_chi2_dof", "directory")
 
 
+@functools.lru_cache(maxsize=None)  # the tables and the figures' notes ask for it run by run
 def final_order(directory: Path) -> float:
     """2D: |mean psi_6| of the bulk in the run's last state (its checkpoint, live or saved), else
     at its last recorded checkpoint (base_layer.csv); nan where neither holds it."""
@@ -647,7 +648,7 @@ def run_table(dim: int, rows: list) -> list:
           "|---" * (15 + (dim == 2)) + "|"]
     pinned = crystal_rows = False
     for r in rows:
-        crystal = dim == 2 and r["psi6_global"] >= CRYSTAL_ORDER
+        crystal = is_crystal(dim, r["psi6_global"])
         crystal_rows = crystal_rows or crystal
         gap = "*" if r["gap_pinned"] and not crystal else ""
         bag = "*" if r["bagnold_pinned"] and not crystal else ""
@@ -686,7 +687,7 @@ def layer_table(rows: list) -> list:
           "| run | dimension | tilt | state | steps | base layer | surface layer | surface decay length "
           "| its chi2/dof |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        if r["flow_state"] in ("stopped",) or (r["dimension"] == 2 and r["psi6_global"] >= CRYSTAL_ORDER):
+        if r["flow_state"] == "stopped" or is_crystal(r["dimension"], r["psi6_global"]):
             continue
         md.append(f"| {Path(r['directory']).name} | {r['dimension']}D | {r['tilt']:g} | {r['flow_state']} | "
                   f"{r['steps'] or 0:,} | {layer_text(r)} | {fmt(r['layer_decay'], 2)} | "
@@ -860,9 +861,15 @@ def tilt_brackets(runs, main, raised, notes) -> tuple[dict, dict]:
 CRYSTAL_ORDER = 0.9  # bulk |<psi_6>| from which a 2D state counts as one crystal
 
 
+def is_crystal(dimension: int, order: float) -> bool:
+    """A 2D state whose bulk |<psi_6>| (final_order) makes it one crystal."""
+    return dimension == 2 and order >= CRYSTAL_ORDER
+
+
 def crystallised(analyses) -> set:
     """ids of the 2D analyses whose last state is a crystal (final_order)."""
-    return {id(a) for a in analyses if a.run.dimension == 2 and final_order(a.run.directory) >= CRYSTAL_ORDER}
+    return {id(a) for a in analyses  # 3D states are not read
+            if a.run.dimension == 2 and is_crystal(a.run.dimension, final_order(a.run.directory))}
 
 
 def lowered_flows(chains, analyses):
@@ -990,13 +997,13 @@ def replica_key(a, by_name: dict):
     if not float(scene.get("perturb", 0.0)) > 0.0:
         return None
     name = Path(scene.get("checkpoint", "")).parent.name
+    count = ca.mobile_count(c)  # times scene.stack
     source = by_name.get(name)
     if source is not None and source is not a:
         key = replica_key(source, by_name)
-        count = ca.mobile_count(c)  # times scene.stack
         if key is not None and key[:3] == (a.run.dimension, a.run.tilt, "loose") and key[3:6] == (*law, count):
             return key
-    return (a.run.dimension, a.run.tilt, "kicked from " + name, *law, ca.mobile_count(c))
+    return (a.run.dimension, a.run.tilt, "kicked from " + name, *law, count)
 
 
 def replica_rows(analyses) -> list:
